@@ -1,0 +1,31 @@
+"""warpdem: multi-sphere Hertz-Mindlin DEM on NVIDIA Warp, batched worlds, CPU and CUDA."""
+
+from .errors import ContactCapacityError, SimulationError, WarpDemError
+from .materials import Interaction, Material
+from .scene import Scene
+from .shapes import MassProperties, MultiSphere, hollow_stem, tube_mass_properties
+from .simulation import Simulation, default_device
+from .state import WorldState
+from .timestep import rayleigh_time_step
+from .walls import Cylinder, Plane
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ContactCapacityError",
+    "Cylinder",
+    "Interaction",
+    "MassProperties",
+    "Material",
+    "MultiSphere",
+    "Plane",
+    "Scene",
+    "Simulation",
+    "SimulationError",
+    "WarpDemError",
+    "WorldState",
+    "default_device",
+    "hollow_stem",
+    "rayleigh_time_step",
+    "tube_mass_properties",
+]

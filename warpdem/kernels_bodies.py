@@ -1,0 +1,115 @@
+"""Rigid-body kernels: sphere poses from body poses, and the integration of the bodies.
+
+Body state is float64 (positions, quaternions (x, y, z, w), velocities, world-frame angular
+velocities); the per-sphere forces come in float32 and are summed in float64 in index order.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .kernels_status import NON_FINITE, OK, RUNAWAY_SPEED, raise_status
+
+__all__ = ["integrate_bodies", "spheres_from_bodies"]
+
+
+@wp.kernel
+def spheres_from_bodies(
+    status: wp.array(dtype=wp.int32),
+    body_x: wp.array(dtype=wp.vec3d),
+    body_q: wp.array(dtype=wp.quatd),
+    body_v: wp.array(dtype=wp.vec3d),
+    body_w: wp.array(dtype=wp.vec3d),
+    sphere_body: wp.array(dtype=wp.int32),
+    sphere_local: wp.array(dtype=wp.vec3d),
+    sphere_x: wp.array(dtype=wp.vec3d),
+    sphere_x32: wp.array(dtype=wp.vec3f),
+    sphere_v: wp.array(dtype=wp.vec3f),
+):
+    """x_s = X + R(q) p_local (m), v_s = V + w x (x_s - X) (m/s)."""
+    s = wp.tid()
+    if status[0] != OK:
+        return
+    b = sphere_body[s]
+    arm = wp.quat_rotate(body_q[b], sphere_local[s])
+    x = body_x[b] + arm
+    sphere_x[s] = x
+    sphere_x32[s] = wp.vec3f(x)
+    sphere_v[s] = wp.vec3f(body_v[b] + wp.cross(body_w[b], arm))
+
+
+@wp.func
+def resist_rolling(w_body: wp.vec3d, moment: wp.float64, inv_inertia: wp.vec3d, dt: wp.float64):
+    """Apply a rolling moment of magnitude ``moment`` (N m) against the spin, never reversing it.
+
+    The direction is that of the angular velocity the step would give without rolling resistance;
+    the angular impulse is limited so the spin component along that direction ends at >= 0.
+    """
+    speed = wp.length(w_body)
+    if moment <= wp.float64(0.0) or speed <= wp.float64(0.0):
+        return w_body
+    u = w_body / speed
+    dw = wp.cw_mul(u, inv_inertia) * (moment * dt)
+    along = wp.dot(dw, u)
+    scale = wp.min(wp.float64(1.0), speed / along)
+    return w_body - dw * scale
+
+
+@wp.kernel
+def integrate_bodies(
+    status: wp.array(dtype=wp.int32),
+    step: wp.array(dtype=wp.int32),
+    dt: wp.float64,
+    max_speed: wp.float64,
+    body_sphere_start: wp.array(dtype=wp.int32),
+    body_world: wp.array(dtype=wp.int32),
+    body_local: wp.array(dtype=wp.int32),
+    body_mass: wp.array(dtype=wp.float64),
+    body_inertia: wp.array(dtype=wp.vec3d),
+    body_extent: wp.array(dtype=wp.float64),
+    world_gravity: wp.array(dtype=wp.vec3d),
+    sphere_force: wp.array(dtype=wp.vec3f),
+    sphere_torque: wp.array(dtype=wp.vec3f),
+    sphere_rolling: wp.array(dtype=wp.float32),
+    body_x: wp.array(dtype=wp.vec3d),
+    body_q: wp.array(dtype=wp.quatd),
+    body_v: wp.array(dtype=wp.vec3d),
+    body_w: wp.array(dtype=wp.vec3d),
+):
+    """Semi-implicit Euler for translation; Euler's equations with the gyroscopic term in the
+    principal frame, then the rolling resistance, then q <- normalize(q + dt/2 (w, 0) q)."""
+    b = wp.tid()
+    if status[0] != OK:
+        return
+    force = wp.vec3d(0.0, 0.0, 0.0)
+    torque = wp.vec3d(0.0, 0.0, 0.0)
+    rolling = wp.float64(0.0)
+    for s in range(body_sphere_start[b], body_sphere_start[b + 1]):
+        force += wp.vec3d(sphere_force[s])
+        torque += wp.vec3d(sphere_torque[s])
+        rolling += wp.float64(sphere_rolling[s])
+    m = body_mass[b]
+    v = body_v[b] + (force / m + world_gravity[body_world[b]]) * dt
+    x = body_x[b] + v * dt
+
+    q = body_q[b]
+    inertia = body_inertia[b]
+    inv_inertia = wp.vec3d(wp.float64(1.0) / inertia[0], wp.float64(1.0) / inertia[1], wp.float64(1.0) / inertia[2])
+    wb = wp.quat_rotate_inv(q, body_w[b])
+    tb = wp.quat_rotate_inv(q, torque)
+    wb = wb + wp.cw_mul(tb - wp.cross(wb, wp.cw_mul(inertia, wb)), inv_inertia) * dt
+    wb = resist_rolling(wb, rolling, inv_inertia, dt)
+    w = wp.quat_rotate(q, wb)
+    dq = wp.quatd(w[0], w[1], w[2], wp.float64(0.0)) * q
+    q = wp.normalize(q + dq * (wp.float64(0.5) * dt))
+
+    if not (wp.isfinite(x) and wp.isfinite(v) and wp.isfinite(w) and wp.isfinite(q)):
+        raise_status(status, NON_FINITE, body_world[b], step[0], body_local[b])
+        return
+    if wp.length(v) > max_speed or wp.length(w) * body_extent[b] > max_speed:
+        raise_status(status, RUNAWAY_SPEED, body_world[b], step[0], body_local[b])
+        return
+    body_x[b] = x
+    body_v[b] = v
+    body_w[b] = w
+    body_q[b] = q

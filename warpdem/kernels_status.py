@@ -1,0 +1,34 @@
+"""The device-side run status: the first failure of a step freezes every later kernel of the run.
+
+``status`` is int32[4]: (code, world, step, index). Kernels return at once while code != OK, so a
+failed step leaves the bodies as they were after the last good step and the host can grow a buffer
+and redo it, or report the failure with its world and step.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+__all__ = ["CONTACT_OVERFLOW", "DEEP_OVERLAP", "NON_FINITE", "OK", "RUNAWAY_SPEED", "advance_clock", "raise_status"]
+
+OK = wp.constant(0)
+CONTACT_OVERFLOW = wp.constant(1)
+NON_FINITE = wp.constant(2)
+RUNAWAY_SPEED = wp.constant(3)
+DEEP_OVERLAP = wp.constant(4)
+
+
+@wp.func
+def raise_status(status: wp.array(dtype=wp.int32), code: wp.int32, world: wp.int32, step: wp.int32, index: wp.int32):
+    """Record the first failure only: later ones in the same step leave it unchanged."""
+    if wp.atomic_cas(status, 0, 0, code) == 0:
+        status[1] = world
+        status[2] = step
+        status[3] = index
+
+
+@wp.kernel
+def advance_clock(status: wp.array(dtype=wp.int32), step: wp.array(dtype=wp.int32)):
+    """Count a completed step unless the step failed."""
+    if status[0] == OK:
+        step[0] = step[0] + 1

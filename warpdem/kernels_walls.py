@@ -1,0 +1,97 @@
+"""Wall kinematics and the closest-point geometry of analytic walls (float64 positions)."""
+
+from __future__ import annotations
+
+import warp as wp
+
+__all__ = ["PLANE", "CYLINDER", "cylinder_distance", "plane_distance", "update_walls", "wall_distance"]
+
+PLANE = wp.constant(0)
+CYLINDER = wp.constant(1)
+
+
+@wp.kernel
+def update_walls(
+    step: wp.array(dtype=wp.int32),
+    dt: wp.float64,
+    origin0: wp.array(dtype=wp.vec3d),
+    velocity: wp.array(dtype=wp.vec3d),
+    start_time: wp.array(dtype=wp.float64),
+    stop_time: wp.array(dtype=wp.float64),
+    origin: wp.array(dtype=wp.vec3d),
+    origin_velocity: wp.array(dtype=wp.vec3f),
+):
+    """Pose and velocity of each wall at t = step * dt: it moves with ``velocity`` inside [start, stop)."""
+    w = wp.tid()
+    t = wp.float64(step[0]) * dt
+    moving = wp.min(wp.max(t - start_time[w], wp.float64(0.0)), stop_time[w] - start_time[w])
+    origin[w] = origin0[w] + velocity[w] * moving
+    if t >= start_time[w] and t < stop_time[w]:
+        origin_velocity[w] = wp.vec3f(velocity[w])
+    else:
+        origin_velocity[w] = wp.vec3f(0.0, 0.0, 0.0)
+
+
+@wp.func
+def plane_distance(x: wp.vec3d, point: wp.vec3d, normal: wp.vec3d):
+    """Unit normal from the plane towards x and the signed distance of x from the plane (m)."""
+    return wp.vec3f(normal), wp.float32(wp.dot(x - point, normal))
+
+
+@wp.func
+def any_perpendicular(a: wp.vec3d):
+    b = wp.vec3d(1.0, 0.0, 0.0)
+    if wp.abs(a[0]) > wp.float64(0.9):
+        b = wp.vec3d(0.0, 1.0, 0.0)
+    return wp.normalize(b - a * wp.dot(a, b))
+
+
+@wp.func
+def cylinder_distance(x: wp.vec3d, base: wp.vec3d, axis: wp.vec3d, radius: wp.float64, height: wp.float64,
+                      thickness: wp.float64):
+    """Unit normal from the tube wall's closest point towards x, and the distance (m, < 0 inside the wall).
+
+    In the plane through the axis the wall is the rectangle [radius, radius + thickness] x [0, height]
+    in (rho, z); the closest point of that rectangle gives faces, rims and rim edges alike.
+    """
+    rel = x - base
+    z = wp.dot(rel, axis)
+    radial = rel - axis * z
+    rho = wp.length(radial)
+    e = any_perpendicular(axis)
+    if rho > wp.float64(1e-12):
+        e = radial / rho
+    r_in = radius
+    r_out = radius + thickness
+    c_rho = wp.clamp(rho, r_in, r_out)
+    c_z = wp.clamp(z, wp.float64(0.0), height)
+    d_rho = rho - c_rho
+    d_z = z - c_z
+    dist = wp.sqrt(d_rho * d_rho + d_z * d_z)
+    n = wp.vec3d(0.0, 0.0, 0.0)
+    if dist > wp.float64(0.0):
+        n = (e * d_rho + axis * d_z) / dist
+    else:
+        # centre inside the wall material: leave through the nearest face
+        depth = rho - r_in
+        n = -e
+        if r_out - rho < depth:
+            depth = r_out - rho
+            n = e
+        if z < depth:
+            depth = z
+            n = -axis
+        if height - z < depth:
+            depth = height - z
+            n = axis
+        dist = -depth
+    return wp.vec3f(n), wp.float32(dist)
+
+
+@wp.func
+def wall_distance(kind: wp.int32, x: wp.vec3d, origin: wp.vec3d, axis: wp.vec3d, radius: wp.float64,
+                  height: wp.float64, thickness: wp.float64):
+    """Normal and signed distance of x from a wall of the given kind."""
+    if kind == PLANE:
+        return plane_distance(x, origin, axis)
+    return cylinder_distance(x, origin, axis, radius, height, thickness)

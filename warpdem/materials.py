@@ -1,0 +1,85 @@
+"""Materials, interactions and the effective pair properties of the Hertz-Mindlin law.
+
+All quantities are SI: Pa for moduli, kg/m^3 for density; restitution and friction
+coefficients are dimensionless.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ._checks import real_in
+
+__all__ = ["Interaction", "Material", "damping_ratio", "effective_shear_modulus", "effective_youngs_modulus"]
+
+
+@dataclass(frozen=True)
+class Material:
+    """An isotropic elastic material (immutable).
+
+    Args:
+        poisson: Poisson's ratio v, in (-1, 0.5).
+        shear_modulus: shear modulus G in Pa, > 0.
+        density: density in kg/m^3, > 0.
+    """
+
+    poisson: float
+    shear_modulus: float
+    density: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "poisson", real_in("poisson", self.poisson, -1.0, 0.5, low_open=True, high_open=True))
+        object.__setattr__(
+            self, "shear_modulus", real_in("shear_modulus", self.shear_modulus, 0.0, math.inf, low_open=True, high_open=True)
+        )
+        object.__setattr__(self, "density", real_in("density", self.density, 0.0, math.inf, low_open=True, high_open=True))
+
+    @property
+    def youngs_modulus(self) -> float:
+        """Young's modulus E = 2 G (1 + v), Pa."""
+        return 2.0 * self.shear_modulus * (1.0 + self.poisson)
+
+
+@dataclass(frozen=True)
+class Interaction:
+    """Contact coefficients of one pair of materials (immutable, symmetric).
+
+    Args:
+        restitution: coefficient of restitution e, in (0, 1].
+        static_friction: Coulomb coefficient mu_s, >= 0.
+        rolling_friction: EDEM's dimensionless rolling-friction coefficient mu_r, >= 0.
+    """
+
+    restitution: float
+    static_friction: float
+    rolling_friction: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "restitution", real_in("restitution", self.restitution, 0.0, 1.0, low_open=True, high_open=False))
+        object.__setattr__(
+            self,
+            "static_friction",
+            real_in("static_friction", self.static_friction, 0.0, math.inf, low_open=False, high_open=True),
+        )
+        object.__setattr__(
+            self,
+            "rolling_friction",
+            real_in("rolling_friction", self.rolling_friction, 0.0, math.inf, low_open=False, high_open=True),
+        )
+
+
+def effective_youngs_modulus(a: Material, b: Material) -> float:
+    """E* from 1/E* = (1 - v1^2)/E1 + (1 - v2^2)/E2, Pa."""
+    return 1.0 / ((1.0 - a.poisson**2) / a.youngs_modulus + (1.0 - b.poisson**2) / b.youngs_modulus)
+
+
+def effective_shear_modulus(a: Material, b: Material) -> float:
+    """G* from 1/G* = (2 - v1)/G1 + (2 - v2)/G2, Pa."""
+    return 1.0 / ((2.0 - a.poisson) / a.shear_modulus + (2.0 - b.poisson) / b.shear_modulus)
+
+
+def damping_ratio(restitution: float) -> float:
+    """beta = ln e / sqrt(ln^2 e + pi^2); 0 for e = 1, negative below."""
+    ln_e = math.log(restitution)
+    return ln_e / math.sqrt(ln_e * ln_e + math.pi * math.pi)

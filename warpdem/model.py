@@ -1,0 +1,210 @@
+"""Scenes -> Model: the device arrays that stay fixed during a run, for a batch of worlds.
+
+Layout is world-major and flat: worlds -> bodies -> spheres, every body, sphere and wall carrying
+its world index; coefficients are per-world (world, material, material) tables, so worlds with
+different coefficients and different particles share one set of kernel launches.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from ._quat import quat_from_matrix, quat_multiply, quat_rotate
+from .materials import damping_ratio, effective_shear_modulus, effective_youngs_modulus
+from .scene import Scene
+from .timestep import rayleigh_time_step
+from .walls import Cylinder, Plane
+
+__all__ = ["Model"]
+
+
+@dataclass
+class _Bodies:
+    """Host arrays of all bodies and spheres, before they go to the device."""
+
+    com: list
+    q: list
+    v: list
+    w: list
+    mass: list
+    inertia: list
+    extent: list
+    world: list
+    local: list
+    com_local: list
+    q_principal: list
+    sphere_local: list
+    sphere_radius: list
+    sphere_material: list
+    sphere_counts: list
+
+
+def _principal_frame(inertia: np.ndarray):
+    """Principal moments and the proper rotation whose columns are the principal axes."""
+    moments, axes = np.linalg.eigh(inertia)
+    if np.linalg.det(axes) < 0.0:
+        axes[:, 2] = -axes[:, 2]
+    return moments, axes
+
+
+class Model:
+    """Device arrays of a batch of worlds (fixed during a run), plus host metadata.
+
+    Array fields (device): sphere_local (vec3d, m, principal body frame), sphere_radius (f32, m),
+    sphere_body / sphere_world / sphere_material (i32), body_sphere_start (i32, B+1), body_world,
+    body_local (i32), body_mass (f64, kg), body_inertia (vec3d, principal moments, kg m^2),
+    body_extent (f64, m, farthest sphere surface from the centre of mass), world_gravity (vec3d, m/s^2),
+    pair_e_star / pair_g_star (f32, Pa), pair_beta, pair_mu_s, pair_mu_r (f32) flattened
+    (world, material, material), and the wall arrays (``wall_*``, ``world_wall_start``).
+    """
+
+    def __init__(self, scenes: list[Scene], device):
+        if not scenes:
+            raise ValueError("scenes must hold at least one warpdem.Scene")
+        for k, s in enumerate(scenes):
+            if not isinstance(s, Scene):
+                raise ValueError(f"scenes[{k}] must be a warpdem.Scene, got {type(s).__name__}")
+            s.check()
+        self.device = device
+        self.num_worlds = len(scenes)
+        self.world_materials = [sorted(s.materials) for s in scenes]
+        self.num_materials = max(len(m) for m in self.world_materials)
+        self._build_bodies(scenes)
+        self._build_tables(scenes)
+        self._build_walls(scenes)
+        self.min_rayleigh_step = min(self._rayleigh_steps(s) for s in scenes)
+
+    # -- bodies and spheres ------------------------------------------------------------------------
+    def _build_bodies(self, scenes):
+        h = _Bodies(*[[] for _ in range(15)])
+        world_body_start, world_sphere_start = [0], [0]
+        for wi, scene in enumerate(scenes):
+            mat_index = {name: k for k, name in enumerate(self.world_materials[wi])}
+            local = 0
+            for g in scene.particles:
+                density = scene.materials[g.material].density
+                mass, com, inertia = g.shape.mass_properties(density)
+                moments, axes = _principal_frame(inertia)
+                q_p = quat_from_matrix(axes)
+                p_local = (g.shape.centers - com) @ axes
+                extent = float(np.max(np.linalg.norm(p_local, axis=1) + g.shape.radii))
+                q_int = quat_multiply(g.orientations, q_p[None, :])
+                h.com.append(g.positions + quat_rotate(g.orientations, np.broadcast_to(com, g.positions.shape)))
+                h.q.append(q_int)
+                h.v.append(g.velocities)
+                h.w.append(g.angular_velocities)
+                n = g.count
+                h.mass.append(np.full(n, mass))
+                h.inertia.append(np.repeat(moments[None, :], n, axis=0))
+                h.extent.append(np.full(n, extent))
+                h.world.append(np.full(n, wi))
+                h.local.append(np.arange(local, local + n))
+                h.com_local.append(np.repeat(com[None, :], n, axis=0))
+                h.q_principal.append(np.repeat(q_p[None, :], n, axis=0))
+                h.sphere_local.append(np.tile(p_local, (n, 1)))
+                h.sphere_radius.append(np.tile(g.shape.radii, n))
+                h.sphere_material.append(np.full(n * g.shape.sphere_count, mat_index[g.material]))
+                h.sphere_counts.append(np.full(n, g.shape.sphere_count))
+                local += n
+            world_body_start.append(world_body_start[-1] + local)
+            world_sphere_start.append(world_sphere_start[-1] + scene.sphere_count)
+        cat = np.concatenate
+        self.world_body_start = np.array(world_body_start)
+        self.world_sphere_start = np.array(world_sphere_start)
+        counts = cat(h.sphere_counts)
+        body_sphere_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        sphere_body = np.repeat(np.arange(len(counts)), counts).astype(np.int32)
+        body_world = cat(h.world).astype(np.int32)
+        self.num_bodies = len(counts)
+        self.num_spheres = int(body_sphere_start[-1])
+        self.body_com_local = cat(h.com_local)
+        self.body_q_principal = cat(h.q_principal)
+        self.sphere_radius_host = cat(h.sphere_radius)
+        self.sphere_body_host = sphere_body
+        self.initial = {"x": cat(h.com), "q": cat(h.q), "v": cat(h.v), "w": cat(h.w)}
+        self.min_radius = float(self.sphere_radius_host.min())
+        self.max_radius = float(self.sphere_radius_host.max())
+        self.max_extent = float(cat(h.extent).max())
+        d = self.device
+        self.sphere_local = wp.array(cat(h.sphere_local), dtype=wp.vec3d, device=d)
+        self.sphere_radius = wp.array(self.sphere_radius_host, dtype=wp.float32, device=d)
+        self.sphere_body = wp.array(sphere_body, dtype=wp.int32, device=d)
+        self.sphere_world = wp.array(body_world[sphere_body], dtype=wp.int32, device=d)
+        self.sphere_material = wp.array(cat(h.sphere_material), dtype=wp.int32, device=d)
+        self.body_sphere_start = wp.array(body_sphere_start, dtype=wp.int32, device=d)
+        self.body_world = wp.array(body_world, dtype=wp.int32, device=d)
+        self.body_local = wp.array(cat(h.local), dtype=wp.int32, device=d)
+        self.body_mass = wp.array(cat(h.mass), dtype=wp.float64, device=d)
+        self.body_inertia = wp.array(cat(h.inertia), dtype=wp.vec3d, device=d)
+        self.body_extent = wp.array(cat(h.extent), dtype=wp.float64, device=d)
+        self.world_gravity = wp.array(np.array([s.gravity for s in scenes]), dtype=wp.vec3d, device=d)
+
+    # -- coefficient tables --------------------------------------------------------------------------
+    def _build_tables(self, scenes):
+        W, M = self.num_worlds, self.num_materials
+        tables = {k: np.full((W, M, M), np.nan) for k in ("e_star", "g_star", "beta", "mu_s", "mu_r")}
+        for wi, scene in enumerate(scenes):
+            names = self.world_materials[wi]
+            for a, na in enumerate(names):
+                for b, nb in enumerate(names):
+                    ma, mb = scene.materials[na], scene.materials[nb]
+                    tables["e_star"][wi, a, b] = effective_youngs_modulus(ma, mb)
+                    tables["g_star"][wi, a, b] = effective_shear_modulus(ma, mb)
+                    key = tuple(sorted((na, nb)))
+                    if key in scene.interactions:
+                        it = scene.interactions[key]
+                        tables["beta"][wi, a, b] = damping_ratio(it.restitution)
+                        tables["mu_s"][wi, a, b] = it.static_friction
+                        tables["mu_r"][wi, a, b] = it.rolling_friction
+        for k, v in tables.items():
+            setattr(self, f"pair_{k}", wp.array(v.ravel(), dtype=wp.float32, device=self.device))
+
+    # -- walls -----------------------------------------------------------------------------------------
+    def _build_walls(self, scenes):
+        rows = []
+        start = [0]
+        for wi, scene in enumerate(scenes):
+            mat_index = {name: k for k, name in enumerate(self.world_materials[wi])}
+            for spec in scene.walls:
+                g = spec.geometry
+                if isinstance(g, Plane):
+                    rows.append((0, g.point, g.normal, 0.0, 0.0, 0.0, spec, mat_index[spec.material]))
+                elif isinstance(g, Cylinder):
+                    rows.append((1, g.center, g.axis, g.radius, g.height, g.thickness, spec, mat_index[spec.material]))
+            start.append(len(rows))
+        self.wall_specs = [r[6] for r in rows]
+        self.num_walls = len(rows)
+        self.max_walls_per_world = max(1, max(b - a for a, b in zip(start[:-1], start[1:])))
+        d = self.device
+
+        def arr(values, dtype, shape_tail=()):
+            a = np.array(values, dtype=np.float64 if dtype not in (wp.int32,) else np.int32)
+            if len(values) == 0:
+                a = a.reshape((0,) + shape_tail)
+            return wp.array(a, dtype=dtype, device=d)
+
+        self.world_wall_start = wp.array(np.array(start, dtype=np.int32), dtype=wp.int32, device=d)
+        self.wall_kind = arr([r[0] for r in rows], wp.int32)
+        self.wall_origin0 = arr([r[1] for r in rows], wp.vec3d, (3,))
+        self.wall_axis = arr([r[2] for r in rows], wp.vec3d, (3,))
+        self.wall_radius = arr([r[3] for r in rows], wp.float64)
+        self.wall_height = arr([r[4] for r in rows], wp.float64)
+        self.wall_thickness = arr([r[5] for r in rows], wp.float64)
+        self.wall_velocity0 = arr([r[6].velocity for r in rows], wp.vec3d, (3,))
+        self.wall_start = arr([r[6].start_time for r in rows], wp.float64)
+        self.wall_stop = arr([r[6].stop_time if math.isfinite(r[6].stop_time) else 1e300 for r in rows], wp.float64)
+        self.wall_material = arr([r[7] for r in rows], wp.int32)
+        self.world_wall_start_host = np.array(start)
+
+    @staticmethod
+    def _rayleigh_steps(scene: Scene) -> float:
+        """Smallest Rayleigh step over the materials of the scene's particles (s)."""
+        steps = []
+        for name in {g.material for g in scene.particles}:
+            r_min = min(float(g.shape.radii.min()) for g in scene.particles if g.material == name)
+            steps.append(rayleigh_time_step(scene.materials[name], r_min))
+        return min(steps)

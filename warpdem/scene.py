@@ -1,0 +1,175 @@
+"""The host-side description of one world: materials, interactions, walls and particles (SI units)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._checks import finite_array, real, real_in
+from .materials import Interaction, Material
+from .shapes import MultiSphere
+from .walls import Cylinder, Plane
+
+__all__ = ["ParticleGroup", "Scene", "WallSpec"]
+
+
+@dataclass(frozen=True)
+class WallSpec:
+    """A wall in a scene: its geometry, material name and prescribed motion.
+
+    The wall moves with ``velocity`` (m/s) from ``start_time`` to ``stop_time`` (s) and rests otherwise.
+    """
+
+    geometry: Plane | Cylinder
+    material: str
+    velocity: np.ndarray
+    start_time: float
+    stop_time: float
+
+    def displacement(self, time: float) -> np.ndarray:
+        """Displacement from the initial pose at ``time`` (s), m."""
+        moving = min(max(time - self.start_time, 0.0), self.stop_time - self.start_time)
+        return self.velocity * moving
+
+
+@dataclass(frozen=True)
+class ParticleGroup:
+    """Bodies of one template and material: poses and velocities (world frame, SI)."""
+
+    shape: MultiSphere
+    material: str
+    positions: np.ndarray
+    orientations: np.ndarray
+    velocities: np.ndarray
+    angular_velocities: np.ndarray
+
+    @property
+    def count(self) -> int:
+        return len(self.positions)
+
+
+def _quaternions(value, n: int) -> np.ndarray:
+    if value is None:
+        q = np.zeros((n, 4))
+        q[:, 3] = 1.0
+        return q
+    q = finite_array("orientations", value, (4,))
+    if len(q) != n:
+        raise ValueError(f"orientations must have one row per position ({n}), got {len(q)}")
+    norm = np.linalg.norm(q, axis=1)
+    if np.any(np.abs(norm - 1.0) > 1e-3):
+        raise ValueError(f"orientations must be unit quaternions (x, y, z, w); norms range {norm.min():g}..{norm.max():g}")
+    return q / norm[:, None]
+
+
+def _vectors(name: str, value, n: int) -> np.ndarray:
+    if value is None:
+        return np.zeros((n, 3))
+    v = finite_array(name, value, (3,))
+    if len(v) == 1 and n > 1:
+        v = np.repeat(v, n, axis=0)
+    if len(v) != n:
+        raise ValueError(f"{name} must have one row per position ({n}) or a single row, got {len(v)}")
+    return v
+
+
+class Scene:
+    """One world to simulate.
+
+    Args:
+        gravity: gravitational acceleration, m/s^2.
+    """
+
+    def __init__(self, gravity=(0.0, 0.0, -9.81)):
+        self.gravity = finite_array("gravity", gravity, (3,))[0]
+        self.materials: dict[str, Material] = {}
+        self.interactions: dict[tuple[str, str], Interaction] = {}
+        self.walls: list[WallSpec] = []
+        self.particles: list[ParticleGroup] = []
+
+    # -- materials -------------------------------------------------------------------------------
+    def add_material(self, name: str, material: Material) -> None:
+        """Register ``material`` under ``name``."""
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"material name must be a non-empty string, got {name!r}")
+        if not isinstance(material, Material):
+            raise ValueError(f"material must be a warpdem.Material, got {type(material).__name__}")
+        self.materials[name] = material
+
+    def _known(self, name: str, field: str = "material") -> str:
+        if name not in self.materials:
+            known = ", ".join(sorted(self.materials)) or "none yet"
+            raise ValueError(f"{field} {name!r} is not a known material (known: {known})")
+        return name
+
+    def set_interaction(self, a: str, b: str, interaction: Interaction) -> None:
+        """Set the contact coefficients of materials ``a`` and ``b`` (symmetric)."""
+        self._known(a)
+        self._known(b)
+        if not isinstance(interaction, Interaction):
+            raise ValueError(f"interaction must be a warpdem.Interaction, got {type(interaction).__name__}")
+        self.interactions[tuple(sorted((a, b)))] = interaction
+
+    def interaction(self, a: str, b: str) -> Interaction:
+        """The interaction of ``a`` and ``b``; ValueError if it was never set."""
+        key = tuple(sorted((a, b)))
+        if key not in self.interactions:
+            raise ValueError(f"interaction between {a!r} and {b!r} is missing: call scene.set_interaction({a!r}, {b!r}, ...)")
+        return self.interactions[key]
+
+    # -- walls -----------------------------------------------------------------------------------
+    def add_wall(self, geometry, material: str, velocity=(0.0, 0.0, 0.0), start_time: float = 0.0,
+                 stop_time: float = math.inf) -> int:
+        """Add a plane or cylinder wall moving with ``velocity`` (m/s) between ``start_time`` and
+        ``stop_time`` (s). Returns the wall's index in the scene."""
+        if not isinstance(geometry, (Plane, Cylinder)):
+            raise ValueError(f"wall geometry must be a warpdem.Plane or warpdem.Cylinder, got {type(geometry).__name__}")
+        self._known(material)
+        v = finite_array("velocity", velocity, (3,))[0]
+        t0 = real_in("start_time", start_time, 0.0, math.inf, low_open=False, high_open=True)
+        t1 = real("stop_time", stop_time) if math.isfinite(float(stop_time)) else math.inf
+        if t1 < t0:
+            raise ValueError(f"stop_time must be >= start_time ({t0:g}), got {t1:g}")
+        self.walls.append(WallSpec(geometry, material, v, t0, t1))
+        return len(self.walls) - 1
+
+    # -- particles -------------------------------------------------------------------------------
+    def add_particles(self, shape: MultiSphere, material: str, positions, orientations=None, velocities=None,
+                      angular_velocities=None) -> range:
+        """Add bodies of template ``shape``.
+
+        ``positions`` (n, 3) place the origin of the template's body frame (m); ``orientations``
+        (n, 4) are unit quaternions (x, y, z, w), default identity; ``velocities`` (m/s) and
+        ``angular_velocities`` (rad/s, world frame) default to zero. Returns the bodies' indices.
+        """
+        if not isinstance(shape, MultiSphere):
+            raise ValueError(f"shape must be a warpdem.MultiSphere, got {type(shape).__name__}")
+        self._known(material)
+        p = finite_array("positions", positions, (3,))
+        n = len(p)
+        group = ParticleGroup(shape, material, p, _quaternions(orientations, n), _vectors("velocities", velocities, n),
+                              _vectors("angular_velocities", angular_velocities, n))
+        first = self.body_count
+        self.particles.append(group)
+        return range(first, first + n)
+
+    @property
+    def body_count(self) -> int:
+        return sum(g.count for g in self.particles)
+
+    @property
+    def sphere_count(self) -> int:
+        return sum(g.count * g.shape.sphere_count for g in self.particles)
+
+    def check(self) -> None:
+        """Raise ValueError if the scene cannot be simulated (no bodies, a missing interaction)."""
+        if not self.particles:
+            raise ValueError("scene has no particles: call scene.add_particles(...) first")
+        body_materials = sorted({g.material for g in self.particles})
+        for i, a in enumerate(body_materials):
+            for b in body_materials[i:]:
+                self.interaction(a, b)
+            for w in self.walls:
+                self.interaction(a, w.material)

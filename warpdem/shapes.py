@@ -1,0 +1,192 @@
+"""Rigid multi-sphere templates and their mass properties.
+
+A :class:`MultiSphere` is a rigid body made of spheres given in its own body frame (m).
+Its mass, centre of mass and inertia are those of the *union* of the spheres at the
+material density, which is what EDEM computes for a multi-sphere template, integrated
+numerically on a regular lattice (see :func:`union_mass_properties`), unless they are set
+explicitly with :meth:`MultiSphere.with_mass_properties`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._checks import finite_array, real_in
+
+__all__ = ["MassProperties", "MultiSphere", "hollow_stem", "tube_mass_properties", "union_mass_properties"]
+
+
+@dataclass(frozen=True)
+class MassProperties:
+    """Mass (kg), centre of mass (m, body frame) and inertia tensor about it (kg m^2, body frame)."""
+
+    mass: float
+    center_of_mass: np.ndarray
+    inertia: np.ndarray
+
+    def __iter__(self):
+        return iter((self.mass, self.center_of_mass, self.inertia))
+
+
+def _checked_mass_properties(mass, center_of_mass, inertia) -> MassProperties:
+    m = real_in("mass", mass, 0.0, math.inf, low_open=True, high_open=True)
+    com = finite_array("center_of_mass", center_of_mass, (3,))[0]
+    inertia = np.array(inertia, dtype=np.float64)
+    if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)):
+        raise ValueError(f"inertia must be a finite 3x3 matrix, got shape {inertia.shape}")
+    if not np.allclose(inertia, inertia.T, rtol=1e-9, atol=1e-30):
+        raise ValueError("inertia must be symmetric")
+    eig = np.linalg.eigvalsh(inertia)
+    if eig.min() <= 0.0:
+        raise ValueError(f"inertia must be positive definite, got principal moments {eig}")
+    return MassProperties(m, com, inertia)
+
+
+@dataclass(frozen=True)
+class MultiSphere:
+    """A rigid clump of spheres.
+
+    Args:
+        centers: (n, 3) sphere centres in the body frame, m.
+        radii: (n,) sphere radii, m, > 0.
+    """
+
+    centers: np.ndarray
+    radii: np.ndarray
+    _explicit: MassProperties | None = field(default=None, repr=False, compare=False)
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        centers = finite_array("centers", self.centers, (3,))
+        radii = np.atleast_1d(np.array(self.radii, dtype=np.float64))
+        if radii.ndim != 1 or len(radii) != len(centers):
+            raise ValueError(f"radii must have shape ({len(centers)},) to match centers, got {radii.shape}")
+        if not np.all(np.isfinite(radii)):
+            raise ValueError("radii must be finite (no NaN or inf)")
+        if np.any(radii <= 0.0):
+            raise ValueError(f"radii must be > 0, got minimum {radii.min():g}")
+        centers.setflags(write=False)
+        radii.setflags(write=False)
+        object.__setattr__(self, "centers", centers)
+        object.__setattr__(self, "radii", radii)
+
+    @property
+    def sphere_count(self) -> int:
+        return len(self.radii)
+
+    def with_mass_properties(self, mass: float, center_of_mass, inertia) -> "MultiSphere":
+        """A copy whose mass properties are the given ones instead of the union's (e.g. a true tube's).
+
+        ``mass`` in kg, ``center_of_mass`` in m and ``inertia`` (3x3, kg m^2, about the centre of
+        mass) in the body frame. :meth:`mass_properties` then returns them whatever the density.
+        """
+        return MultiSphere(self.centers, self.radii, _checked_mass_properties(mass, center_of_mass, inertia))
+
+    @property
+    def has_explicit_mass_properties(self) -> bool:
+        return self._explicit is not None
+
+    def mass_properties(self, density: float) -> MassProperties:
+        """(mass kg, centre of mass m, 3x3 inertia about it kg m^2) at ``density`` kg/m^3."""
+        if self._explicit is not None:
+            return self._explicit
+        rho = real_in("density", density, 0.0, math.inf, low_open=True, high_open=True)
+        cache = self._cache
+        if rho not in cache:
+            cache[rho] = union_mass_properties(self.centers, self.radii, rho)
+        return cache[rho]
+
+
+def union_mass_properties(centers, radii, density: float, resolution: int = 16) -> MassProperties:
+    """Mass properties of the union of spheres by midpoint integration on a regular lattice.
+
+    The lattice spacing is ``h = min(radii) / resolution``. Each lattice point inside the union is
+    counted once (it belongs to the lowest-index sphere that contains it) as a cube of side h, whose
+    own inertia h^2/6 m is added. With the default resolution the error is far below 1 % for mass
+    and inertia (tests compare with closed forms). Cost grows with the number of spheres times
+    ``resolution^3``.
+    """
+    centers = np.asarray(centers, dtype=np.float64)
+    radii = np.asarray(radii, dtype=np.float64)
+    h = radii.min() / resolution
+    cell_mass = density * h**3
+    total_m = 0.0
+    first = np.zeros(3)
+    second = np.zeros((3, 3))
+    reach = radii[:, None] + radii[None, :]
+    dist = np.linalg.norm(centers[:, None, :] - centers[None, :, :], axis=-1)
+    for i, (c, r) in enumerate(zip(centers, radii)):
+        lo = np.floor((c - r) / h).astype(np.int64)
+        hi = np.ceil((c + r) / h).astype(np.int64)
+        axes = [(np.arange(lo[k], hi[k] + 1) + 0.5) * h for k in range(3)]
+        pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        inside = np.sum((pts - c) ** 2, axis=1) <= r * r
+        for j in np.nonzero((dist[i, :i] < reach[i, :i]))[0]:
+            inside &= np.sum((pts - centers[j]) ** 2, axis=1) > radii[j] ** 2
+        p = pts[inside]
+        total_m += cell_mass * len(p)
+        first += cell_mass * p.sum(axis=0)
+        second += cell_mass * p.T @ p
+    com = first / total_m
+    # inertia about the origin from second moments, shifted to the centre of mass
+    cov = second - total_m * np.outer(com, com)
+    inertia = np.trace(cov) * np.eye(3) - cov + np.eye(3) * total_m * h * h / 6.0
+    return MassProperties(total_m, com, inertia)
+
+
+def tube_mass_properties(outer_diameter: float, wall_thickness: float, length: float, density: float) -> MassProperties:
+    """Closed-form mass properties of a hollow circular tube along z, centred at the origin.
+
+    m = rho pi (Ro^2 - Ri^2) L; I_zz = m (Ro^2 + Ri^2) / 2; I_xx = I_yy = m (3 (Ro^2 + Ri^2) + L^2) / 12.
+    """
+    ro = outer_diameter / 2.0
+    ri = ro - wall_thickness
+    m = density * math.pi * (ro * ro - ri * ri) * length
+    izz = 0.5 * m * (ro * ro + ri * ri)
+    ixx = m * (3.0 * (ro * ro + ri * ri) + length * length) / 12.0
+    return MassProperties(m, np.zeros(3), np.diag([ixx, ixx, izz]))
+
+
+def hollow_stem(
+    outer_diameter: float = 5.2e-3,
+    wall_thickness: float = 1e-3,
+    length: float = 25e-3,
+    *,
+    rings: int | None = None,
+    spheres_per_ring: int | None = None,
+    stagger: bool = True,
+) -> MultiSphere:
+    """A hollow stem along the body z axis, centred at the origin, as rings of spheres.
+
+    Each ring is a closed ring of spheres of diameter ``wall_thickness`` on the mid-wall circle of
+    radius ``(outer_diameter - wall_thickness) / 2``; neighbours in a ring overlap or touch
+    (``spheres_per_ring`` defaults to ``ceil(2 pi R_mid / wall_thickness)``, the fewest that close
+    it). The bore stays open. ``rings`` rings are spread evenly so the end spheres are flush with the
+    stem's ends; by default their axial pitch is the smallest not above 1.15 sphere diameters
+    (22 rings, 308 spheres for the study's 5.2 mm x 1 mm x 25 mm stem). With ``stagger`` every other
+    ring is turned by half a pitch, which narrows the gaps between rings. All lengths in m.
+    """
+    d_out = real_in("outer_diameter", outer_diameter, 0.0, math.inf, low_open=True, high_open=True)
+    t = real_in("wall_thickness", wall_thickness, 0.0, d_out / 2.0, low_open=True, high_open=False)
+    L = real_in("length", length, t, math.inf, low_open=False, high_open=True)
+    r_mid = (d_out - t) / 2.0
+    r = t / 2.0
+    if spheres_per_ring is None:
+        n_ring = max(3, math.ceil(2.0 * math.pi * r_mid / t - 1e-9))
+    else:
+        n_ring = int(real_in("spheres_per_ring", spheres_per_ring, 3, math.inf, low_open=False, high_open=True))
+    if rings is None:
+        n_rings = 1 + math.ceil((L - t) / (1.15 * t) - 1e-9) if L > t else 1
+    else:
+        n_rings = int(real_in("rings", rings, 1, math.inf, low_open=False, high_open=True))
+    z = np.linspace(-(L / 2.0 - r), L / 2.0 - r, n_rings) if n_rings > 1 else np.zeros(1)
+    centers = []
+    for k, zk in enumerate(z):
+        phase = (math.pi / n_ring) if (stagger and k % 2) else 0.0
+        ang = phase + 2.0 * math.pi * np.arange(n_ring) / n_ring
+        centers.append(np.stack([r_mid * np.cos(ang), r_mid * np.sin(ang), np.full(n_ring, zk)], axis=1))
+    centers = np.concatenate(centers)
+    return MultiSphere(centers, np.full(len(centers), r))

@@ -1,0 +1,185 @@
+"""Simulation: runs a batch of worlds with one set of kernel launches per step.
+
+A step is: walls.update -> spheres.from_bodies -> broadphase (grouped hash grid) -> contact
+forces -> bodies.integrate -> clock. Nothing is allocated inside the step loop; the host looks at
+the device status once per chunk of steps, grows the contact buffer and redoes the failed step if
+it was full, and raises :class:`~warpdem.SimulationError` naming the world and step otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from ._checks import real_in
+from .errors import ContactCapacityError, SimulationError
+from .kernels_bodies import integrate_bodies, spheres_from_bodies
+from .kernels_contact import sphere_contacts
+from .kernels_status import advance_clock
+from .kernels_walls import update_walls
+from .model import Model
+from .scene import Scene
+from .state import State, WorldState, world_state
+
+__all__ = ["Simulation", "default_device"]
+
+_CAUSES = {
+    2: "the state became non-finite (NaN or inf): the time step is likely too large for the stiffness",
+    3: "a body exceeded max_speed: the run is exploding (time step too large or bodies created overlapping)",
+    4: "an overlap exceeded overlap_limit of a sphere radius: contacts too soft or bodies created overlapping",
+}
+_MAX_CAPACITY = 1024
+
+
+def default_device() -> str:
+    """"cuda" when a CUDA device is present, else "cpu"."""
+    return "cuda" if wp.is_cuda_available() else "cpu"
+
+
+class Simulation:
+    """A DEM run of one scene or a batch of scenes (worlds) on one device.
+
+    Args:
+        scenes: a :class:`Scene` or a list of them; each is an independent world.
+        device: Warp device ("cpu", "cuda", "cuda:0"); default CUDA when present, else CPU.
+        dt: time step in s; default ``rayleigh_fraction`` times the smallest Rayleigh step over the
+            particle materials of all worlds.
+        rayleigh_fraction: fraction of the Rayleigh step, in (0, 1] (EDEM's "20 %" is 0.2).
+        contact_capacity: initial sphere-contact slots per sphere (grows when full).
+        cell_size_factor: broadphase cell size as a multiple of the smallest sphere radius (>= 1).
+        max_speed: speed (m/s, of a body's centre or its farthest point) above which a run is
+            declared exploding.
+        overlap_limit: overlap, as a fraction of the smaller radius, above which a run is stopped.
+        check_interval: steps between the host's looks at the device status.
+    """
+
+    def __init__(self, scenes, device=None, *, dt=None, rayleigh_fraction=0.2, contact_capacity=12,
+                 cell_size_factor=2.5, max_speed=100.0, overlap_limit=0.5, check_interval=200):
+        if isinstance(scenes, Scene):
+            scenes = [scenes]
+        scenes = list(scenes)
+        wp.init()
+        self.device = wp.get_device(device if device is not None else default_device())
+        self.rayleigh_fraction = real_in("rayleigh_fraction", rayleigh_fraction, 0.0, 1.0, low_open=True, high_open=False)
+        self.cell_size_factor = real_in("cell_size_factor", cell_size_factor, 1.0, math.inf, low_open=False, high_open=True)
+        self.max_speed = real_in("max_speed", max_speed, 0.0, math.inf, low_open=True, high_open=True)
+        self.overlap_limit = real_in("overlap_limit", overlap_limit, 0.0, 1.0, low_open=True, high_open=False)
+        self.check_interval = int(real_in("check_interval", check_interval, 1, math.inf, low_open=False, high_open=True))
+        capacity = int(real_in("contact_capacity", contact_capacity, 1, _MAX_CAPACITY, low_open=False, high_open=False))
+        self.model = Model(scenes, self.device)
+        self.rayleigh_time_step = self.model.min_rayleigh_step
+        if dt is None:
+            self.dt = self.rayleigh_fraction * self.rayleigh_time_step
+        else:
+            self.dt = real_in("dt", dt, 0.0, math.inf, low_open=True, high_open=True)
+        self.state_arrays = State(self.model, capacity)
+        self._parity = 0
+        self._steps = 0
+        self.cell_size = self.cell_size_factor * self.model.min_radius
+        self.grid = wp.HashGrid(*self._grid_dims(), device=self.device)
+        self.grid.reserve(self.model.num_spheres, with_groups=True)
+
+    # -- public ------------------------------------------------------------------------------------------
+    @property
+    def num_worlds(self) -> int:
+        return self.model.num_worlds
+
+    @property
+    def step_count(self) -> int:
+        """Steps completed since the start."""
+        return self._steps
+
+    @property
+    def time(self) -> float:
+        """Simulated time, s."""
+        return self._steps * self.dt
+
+    @property
+    def contact_capacity(self) -> int:
+        return self.state_arrays.history[0].capacity
+
+    def step(self, n: int = 1) -> None:
+        """Advance every world by ``n`` steps of ``dt``."""
+        n = int(real_in("n", n, 0, math.inf, low_open=False, high_open=True))
+        target = self._steps + n
+        while self._steps < target:
+            chunk = min(self.check_interval, target - self._steps)
+            with wp.ScopedDevice(self.device):
+                for _ in range(chunk):
+                    self._launch_step()
+            self._settle(chunk)
+
+    def state(self, world: int = 0) -> WorldState:
+        """Numpy copy of world ``world``'s bodies and spheres."""
+        if not (0 <= int(world) < self.num_worlds):
+            raise ValueError(f"world must lie in [0, {self.num_worlds - 1}], got {world}")
+        self._launch_spheres()
+        return world_state(self.model, self.state_arrays, int(world))
+
+    # -- internals -------------------------------------------------------------------------------------
+    def _grid_dims(self):
+        """Hash-grid dimensions: about two cells per sphere, at most 128 per axis."""
+        side = int(np.clip(round((2.0 * self.model.num_spheres) ** (1.0 / 3.0)), 8, 128))
+        return side, side, side
+
+    def _launch_spheres(self):
+        m, s = self.model, self.state_arrays
+        wp.launch(spheres_from_bodies, dim=m.num_spheres, device=self.device,
+                  inputs=[s.status, s.body_x, s.body_q, s.body_v, s.body_w, m.sphere_body, m.sphere_local],
+                  outputs=[s.sphere_x, s.sphere_x32, s.sphere_v])
+
+    def _launch_step(self):
+        m, s = self.model, self.state_arrays
+        old, new = s.history[self._parity], s.history[1 - self._parity]
+        if m.num_walls:
+            wp.launch(update_walls, dim=m.num_walls,
+                      inputs=[s.step, wp.float64(self.dt), m.wall_origin0, m.wall_velocity0, m.wall_start, m.wall_stop],
+                      outputs=[s.wall_origin, s.wall_velocity])
+        self._launch_spheres()
+        self.grid.build(s.sphere_x32, self.cell_size, groups=m.sphere_world)
+        wp.launch(sphere_contacts, dim=m.num_spheres, inputs=[
+            self.grid.id, s.status, s.step, float(self.dt), float(self.overlap_limit), float(m.max_radius),
+            int(m.num_materials),
+            s.sphere_x, s.sphere_x32, s.sphere_v, m.sphere_radius, m.sphere_body, m.sphere_world, m.sphere_material,
+            s.body_x, s.body_w, m.body_mass, m.body_local,
+            m.pair_e_star, m.pair_g_star, m.pair_beta, m.pair_mu_s, m.pair_mu_r,
+            m.world_wall_start, m.wall_kind, s.wall_origin, m.wall_axis, m.wall_radius, m.wall_height,
+            m.wall_thickness, s.wall_velocity, m.wall_material,
+            old.count, old.partner, old.spring, old.wall_spring,
+        ], outputs=[new.count, new.partner, new.spring, new.wall_spring, s.needed,
+                    s.sphere_force, s.sphere_torque, s.sphere_rolling])
+        wp.launch(integrate_bodies, dim=m.num_bodies, inputs=[
+            s.status, s.step, wp.float64(self.dt), wp.float64(self.max_speed), m.body_sphere_start, m.body_world,
+            m.body_local, m.body_mass, m.body_inertia, m.body_extent, m.world_gravity,
+            s.sphere_force, s.sphere_torque, s.sphere_rolling,
+        ], outputs=[s.body_x, s.body_q, s.body_v, s.body_w])
+        wp.launch(advance_clock, dim=1, inputs=[s.status, s.step])
+        self._parity = 1 - self._parity
+
+    def _settle(self, launched: int) -> None:
+        """Read the device status after ``launched`` steps: account for them, or recover / raise."""
+        s = self.state_arrays
+        done = int(s.step.numpy()[0])
+        completed = done - self._steps
+        status = s.status.numpy()
+        if status[0] == 0:
+            self._steps = done
+            return
+        # the step after the last completed one failed; its input history is the valid buffer
+        self._parity = (self._parity - launched + completed) % 2
+        self._steps = done
+        code, world, step, body = (int(v) for v in status)
+        if code == 1:
+            needed = int(s.needed.numpy()[0])
+            capacity = max(2 * self.contact_capacity, needed + 4)
+            if capacity > _MAX_CAPACITY:
+                raise ContactCapacityError(
+                    f"world {world}, step {step}: a sphere has {needed} contacts, more than the largest contact "
+                    f"buffer ({_MAX_CAPACITY} per sphere); bodies are likely packed into each other")
+            s.grow(capacity, self._parity, self.model)
+            s.status.zero_()
+            s.needed.zero_()
+            return
+        raise SimulationError(world, step, body, _CAUSES.get(code, f"unknown failure code {code}"))

@@ -1,0 +1,113 @@
+"""State: the device arrays that change during a run, and the numpy view of one world."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from ._quat import quat_inverse, quat_multiply, quat_rotate
+from .model import Model
+
+__all__ = ["ContactHistory", "State", "WorldState"]
+
+
+class ContactHistory:
+    """One buffer of per-sphere contact slots: ``count`` (i32, S), ``partner`` (i32, S x K),
+    ``spring`` (vec3f, S x K, tangential displacement m) and ``wall_spring`` (vec3f, S x walls)."""
+
+    def __init__(self, num_spheres: int, capacity: int, num_walls: int, device):
+        self.count = wp.zeros(num_spheres, dtype=wp.int32, device=device)
+        self.partner = wp.full((num_spheres, capacity), -1, dtype=wp.int32, device=device)
+        self.spring = wp.zeros((num_spheres, capacity), dtype=wp.vec3f, device=device)
+        self.wall_spring = wp.zeros((num_spheres, num_walls), dtype=wp.vec3f, device=device)
+
+    @property
+    def capacity(self) -> int:
+        return self.partner.shape[1]
+
+    def copy_from(self, other: "ContactHistory") -> None:
+        """Copy ``other``'s contacts into this (larger or equal) buffer."""
+        k = other.capacity
+        partner = np.full(self.partner.shape, -1, dtype=np.int32)
+        spring = np.zeros(self.spring.shape, dtype=np.float32)
+        partner[:, :k] = other.partner.numpy()
+        spring[:, :k] = other.spring.numpy()
+        self.partner.assign(partner)
+        self.spring.assign(spring)
+        wp.copy(self.count, other.count)
+        wp.copy(self.wall_spring, other.wall_spring)
+
+
+class State:
+    """Changing device arrays of a batch: body poses and velocities (float64), per-sphere poses,
+    velocities and forces, the two contact-history buffers, the step counter and the run status."""
+
+    def __init__(self, model: Model, capacity: int):
+        d = model.device
+        ini = model.initial
+        self.body_x = wp.array(ini["x"], dtype=wp.vec3d, device=d)
+        self.body_q = wp.array(ini["q"], dtype=wp.quatd, device=d)
+        self.body_v = wp.array(ini["v"], dtype=wp.vec3d, device=d)
+        self.body_w = wp.array(ini["w"], dtype=wp.vec3d, device=d)
+        n = model.num_spheres
+        self.sphere_x = wp.zeros(n, dtype=wp.vec3d, device=d)
+        self.sphere_x32 = wp.zeros(n, dtype=wp.vec3f, device=d)
+        self.sphere_v = wp.zeros(n, dtype=wp.vec3f, device=d)
+        self.sphere_force = wp.zeros(n, dtype=wp.vec3f, device=d)
+        self.sphere_torque = wp.zeros(n, dtype=wp.vec3f, device=d)
+        self.sphere_rolling = wp.zeros(n, dtype=wp.float32, device=d)
+        self.history = [ContactHistory(n, capacity, model.max_walls_per_world, d) for _ in range(2)]
+        self.wall_origin = wp.array(model.wall_origin0.numpy(), dtype=wp.vec3d, device=d)
+        self.wall_velocity = wp.zeros(model.num_walls, dtype=wp.vec3f, device=d)
+        self.step = wp.zeros(1, dtype=wp.int32, device=d)
+        self.status = wp.zeros(4, dtype=wp.int32, device=d)
+        self.needed = wp.zeros(1, dtype=wp.int32, device=d)
+
+    def grow(self, capacity: int, valid: int, model: Model) -> None:
+        """Reallocate both history buffers with ``capacity`` slots, keeping buffer ``valid``'s contacts."""
+        new = [ContactHistory(model.num_spheres, capacity, model.max_walls_per_world, model.device) for _ in range(2)]
+        new[valid].copy_from(self.history[valid])
+        self.history = new
+
+
+@dataclass(frozen=True)
+class WorldState:
+    """One world's state as numpy arrays (SI, world frame).
+
+    positions (n, 3): origin of each body's template frame, m; orientations (n, 4): (x, y, z, w);
+    velocities (n, 3): of the centre of mass, m/s; angular_velocities (n, 3), rad/s;
+    centers_of_mass (n, 3), m; sphere_positions (s, 3), m; sphere_radii (s,), m;
+    sphere_body (s,): index of each sphere's body within the world.
+    """
+
+    positions: np.ndarray
+    orientations: np.ndarray
+    velocities: np.ndarray
+    angular_velocities: np.ndarray
+    centers_of_mass: np.ndarray
+    sphere_positions: np.ndarray
+    sphere_radii: np.ndarray
+    sphere_body: np.ndarray
+
+
+def world_state(model: Model, state: State, world: int) -> WorldState:
+    """Copy world ``world`` to the host, converting internal principal frames to template frames."""
+    b0, b1 = model.world_body_start[world], model.world_body_start[world + 1]
+    s0, s1 = model.world_sphere_start[world], model.world_sphere_start[world + 1]
+    com = state.body_x.numpy()[b0:b1]
+    q_int = state.body_q.numpy()[b0:b1]
+    q = quat_multiply(q_int, quat_inverse(model.body_q_principal[b0:b1]))
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    positions = com - quat_rotate(q, model.body_com_local[b0:b1])
+    return WorldState(
+        positions=positions,
+        orientations=q,
+        velocities=state.body_v.numpy()[b0:b1].copy(),
+        angular_velocities=state.body_w.numpy()[b0:b1].copy(),
+        centers_of_mass=com.copy(),
+        sphere_positions=state.sphere_x.numpy()[s0:s1].copy(),
+        sphere_radii=model.sphere_radius_host[s0:s1].copy(),
+        sphere_body=(model.sphere_body_host[s0:s1] - b0).astype(np.int64),
+    )

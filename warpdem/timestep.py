@@ -1,0 +1,14 @@
+"""The Rayleigh time step that EDEM's "percentage of Rayleigh" setting refers to."""
+
+from __future__ import annotations
+
+import math
+
+from .materials import Material
+
+__all__ = ["rayleigh_time_step"]
+
+
+def rayleigh_time_step(material: Material, radius: float) -> float:
+    """T_R = pi R sqrt(rho / G) / (0.1631 v + 0.8766), s, for the smallest sphere radius R (m)."""
+    return math.pi * radius * math.sqrt(material.density / material.shear_modulus) / (0.1631 * material.poisson + 0.8766)
