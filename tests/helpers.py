@@ -55,3 +55,24 @@ def trajectory(sim, steps, every=1, world=0):
         xs.append(s.centers_of_mass[0].copy())
         vs.append(s.velocities[0].copy())
     return np.array(xs), np.array(vs)
+
+
+def rod(n=4, radius=2e-3, pitch=1.6):
+    """A straight multi-sphere rod along the body x axis, ``pitch`` radii between centres."""
+    x = (np.arange(n) - (n - 1) / 2) * pitch * radius
+    return wd.MultiSphere(np.stack([x, np.zeros(n), np.zeros(n)], axis=1), np.full(n, radius))
+
+
+def rod_stack_scene(count, seed, restitution=0.4, friction=0.5, rolling=0.05, radius=2e-3):
+    """Rods stacked in a column just above the floor, random azimuths and lateral velocities."""
+    rng = np.random.default_rng(seed)
+    scene = ball_scene(restitution=restitution, friction=friction, rolling=rolling, gravity=(0, 0, -9.81), radius=radius)
+    scene.add_wall(wd.Cylinder(center=(0, 0, 0), radius=0.012, height=0.05, thickness=2e-3), material="steel")
+    z = radius + 1e-4 + np.arange(count) * (2 * radius + 1e-4)
+    ang = rng.uniform(0, 2 * np.pi, count)
+    q = np.stack([np.zeros(count), np.zeros(count), np.sin(ang / 2), np.cos(ang / 2)], axis=1)
+    pos = np.stack([rng.uniform(-1e-3, 1e-3, count), rng.uniform(-1e-3, 1e-3, count), z], axis=1)
+    vel = np.concatenate([rng.uniform(-0.05, 0.05, (count, 2)), np.zeros((count, 1))], axis=1)
+    scene.add_particles(rod(radius=radius), "glass", positions=pos, orientations=q, velocities=vel,
+                        angular_velocities=rng.uniform(-5, 5, (count, 3)))
+    return scene

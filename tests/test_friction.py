@@ -104,11 +104,12 @@ def test_rolling_torque_never_reverses_the_spin():
     sim = wd.Simulation(scene, device="cpu")
     # theory: w decays linearly at mu_r m g R / I = 2.5 mu_r g / R
     t_stop = w0[2] / (2.5 * 0.5 * G / R)
+    chunk = int(t_stop / sim.dt / 20)
     spins = []
     for _ in range(40):
-        sim.step(int(t_stop / sim.dt / 20))
+        sim.step(chunk)
         spins.append(sim.state(0).angular_velocities[0, 2])
     spins = np.array(spins)
     assert np.all(spins >= 0.0)
     assert spins[-1] < 1e-12
-    assert spins[9] == pytest.approx(w0[2] * (1 - 10 / 20), rel=0.03)
+    assert spins[9] == pytest.approx(w0[2] * (1 - 10 * chunk * sim.dt / t_stop), rel=0.02)

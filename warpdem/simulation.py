@@ -115,7 +115,9 @@ class Simulation:
         """Numpy copy of world ``world``'s bodies and spheres."""
         if not (0 <= int(world) < self.num_worlds):
             raise ValueError(f"world must lie in [0, {self.num_worlds - 1}], got {world}")
-        self._launch_spheres()
+        with wp.ScopedDevice(self.device):
+            self._launch_walls()
+            self._launch_spheres()
         return world_state(self.model, self.state_arrays, int(world))
 
     # -- internals -------------------------------------------------------------------------------------
@@ -123,6 +125,13 @@ class Simulation:
         """Hash-grid dimensions: about two cells per sphere, at most 128 per axis."""
         side = int(np.clip(round((2.0 * self.model.num_spheres) ** (1.0 / 3.0)), 8, 128))
         return side, side, side
+
+    def _launch_walls(self):
+        m, s = self.model, self.state_arrays
+        if m.num_walls:
+            wp.launch(update_walls, dim=m.num_walls,
+                      inputs=[s.step, wp.float64(self.dt), m.wall_origin0, m.wall_velocity0, m.wall_start, m.wall_stop],
+                      outputs=[s.wall_origin, s.wall_velocity])
 
     def _launch_spheres(self):
         m, s = self.model, self.state_arrays
@@ -133,10 +142,7 @@ class Simulation:
     def _launch_step(self):
         m, s = self.model, self.state_arrays
         old, new = s.history[self._parity], s.history[1 - self._parity]
-        if m.num_walls:
-            wp.launch(update_walls, dim=m.num_walls,
-                      inputs=[s.step, wp.float64(self.dt), m.wall_origin0, m.wall_velocity0, m.wall_start, m.wall_stop],
-                      outputs=[s.wall_origin, s.wall_velocity])
+        self._launch_walls()
         self._launch_spheres()
         self.grid.build(s.sphere_x32, self.cell_size, groups=m.sphere_world)
         wp.launch(sphere_contacts, dim=m.num_spheres, inputs=[

@@ -31,7 +31,7 @@ class ContactHistory:
         """Copy ``other``'s contacts into this (larger or equal) buffer."""
         k = other.capacity
         partner = np.full(self.partner.shape, -1, dtype=np.int32)
-        spring = np.zeros(self.spring.shape, dtype=np.float32)
+        spring = np.zeros(self.spring.shape + (3,), dtype=np.float32)
         partner[:, :k] = other.partner.numpy()
         spring[:, :k] = other.spring.numpy()
         self.partner.assign(partner)
@@ -79,7 +79,8 @@ class WorldState:
     positions (n, 3): origin of each body's template frame, m; orientations (n, 4): (x, y, z, w);
     velocities (n, 3): of the centre of mass, m/s; angular_velocities (n, 3), rad/s;
     centers_of_mass (n, 3), m; sphere_positions (s, 3), m; sphere_radii (s,), m;
-    sphere_body (s,): index of each sphere's body within the world.
+    sphere_body (s,): index of each sphere's body within the world; wall_origins (w, 3): each wall's
+    reference point (a plane's point, a cylinder's bottom centre) now, m.
     """
 
     positions: np.ndarray
@@ -90,12 +91,14 @@ class WorldState:
     sphere_positions: np.ndarray
     sphere_radii: np.ndarray
     sphere_body: np.ndarray
+    wall_origins: np.ndarray
 
 
 def world_state(model: Model, state: State, world: int) -> WorldState:
     """Copy world ``world`` to the host, converting internal principal frames to template frames."""
     b0, b1 = model.world_body_start[world], model.world_body_start[world + 1]
     s0, s1 = model.world_sphere_start[world], model.world_sphere_start[world + 1]
+    w0, w1 = model.world_wall_start_host[world], model.world_wall_start_host[world + 1]
     com = state.body_x.numpy()[b0:b1]
     q_int = state.body_q.numpy()[b0:b1]
     q = quat_multiply(q_int, quat_inverse(model.body_q_principal[b0:b1]))
@@ -110,4 +113,5 @@ def world_state(model: Model, state: State, world: int) -> WorldState:
         sphere_positions=state.sphere_x.numpy()[s0:s1].copy(),
         sphere_radii=model.sphere_radius_host[s0:s1].copy(),
         sphere_body=(model.sphere_body_host[s0:s1] - b0).astype(np.int64),
+        wall_origins=state.wall_origin.numpy()[w0:w1].copy(),
     )

@@ -1,0 +1,116 @@
+"""Bad input is refused with a ValueError naming the field and its range; unstable runs stop loudly."""
+
+import math
+
+import numpy as np
+import pytest
+
+import warpdem as wd
+from helpers import GLASS, ball_scene
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(poisson=0.5, shear_modulus=1e7, density=1000), r"poisson must lie in \(-1, 0.5\)"),
+    (dict(poisson=-1.0, shear_modulus=1e7, density=1000), r"poisson must lie in \(-1, 0.5\)"),
+    (dict(poisson=0.3, shear_modulus=0.0, density=1000), r"shear_modulus must lie in \(0, inf\)"),
+    (dict(poisson=0.3, shear_modulus=1e7, density=-1), r"density must lie in \(0, inf\)"),
+    (dict(poisson=float("nan"), shear_modulus=1e7, density=1000), "poisson must be finite"),
+])
+def test_material_ranges(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        wd.Material(**kwargs)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(restitution=0.0, static_friction=0.3, rolling_friction=0.1), r"restitution must lie in \(0, 1\]"),
+    (dict(restitution=1.2, static_friction=0.3, rolling_friction=0.1), r"restitution must lie in \(0, 1\]"),
+    (dict(restitution=0.5, static_friction=-0.1, rolling_friction=0.1), r"static_friction must lie in \[0, inf\)"),
+    (dict(restitution=0.5, static_friction=0.3, rolling_friction=-1e-3), r"rolling_friction must lie in \[0, inf\)"),
+    (dict(restitution=0.5, static_friction=math.inf, rolling_friction=0.1), "static_friction must be finite"),
+])
+def test_interaction_ranges(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        wd.Interaction(**kwargs)
+
+
+def test_values_are_immutable():
+    m = wd.Material(poisson=0.3, shear_modulus=1e7, density=1000)
+    with pytest.raises(AttributeError):
+        m.poisson = 0.2
+
+
+def test_shape_and_particle_input():
+    with pytest.raises(ValueError, match="radii must be > 0"):
+        wd.MultiSphere([[0, 0, 0]], [0.0])
+    with pytest.raises(ValueError, match="radii must be > 0"):
+        wd.MultiSphere([[0, 0, 0], [1, 0, 0]], [1e-3, -1e-3])
+    with pytest.raises(ValueError, match="centers must be finite"):
+        wd.MultiSphere([[0, np.nan, 0]], [1e-3])
+    scene = ball_scene()
+    ball = wd.MultiSphere([[0, 0, 0]], [1e-3])
+    with pytest.raises(ValueError, match="material 'sand' is not a known material"):
+        scene.add_particles(ball, "sand", positions=[[0, 0, 0.1]])
+    with pytest.raises(ValueError, match="positions must be finite"):
+        scene.add_particles(ball, "glass", positions=[[0, 0, np.inf]])
+    with pytest.raises(ValueError, match="orientations must be unit quaternions"):
+        scene.add_particles(ball, "glass", positions=[[0, 0, 0.1]], orientations=[[0, 0, 0, 2.0]])
+    with pytest.raises(ValueError, match="velocities must have one row per position"):
+        scene.add_particles(ball, "glass", positions=[[0, 0, 0.1]] * 3, velocities=[[0, 0, 0]] * 2)
+    with pytest.raises(ValueError, match="material 'rubber' is not a known material"):
+        scene.add_wall(wd.Plane(), material="rubber")
+    with pytest.raises(ValueError, match="normal must be a non-zero vector"):
+        wd.Plane(normal=(0, 0, 0))
+    with pytest.raises(ValueError, match=r"radius must lie in \(0, inf\)"):
+        wd.Cylinder(radius=-0.1)
+
+
+def test_missing_interaction_and_empty_scene():
+    scene = wd.Scene()
+    scene.add_material("a", GLASS)
+    scene.add_material("b", GLASS)
+    scene.add_wall(wd.Plane(), material="b")
+    with pytest.raises(ValueError, match="scene has no particles"):
+        wd.Simulation(scene, device="cpu")
+    scene.add_particles(wd.MultiSphere([[0, 0, 0]], [1e-3]), "a", positions=[[0, 0, 0.1]])
+    with pytest.raises(ValueError, match="interaction between 'a' and 'a' is missing"):
+        wd.Simulation(scene, device="cpu")
+    scene.set_interaction("a", "a", wd.Interaction(0.5, 0.3, 0.1))
+    with pytest.raises(ValueError, match="interaction between 'a' and 'b' is missing"):
+        wd.Simulation(scene, device="cpu")
+
+
+def test_simulation_arguments():
+    scene = ball_scene()
+    scene.add_particles(wd.MultiSphere([[0, 0, 0]], [1e-3]), "glass", positions=[[0, 0, 0.1]])
+    with pytest.raises(ValueError, match=r"rayleigh_fraction must lie in \(0, 1\]"):
+        wd.Simulation(scene, device="cpu", rayleigh_fraction=1.5)
+    with pytest.raises(ValueError, match=r"dt must lie in \(0, inf\)"):
+        wd.Simulation(scene, device="cpu", dt=0.0)
+    with pytest.raises(ValueError, match=r"world must lie in \[0, 0\]"):
+        wd.Simulation(scene, device="cpu").state(world=1)
+
+
+def test_unstable_world_is_named_with_its_step():
+    """World 1 of a batch is run at a huge time step onto the floor; the error names world 1 and its step."""
+    scenes = []
+    for v in (0.01, 20.0):
+        s = ball_scene(restitution=0.5)
+        s.add_particles(wd.MultiSphere([[0, 0, 0]], [1e-3]), "glass", positions=[[0, 0, 1.5e-3]], velocities=[[0, 0, -v]])
+        scenes.append(s)
+    sim = wd.Simulation(scenes, device="cpu", dt=1e-4)
+    with pytest.raises(wd.SimulationError) as info:
+        sim.step(100)
+    err = info.value
+    assert err.world == 1
+    assert 0 < err.step < 100
+    assert f"world 1, step {err.step}" in str(err)
+    assert sim.step_count == err.step  # the state is kept as it was after the last good step
+
+
+def test_non_finite_state_is_reported():
+    scene = ball_scene()
+    scene.add_particles(wd.MultiSphere([[0, 0, 0]], [1e-3]), "glass", positions=[[0, 0, 0.1]])
+    sim = wd.Simulation(scene, device="cpu")
+    sim.state_arrays.body_v.assign(np.array([[np.nan, 0.0, 0.0]]))
+    with pytest.raises(wd.SimulationError, match="world 0, step 0, body 0: the state became non-finite"):
+        sim.step(5)

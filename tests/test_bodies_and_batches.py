@@ -1,0 +1,135 @@
+"""Rigid multi-sphere bodies, batched worlds, determinism, buffer growth and moving walls."""
+
+import numpy as np
+import pytest
+
+import warpdem as wd
+from warpdem.state import WorldState
+from helpers import GLASS, ball_scene, rod, rod_stack_scene
+
+
+def _momenta(sim, world=0):
+    s = sim.state(world)
+    masses = np.array([sim.model.body_mass.numpy()[sim.model.world_body_start[world] + k]
+                       for k in range(len(s.velocities))])
+    return (masses[:, None] * s.velocities).sum(axis=0)
+
+
+def test_body_body_collision_conserves_momentum():
+    scene = ball_scene(restitution=0.5, friction=0.6, rolling=0.0, gravity=(0, 0, 0))
+    a = rod(5)
+    b = wd.hollow_stem(outer_diameter=8e-3, wall_thickness=2e-3, length=16e-3)
+    qa = [0, 0, np.sin(0.3), np.cos(0.3)]
+    scene.add_particles(a, "glass", positions=[[-0.0085, 0.001, 0.1]], orientations=[qa], velocities=[[0.4, 0, 0.05]],
+                        angular_velocities=[[0, 0, 20]])
+    scene.add_particles(b, "glass", positions=[[0.0085, 0, 0.1]], velocities=[[-0.3, 0.02, 0]],
+                        angular_velocities=[[3, 0, 0]])
+    sim = wd.Simulation(scene, device="cpu")
+    p0 = _momenta(sim)
+    touched = False
+    for _ in range(30):
+        sim.step(100)
+        touched |= bool(np.any(sim.state_arrays.sphere_force.numpy() != 0.0))
+    assert touched, "the bodies never collided"
+    v = sim.state(0).velocities
+    assert np.linalg.norm(v[0] - [0.4, 0, 0.05]) > 0.05  # the collision changed the motion
+    np.testing.assert_allclose(_momenta(sim), p0, rtol=0, atol=1e-9 * np.abs(p0).max())
+
+
+def _scenes():
+    return [
+        rod_stack_scene(3, seed=1, restitution=0.3, friction=0.5, rolling=0.05),
+        rod_stack_scene(5, seed=2, restitution=0.6, friction=0.2, rolling=0.10),
+        rod_stack_scene(4, seed=3, restitution=0.5, friction=0.8, rolling=0.00),
+    ]
+
+
+def test_batched_worlds_match_each_world_run_alone():
+    dt = wd.Simulation(_scenes()[0], device="cpu").dt
+    batch = wd.Simulation(_scenes(), device="cpu", dt=dt)
+    batch.step(1500)
+    moved = 0.0
+    for w, scene in enumerate(_scenes()):
+        alone = wd.Simulation(scene, device="cpu", dt=dt)
+        alone.step(1500)
+        a, b = alone.state(0), batch.state(w)
+        moved = max(moved, float(np.abs(a.velocities).max()))
+        np.testing.assert_allclose(b.centers_of_mass, a.centers_of_mass, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(b.orientations, a.orientations, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(b.velocities, a.velocities, rtol=0, atol=1e-6)
+    assert moved > 1e-3
+
+
+def test_same_input_gives_the_same_result():
+    runs = []
+    for _ in range(2):
+        sim = wd.Simulation(_scenes(), device="cpu")
+        sim.step(800)
+        runs.append([sim.state(w) for w in range(3)])
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a.centers_of_mass, b.centers_of_mass)
+        np.testing.assert_array_equal(a.angular_velocities, b.angular_velocities)
+
+
+def test_contact_buffer_grows_without_changing_the_result():
+    """A compressed cubic lattice: interior spheres have 6 contacts, the buffer starts with 1 slot."""
+    scene = ball_scene(restitution=0.5, friction=0.3, rolling=0.05, gravity=(0, 0, -9.81))
+    r = 2e-3
+    g = np.arange(3) * 1.98 * r
+    pts = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3) + [0, 0, r]
+    scene.add_particles(wd.MultiSphere([[0, 0, 0]], [r]), "glass", positions=pts)
+    small = wd.Simulation(scene, device="cpu", contact_capacity=1)
+    big = wd.Simulation(scene, device="cpu", contact_capacity=32)
+    small.step(300)
+    big.step(300)
+    assert small.contact_capacity >= 6
+    assert small.step_count == 300
+    np.testing.assert_array_equal(small.state().centers_of_mass, big.state().centers_of_mass)
+
+
+def test_state_round_trips_template_frame_poses():
+    scene = ball_scene(gravity=(0, 0, 0))
+    body = wd.MultiSphere([[0.0, 0, 0], [4e-3, 0, 0], [0, 6e-3, 1e-3]], [2e-3, 1.5e-3, 1e-3])
+    q = np.array([0.1, -0.3, 0.2, 0.9])
+    q /= np.linalg.norm(q)
+    scene.add_particles(body, "glass", positions=[[0.01, 0.02, 0.03]], orientations=[q])
+    sim = wd.Simulation(scene, device="cpu")
+    s = sim.state(0)
+    assert isinstance(s, WorldState)
+    np.testing.assert_allclose(s.positions[0], [0.01, 0.02, 0.03], atol=1e-12)
+    assert abs(abs(s.orientations[0] @ q) - 1.0) < 1e-12
+    from warpdem._quat import quat_rotate
+    expected = [0.01, 0.02, 0.03] + quat_rotate(np.repeat(q[None], 3, 0), body.centers)
+    np.testing.assert_allclose(s.sphere_positions, expected, atol=1e-12)
+    np.testing.assert_array_equal(s.sphere_body, [0, 0, 0])
+    np.testing.assert_allclose(s.sphere_radii, body.radii)
+
+
+def test_cylinder_inside_and_outside_faces_and_rim():
+    """Balls hit the inner face, the outer face and the top rim; each rebounds along the face normal with e."""
+    e, v0, r = 0.5, 0.3, 2e-3
+    scene = ball_scene(restitution=e, gravity=(0, 0, 0))
+    tube = wd.Cylinder(center=(0, 0, 0), radius=0.02, height=0.03, thickness=2e-3)
+    scene.add_wall(tube, material="steel")
+    ball = wd.MultiSphere([[0, 0, 0]], [r])
+    pos = [[0.02 - r - 1e-5, 0, 0.015], [-(0.022 + r + 1e-5), 0, 0.015], [0, 0.021, 0.03 + r + 1e-5]]
+    vel = [[v0, 0, 0], [v0, 0, 0], [0, 0, -v0]]
+    scene.add_particles(ball, "glass", positions=pos, velocities=vel)
+    sim = wd.Simulation(scene, device="cpu", dt=2e-6)
+    sim.step(1500)
+    v = sim.state(0).velocities
+    np.testing.assert_allclose(v[0], [-e * v0, 0, 0], atol=0.02 * e * v0)
+    np.testing.assert_allclose(v[1], [-e * v0, 0, 0], atol=0.02 * e * v0)
+    np.testing.assert_allclose(v[2], [0, 0, e * v0], atol=0.02 * e * v0)
+
+
+def test_cylinder_moves_with_prescribed_velocity_between_start_and_stop():
+    scene = ball_scene(gravity=(0, 0, -9.81))
+    scene.add_wall(wd.Cylinder(center=(0, 0, 0), radius=0.02, height=0.03), material="steel",
+                   velocity=(0, 0, 0.05), start_time=0.002, stop_time=0.006)
+    scene.add_particles(wd.MultiSphere([[0, 0, 0]], [2e-3]), "glass", positions=[[0, 0, 0.05]])
+    sim = wd.Simulation(scene, device="cpu", dt=1e-5)
+    for t in (0.001, 0.004, 0.008):
+        sim.step(int(round(t / sim.dt)) - sim.step_count)
+        lift = 0.05 * min(max(sim.time - 0.002, 0.0), 0.004)
+        np.testing.assert_allclose(sim.state(0).wall_origins[1], [0, 0, lift], atol=1e-12)
