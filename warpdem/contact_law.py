@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import warp as wp
 
+wp.set_module_options({"enable_backward": False})
+
 __all__ = ["hertz_mindlin", "hertz_normal", "mindlin_tangential", "rolling_moment"]
 
 SQRT_5_6 = wp.constant(0.9128709291752769)

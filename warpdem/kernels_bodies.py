@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import warp as wp
 
+wp.set_module_options({"enable_backward": False})
+
 from .kernels_status import NON_FINITE, OK, RUNAWAY_SPEED, raise_status
 
 __all__ = ["integrate_bodies", "spheres_from_bodies"]

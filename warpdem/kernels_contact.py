@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import warp as wp
 
+wp.set_module_options({"enable_backward": False})
+
 from .contact_law import hertz_mindlin, rolling_moment
 from .kernels_status import CONTACT_OVERFLOW, DEEP_OVERLAP, OK, raise_status
 from .kernels_walls import wall_distance

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import warp as wp
 
+wp.set_module_options({"enable_backward": False})
+
 __all__ = ["PLANE", "CYLINDER", "cylinder_distance", "plane_distance", "update_walls", "wall_distance"]
 
 PLANE = wp.constant(0)

@@ -126,6 +126,8 @@ class Model:
         self.sphere_radius_host = cat(h.sphere_radius)
         self.sphere_body_host = sphere_body
         self.initial = {"x": cat(h.com), "q": cat(h.q), "v": cat(h.v), "w": cat(h.w)}
+        self.initial_sphere_positions = np.repeat(self.initial["x"], counts, axis=0) + quat_rotate(
+            np.repeat(self.initial["q"], counts, axis=0), cat(h.sphere_local))
         self.min_radius = float(self.sphere_radius_host.min())
         self.max_radius = float(self.sphere_radius_host.max())
         self.max_extent = float(cat(h.extent).max())

@@ -21,7 +21,7 @@ from .kernels_status import advance_clock
 from .kernels_walls import update_walls
 from .model import Model
 from .scene import Scene
-from .state import State, WorldState, world_state
+from .state import State, WorldState, kinetic_energies, world_state
 
 __all__ = ["Simulation", "default_device"]
 
@@ -31,6 +31,7 @@ _CAUSES = {
     4: "an overlap exceeded overlap_limit of a sphere radius: contacts too soft or bodies created overlapping",
 }
 _MAX_CAPACITY = 1024
+_MAX_CELLS = {"cpu": 1 << 21, "cuda": 1 << 23}
 
 
 def default_device() -> str:
@@ -120,11 +121,30 @@ class Simulation:
             self._launch_spheres()
         return world_state(self.model, self.state_arrays, int(world))
 
+    def kinetic_energy(self) -> np.ndarray:
+        """Kinetic energy (translation and rotation) of each world, J."""
+        return kinetic_energies(self.model, self.state_arrays)
+
     # -- internals -------------------------------------------------------------------------------------
     def _grid_dims(self):
-        """Hash-grid dimensions: about two cells per sphere, at most 128 per axis."""
-        side = int(np.clip(round((2.0 * self.model.num_spheres) ** (1.0 / 3.0)), 8, 128))
-        return side, side, side
+        """Hash-grid dimensions covering the initial spheres and the walls' extent with real cells,
+        at most ``_MAX_CELLS`` cells (beyond that, distant cells share buckets, which stays correct;
+        fewer on the CPU, where every build clears all cells serially)."""
+        m = self.model
+        x = m.initial_sphere_positions
+        lo, hi = x.min(axis=0), x.max(axis=0)
+        for spec in m.wall_specs:
+            g = spec.geometry
+            if hasattr(g, "radius"):
+                reach = g.radius + g.thickness
+                c = np.asarray(g.center)
+                lo = np.minimum(lo, c - reach)
+                hi = np.maximum(hi, c + reach + np.asarray(g.axis) * g.height)
+        dims = np.ceil((hi - lo + 2.0 * m.max_radius) / self.cell_size).astype(np.int64) + 1
+        cap = _MAX_CELLS["cuda" if self.device.is_cuda else "cpu"]
+        if np.prod(dims) > cap:
+            dims = np.maximum(1, np.floor(dims * (cap / np.prod(dims)) ** (1.0 / 3.0))).astype(np.int64)
+        return tuple(int(d) for d in dims)
 
     def _launch_walls(self):
         m, s = self.model, self.state_arrays

@@ -115,3 +115,15 @@ def world_state(model: Model, state: State, world: int) -> WorldState:
         sphere_body=(model.sphere_body_host[s0:s1] - b0).astype(np.int64),
         wall_origins=state.wall_origin.numpy()[w0:w1].copy(),
     )
+
+
+def kinetic_energies(model: Model, state: State) -> np.ndarray:
+    """Kinetic energy of each world (J): 1/2 m v^2 + 1/2 w_b . I w_b summed over its bodies."""
+    v = state.body_v.numpy()
+    w = state.body_w.numpy()
+    q = state.body_q.numpy()
+    m = model.body_mass.numpy()
+    inertia = model.body_inertia.numpy()
+    w_body = quat_rotate(quat_inverse(q), w)
+    e = 0.5 * m * np.sum(v * v, axis=1) + 0.5 * np.sum(inertia * w_body * w_body, axis=1)
+    return np.add.reduceat(e, model.world_body_start[:-1]) if len(e) else np.zeros(model.num_worlds)

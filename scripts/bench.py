@@ -1,0 +1,116 @@
+"""Throughput of warpdem on a bed of hollow stems settling in the study's tube, beside Warp's own
+``warp.examples.core.example_dem`` kernels run in the same process at the same sphere count.
+
+    python scripts/bench.py [--device D] [--worlds W] [--stems N] [--steps K]
+
+The last line reads ``sphere-steps/s: X  baseline: Y  ratio: X/Y``. The baseline runs
+example_dem's ``apply_forces`` and ``integrate`` kernels exactly as its ``Example`` does (a
+128^3 hash grid rebuilt once per frame of 64 substeps, the substeps captured as a graph where the
+device supports it) on a jittered lattice of single spheres. It is a simpler law (linear springs,
+no history, single spheres), so the ratio says what the richer model costs on this device.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import time
+
+import numpy as np
+import warp as wp
+
+import warpdem as wd
+from warpdem.study import settling_bed_scene
+
+
+def run_warpdem(device, worlds: int, stems: int, steps: int, warmup: int, seed: int):
+    scenes = [settling_bed_scene(stems, seed=seed + w) for w in range(worlds)]
+    sim = wd.Simulation(scenes, device=device)
+    spheres = sim.model.num_spheres
+    sim.step(warmup)
+    wp.synchronize_device(sim.device)
+    t0 = time.perf_counter()
+    sim.step(steps)
+    wp.synchronize_device(sim.device)
+    elapsed = time.perf_counter() - t0
+    return sim, spheres, elapsed
+
+
+def run_example_dem(device, count: int, frames: int):
+    """example_dem's kernels and frame loop at ``count`` spheres; returns sphere-steps/s."""
+    from warp.examples.core import example_dem as ed
+
+    substeps, radius = 64, 0.1
+    frame_dt = 1.0 / 60.0
+    side = max(1, round(count ** (1.0 / 3.0)))
+    dims = (side, math.ceil(count / (side * side)), side)
+    rng = np.random.default_rng(42)
+    g = np.stack(np.meshgrid(*[np.arange(d) for d in dims], indexing="ij"), axis=-1).reshape(-1, 3)[:count]
+    points = g * radius * 2.0 + np.array([0.0, 0.5, 0.0]) + rng.random(g.shape) * radius * 0.1
+    with wp.ScopedDevice(device):
+        x = wp.array(points, dtype=wp.vec3)
+        v = wp.array(np.tile([0.0, 0.0, 15.0], (count, 1)), dtype=wp.vec3)
+        f = wp.zeros_like(v)
+        grid = wp.HashGrid(128, 128, 128)
+
+        def simulate():
+            for _ in range(substeps):
+                wp.launch(ed.apply_forces, dim=count, inputs=[grid.id, x, v, f, radius, 8000.0, 2.0, 1.0, 100000.0])
+                wp.launch(ed.integrate, dim=count, inputs=[x, v, f, (0.0, -9.8, 0.0), frame_dt / substeps, 64.0])
+
+        grid.build(x, radius * 5.0)
+        simulate()  # compile and warm up
+        graph = None
+        try:
+            with wp.ScopedCapture() as cap:
+                simulate()
+            graph = cap.graph
+        except Exception:  # noqa: BLE001 - devices without graph support run the loop eagerly
+            graph = None
+        wp.synchronize()
+        t0 = time.perf_counter()
+        for _ in range(frames):
+            grid.build(x, radius * 5.0)
+            if graph is not None:
+                wp.capture_launch(graph)
+            else:
+                simulate()
+        wp.synchronize()
+        elapsed = time.perf_counter() - t0
+    return count * substeps * frames / elapsed, graph is not None
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--device", default=None, help="Warp device (default: cuda if present, else cpu)")
+    ap.add_argument("--worlds", type=int, default=1, help="independent worlds in the batch")
+    ap.add_argument("--stems", type=int, default=500, help="stems per world")
+    ap.add_argument("--steps", type=int, default=None, help="timed steps (default 2000 on CUDA, 20 on CPU)")
+    ap.add_argument("--warmup", type=int, default=None, help="untimed steps first (compile, settle buffers)")
+    ap.add_argument("--baseline-frames", type=int, default=None, help="timed frames of 64 substeps for the baseline")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    wp.config.quiet = True
+    wp.init()
+    device = wp.get_device(args.device or wd.default_device())
+    cuda = device.is_cuda
+    steps = args.steps or (2000 if cuda else 20)
+    warmup = args.warmup if args.warmup is not None else (200 if cuda else 5)
+    frames = args.baseline_frames or (20 if cuda else 1)
+
+    sim, spheres, elapsed = run_warpdem(device, args.worlds, args.stems, steps, warmup, args.seed)
+    ours = spheres * steps / elapsed
+    base, graphed = run_example_dem(device, spheres, frames)
+    name = device.name if cuda else platform.processor() or "cpu"
+    print(f"device: {device.alias} ({name})  warp {wp.config.version}  numpy {np.__version__}")
+    print(f"warpdem: {args.worlds} world(s) x {args.stems} stems = {sim.model.num_bodies} bodies, {spheres} spheres; "
+          f"dt {sim.dt:.4g} s; {steps} steps in {elapsed:.3f} s ({elapsed / steps * 1e3:.3f} ms/step, "
+          f"{elapsed / (steps * sim.dt):.4g} s wall per simulated s); contact slots {sim.contact_capacity}")
+    print(f"baseline: warp.examples.core.example_dem kernels, {spheres} spheres, {frames} frame(s) x 64 substeps, "
+          f"graph capture {'on' if graphed else 'off'}")
+    print(f"sphere-steps/s: {ours:.4g}  baseline: {base:.4g}  ratio: {ours / base:.3g}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,84 @@
+"""The ``warpdem`` command line.
+
+    warpdem settle [--stems N] [--time T] [--seed S] [--device cpu|cuda] [--out result.json]
+
+``settle`` lays study stems in the steel tube and lets them settle under gravity until the bed is
+at rest (kinetic energy per body below a threshold) or the time limit is reached, printing the
+simulated time and kinetic energy as it goes and the bed's height at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+
+def _settle(args) -> int:
+    import warp as wp
+
+    import warpdem as wd
+    from warpdem.study import settling_bed_scene
+
+    wp.config.log_level = wp.LOG_WARNING
+    scene = settling_bed_scene(args.stems, seed=args.seed)
+    sim = wd.Simulation(scene, device=args.device)
+    print(f"warpdem {wd.__version__}, warp {wp.config.version}, device {sim.device.alias}: {args.stems} stems, "
+          f"{sim.model.num_spheres} spheres, dt {sim.dt:.3g} s ({sim.rayleigh_fraction:.0%} of Rayleigh)", flush=True)
+    chunk = max(1, int(round(args.report / sim.dt)))
+    t0 = time.perf_counter()
+    at_rest = False
+    while sim.time < args.time:
+        sim.step(min(chunk, int(np.ceil((args.time - sim.time) / sim.dt))))
+        energy = float(sim.kinetic_energy()[0])
+        per_body = energy / args.stems
+        wall = time.perf_counter() - t0
+        eta = wall / sim.time * (args.time - sim.time)
+        print(f"  t = {sim.time:7.4f} s  kinetic energy {energy:.3e} J  wall {wall:6.1f} s  (ETA <= {eta:5.0f} s)",
+              flush=True)
+        if sim.time >= args.min_time and per_body < args.rest_energy:
+            at_rest = True
+            break
+    s = sim.state(0)
+    top = float(np.max(s.sphere_positions[:, 2] + s.sphere_radii))
+    result = {
+        "stems": args.stems, "seed": args.seed, "device": sim.device.alias, "dt": sim.dt,
+        "simulated_time": sim.time, "wall_time": time.perf_counter() - t0, "at_rest": at_rest,
+        "kinetic_energy": float(sim.kinetic_energy()[0]), "bed_height": top,
+        "versions": {"warpdem": wd.__version__, "warp": wp.config.version, "numpy": np.__version__},
+    }
+    state = "at rest" if at_rest else f"time limit {args.time:g} s reached before rest"
+    print(f"bed height {top * 1e3:.2f} mm after {sim.time:.4f} s ({state})")
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(result, fh, indent=2)
+        print(f"result written to {args.out}")
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="warpdem", description="DEM calibration tools on NVIDIA Warp")
+    sub = ap.add_subparsers(dest="command")
+    s = sub.add_parser("settle", help="settle a bed of study stems in the steel tube")
+    s.add_argument("--stems", type=int, default=30)
+    s.add_argument("--time", type=float, default=0.05, help="time limit, simulated s")
+    s.add_argument("--min-time", type=float, default=0.01, help="earliest simulated time to accept rest, s")
+    s.add_argument("--rest-energy", type=float, default=1e-9, help="kinetic energy per body counted as rest, J")
+    s.add_argument("--report", type=float, default=0.0025, help="simulated s between progress lines")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--device", default=None, help="cpu or cuda (default: cuda if present)")
+    s.add_argument("--out", default=None, help="write the result as JSON here")
+    args = ap.parse_args(argv)
+    if args.command in (None, "settle"):
+        if args.command is None:
+            args = ap.parse_args(["settle"] + list(argv or sys.argv[1:]))
+        return _settle(args)
+    ap.error(f"unknown command {args.command}")
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
