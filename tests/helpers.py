@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 
 import warpdem as wd
+
+#: the device the tests run on: the CPU unless WARPDEM_TEST_DEVICE names another (e.g. "cuda")
+DEVICE = os.environ.get("WARPDEM_TEST_DEVICE", "cpu")
 
 GLASS = wd.Material(poisson=0.25, shear_modulus=2.0e7, density=2500.0)
 STEEL = wd.Material(poisson=0.30, shear_modulus=7.9e10, density=7800.0)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import warpdem as wd
-from helpers import GLASS, ball_scene
+from helpers import DEVICE, GLASS, ball_scene
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -70,24 +70,24 @@ def test_missing_interaction_and_empty_scene():
     scene.add_material("b", GLASS)
     scene.add_wall(wd.Plane(), material="b")
     with pytest.raises(ValueError, match="scene has no particles"):
-        wd.Simulation(scene, device="cpu")
+        wd.Simulation(scene, device=DEVICE)
     scene.add_particles(wd.MultiSphere([[0, 0, 0]], [1e-3]), "a", positions=[[0, 0, 0.1]])
     with pytest.raises(ValueError, match="interaction between 'a' and 'a' is missing"):
-        wd.Simulation(scene, device="cpu")
+        wd.Simulation(scene, device=DEVICE)
     scene.set_interaction("a", "a", wd.Interaction(0.5, 0.3, 0.1))
     with pytest.raises(ValueError, match="interaction between 'a' and 'b' is missing"):
-        wd.Simulation(scene, device="cpu")
+        wd.Simulation(scene, device=DEVICE)
 
 
 def test_simulation_arguments():
     scene = ball_scene()
     scene.add_particles(wd.MultiSphere([[0, 0, 0]], [1e-3]), "glass", positions=[[0, 0, 0.1]])
     with pytest.raises(ValueError, match=r"rayleigh_fraction must lie in \(0, 1\]"):
-        wd.Simulation(scene, device="cpu", rayleigh_fraction=1.5)
+        wd.Simulation(scene, device=DEVICE, rayleigh_fraction=1.5)
     with pytest.raises(ValueError, match=r"dt must lie in \(0, inf\)"):
-        wd.Simulation(scene, device="cpu", dt=0.0)
+        wd.Simulation(scene, device=DEVICE, dt=0.0)
     with pytest.raises(ValueError, match=r"world must lie in \[0, 0\]"):
-        wd.Simulation(scene, device="cpu").state(world=1)
+        wd.Simulation(scene, device=DEVICE).state(world=1)
 
 
 def test_unstable_world_is_named_with_its_step():
@@ -97,7 +97,7 @@ def test_unstable_world_is_named_with_its_step():
         s = ball_scene(restitution=0.5)
         s.add_particles(wd.MultiSphere([[0, 0, 0]], [1e-3]), "glass", positions=[[0, 0, 1.5e-3]], velocities=[[0, 0, -v]])
         scenes.append(s)
-    sim = wd.Simulation(scenes, device="cpu", dt=1e-4)
+    sim = wd.Simulation(scenes, device=DEVICE, dt=1e-4)
     with pytest.raises(wd.SimulationError) as info:
         sim.step(100)
     err = info.value
@@ -110,7 +110,7 @@ def test_unstable_world_is_named_with_its_step():
 def test_non_finite_state_is_reported():
     scene = ball_scene()
     scene.add_particles(wd.MultiSphere([[0, 0, 0]], [1e-3]), "glass", positions=[[0, 0, 0.1]])
-    sim = wd.Simulation(scene, device="cpu")
+    sim = wd.Simulation(scene, device=DEVICE)
     sim.state_arrays.body_v.assign(np.array([[np.nan, 0.0, 0.0]]))
     with pytest.raises(wd.SimulationError, match="world 0, step 0, body 0: the state became non-finite"):
         sim.step(5)

@@ -5,7 +5,7 @@ import pytest
 
 import warpdem as wd
 from warpdem.state import WorldState
-from helpers import GLASS, ball_scene, rod, rod_stack_scene
+from helpers import DEVICE, GLASS, ball_scene, rod, rod_stack_scene
 
 
 def _momenta(sim, world=0):
@@ -24,7 +24,7 @@ def test_body_body_collision_conserves_momentum():
                         angular_velocities=[[0, 0, 20]])
     scene.add_particles(b, "glass", positions=[[0.0085, 0, 0.1]], velocities=[[-0.3, 0.02, 0]],
                         angular_velocities=[[3, 0, 0]])
-    sim = wd.Simulation(scene, device="cpu")
+    sim = wd.Simulation(scene, device=DEVICE)
     p0 = _momenta(sim)
     touched = False
     for _ in range(30):
@@ -45,12 +45,12 @@ def _scenes():
 
 
 def test_batched_worlds_match_each_world_run_alone():
-    dt = wd.Simulation(_scenes()[0], device="cpu").dt
-    batch = wd.Simulation(_scenes(), device="cpu", dt=dt)
+    dt = wd.Simulation(_scenes()[0], device=DEVICE).dt
+    batch = wd.Simulation(_scenes(), device=DEVICE, dt=dt)
     batch.step(1500)
     moved = 0.0
     for w, scene in enumerate(_scenes()):
-        alone = wd.Simulation(scene, device="cpu", dt=dt)
+        alone = wd.Simulation(scene, device=DEVICE, dt=dt)
         alone.step(1500)
         a, b = alone.state(0), batch.state(w)
         moved = max(moved, float(np.abs(a.velocities).max()))
@@ -63,7 +63,7 @@ def test_batched_worlds_match_each_world_run_alone():
 def test_same_input_gives_the_same_result():
     runs = []
     for _ in range(2):
-        sim = wd.Simulation(_scenes(), device="cpu")
+        sim = wd.Simulation(_scenes(), device=DEVICE)
         sim.step(800)
         runs.append([sim.state(w) for w in range(3)])
     for a, b in zip(*runs):
@@ -78,8 +78,8 @@ def test_contact_buffer_grows_without_changing_the_result():
     g = np.arange(3) * 1.98 * r
     pts = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3) + [0, 0, r]
     scene.add_particles(wd.MultiSphere([[0, 0, 0]], [r]), "glass", positions=pts)
-    small = wd.Simulation(scene, device="cpu", contact_capacity=1)
-    big = wd.Simulation(scene, device="cpu", contact_capacity=32)
+    small = wd.Simulation(scene, device=DEVICE, contact_capacity=1)
+    big = wd.Simulation(scene, device=DEVICE, contact_capacity=32)
     small.step(300)
     big.step(300)
     assert small.contact_capacity >= 6
@@ -93,7 +93,7 @@ def test_state_round_trips_template_frame_poses():
     q = np.array([0.1, -0.3, 0.2, 0.9])
     q /= np.linalg.norm(q)
     scene.add_particles(body, "glass", positions=[[0.01, 0.02, 0.03]], orientations=[q])
-    sim = wd.Simulation(scene, device="cpu")
+    sim = wd.Simulation(scene, device=DEVICE)
     s = sim.state(0)
     assert isinstance(s, WorldState)
     np.testing.assert_allclose(s.positions[0], [0.01, 0.02, 0.03], atol=1e-12)
@@ -115,7 +115,7 @@ def test_cylinder_inside_and_outside_faces_and_rim():
     pos = [[0.02 - r - 1e-5, 0, 0.015], [-(0.022 + r + 1e-5), 0, 0.015], [0, 0.021, 0.03 + r + 1e-5]]
     vel = [[v0, 0, 0], [v0, 0, 0], [0, 0, -v0]]
     scene.add_particles(ball, "glass", positions=pos, velocities=vel)
-    sim = wd.Simulation(scene, device="cpu", dt=2e-6)
+    sim = wd.Simulation(scene, device=DEVICE, dt=2e-6)
     sim.step(1500)
     v = sim.state(0).velocities
     np.testing.assert_allclose(v[0], [-e * v0, 0, 0], atol=0.02 * e * v0)
@@ -128,7 +128,7 @@ def test_cylinder_moves_with_prescribed_velocity_between_start_and_stop():
     scene.add_wall(wd.Cylinder(center=(0, 0, 0), radius=0.02, height=0.03), material="steel",
                    velocity=(0, 0, 0.05), start_time=0.002, stop_time=0.006)
     scene.add_particles(wd.MultiSphere([[0, 0, 0]], [2e-3]), "glass", positions=[[0, 0, 0.05]])
-    sim = wd.Simulation(scene, device="cpu", dt=1e-5)
+    sim = wd.Simulation(scene, device=DEVICE, dt=1e-5)
     for t in (0.001, 0.004, 0.008):
         sim.step(int(round(t / sim.dt)) - sim.step_count)
         lift = 0.05 * min(max(sim.time - 0.002, 0.0), 0.004)

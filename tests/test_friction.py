@@ -11,7 +11,7 @@ import pytest
 
 import warpdem as wd
 from warpdem.materials import effective_youngs_modulus
-from helpers import GLASS, STEEL, ball_scene, static_overlap, sphere_mass, tilted_gravity
+from helpers import DEVICE, GLASS, STEEL, ball_scene, static_overlap, sphere_mass, tilted_gravity
 
 R = 2e-3
 G = 9.81
@@ -46,7 +46,7 @@ MU = 0.4
 
 def test_block_holds_just_below_the_friction_angle():
     angle = math.degrees(math.atan(0.95 * MU))
-    sim = wd.Simulation(_block_scene(angle, MU), device="cpu")
+    sim = wd.Simulation(_block_scene(angle, MU), device=DEVICE)
     s0, s1, _ = _downhill(sim, 0.01, 0.05)
     assert abs(s1.centers_of_mass[0, 0] - s0.centers_of_mass[0, 0]) < 1e-7
     assert abs(s1.velocities[0, 0]) < 1e-4
@@ -55,7 +55,7 @@ def test_block_holds_just_below_the_friction_angle():
 @pytest.mark.parametrize("ratio", [1.05, 1.5])
 def test_block_slides_above_the_friction_angle_with_g_sin_minus_mu_cos(ratio):
     angle = math.atan(ratio * MU)
-    sim = wd.Simulation(_block_scene(math.degrees(angle), MU), device="cpu")
+    sim = wd.Simulation(_block_scene(math.degrees(angle), MU), device=DEVICE)
     s0, s1, t = _downhill(sim, 0.01, 0.05)
     accel = (s1.velocities[0, 0] - s0.velocities[0, 0]) / t
     theory = G * (math.sin(angle) - MU * math.cos(angle))
@@ -75,7 +75,7 @@ def _ball_on_incline(angle_deg):
 
 def test_rolling_resistance_holds_a_ball_below_tan_a_equal_mu_r():
     angle = math.degrees(math.atan(0.8 * MU_R))
-    sim = wd.Simulation(_ball_on_incline(angle), device="cpu")
+    sim = wd.Simulation(_ball_on_incline(angle), device=DEVICE)
     s0, s1, _ = _downhill(sim, 0.01, 0.05)
     assert abs(s1.centers_of_mass[0, 0] - s0.centers_of_mass[0, 0]) < 1e-7
     assert np.linalg.norm(s1.angular_velocities[0]) < 1e-2
@@ -85,7 +85,7 @@ def test_rolling_resistance_holds_a_ball_below_tan_a_equal_mu_r():
 def test_ball_rolls_above_tan_a_equal_mu_r_with_five_sevenths_law(ratio):
     """Rolling without slip against a constant rolling torque mu_r Fn R: a = 5/7 g (sin a - mu_r cos a)."""
     angle = math.atan(ratio * MU_R)
-    sim = wd.Simulation(_ball_on_incline(math.degrees(angle)), device="cpu")
+    sim = wd.Simulation(_ball_on_incline(math.degrees(angle)), device=DEVICE)
     s0, s1, t = _downhill(sim, 0.01, 0.05)
     accel = (s1.velocities[0, 0] - s0.velocities[0, 0]) / t
     theory = 5.0 / 7.0 * G * (math.sin(angle) - MU_R * math.cos(angle))
@@ -101,7 +101,7 @@ def test_rolling_torque_never_reverses_the_spin():
     d0 = static_overlap(sphere_mass(R, GLASS.density) * G, e_star, R)
     w0 = np.array([0.0, 0.0, 30.0])
     scene.add_particles(wd.MultiSphere([[0, 0, 0]], [R]), "glass", positions=[[0, 0, R - d0]], angular_velocities=[w0])
-    sim = wd.Simulation(scene, device="cpu")
+    sim = wd.Simulation(scene, device=DEVICE)
     # theory: w decays linearly at mu_r m g R / I = 2.5 mu_r g / R
     t_stop = w0[2] / (2.5 * 0.5 * G / R)
     chunk = int(t_stop / sim.dt / 20)

@@ -7,7 +7,7 @@ import pytest
 
 import warpdem as wd
 from warpdem.materials import effective_youngs_modulus
-from helpers import GLASS, STEEL, ball_scene, hertz_theory, sphere_mass
+from helpers import DEVICE, GLASS, STEEL, ball_scene, hertz_theory, sphere_mass
 
 R = 5e-3
 V0 = 0.5
@@ -39,7 +39,7 @@ def test_hertz_wall_impact_time_and_peak_overlap():
     scene.add_particles(wd.MultiSphere([[0, 0, 0]], [R]), "glass", positions=[[0, 0, R + 0.02 * d_max]],
                         velocities=[[0, 0, -V0]])
     dt = t_c / 400
-    sim = wd.Simulation(scene, device="cpu", dt=dt)
+    sim = wd.Simulation(scene, device=DEVICE, dt=dt)
     overlap = _impact_history(sim, R, 460)
     t0, t1 = _contact_interval(overlap, dt)
     assert t1 - t0 == pytest.approx(t_c, rel=0.02)
@@ -57,7 +57,7 @@ def test_hertz_sphere_sphere_impact_time_and_peak_overlap():
     scene.add_particles(ball, "glass", positions=[[-R - gap, 0, 0.1], [R + gap, 0, 0.1]],
                         velocities=[[V0, 0, 0], [-V0, 0, 0]])
     dt = t_c / 400
-    sim = wd.Simulation(scene, device="cpu", dt=dt)
+    sim = wd.Simulation(scene, device=DEVICE, dt=dt)
     overlap = []
     for _ in range(460):
         sim.step(1)
@@ -81,7 +81,7 @@ def test_restitution_wall_matches_input_for_several_e_in_one_batch():
         scenes.append(s)
     e_star = effective_youngs_modulus(GLASS, STEEL)
     t_c, _ = hertz_theory(sphere_mass(R, GLASS.density), R, e_star, V0)
-    sim = wd.Simulation(scenes, device="cpu", dt=t_c / 200)
+    sim = wd.Simulation(scenes, device=DEVICE, dt=t_c / 200)
     sim.step(600)
     for w, e in enumerate(RESTITUTIONS):
         v = sim.state(w).velocities[0]
@@ -96,7 +96,7 @@ def test_restitution_sphere_sphere(e):
                         velocities=[[V0, 0, 0], [-V0, 0, 0]])
     e_star = effective_youngs_modulus(GLASS, GLASS)
     t_c, _ = hertz_theory(sphere_mass(R, GLASS.density) / 2, R / 2, e_star, 2 * V0)
-    sim = wd.Simulation(scene, device="cpu", dt=t_c / 200)
+    sim = wd.Simulation(scene, device=DEVICE, dt=t_c / 200)
     sim.step(600)
     v = sim.state(0).velocities
     assert (v[1, 0] - v[0, 0]) / (2 * V0) == pytest.approx(e, rel=0.02)
@@ -105,7 +105,7 @@ def test_restitution_sphere_sphere(e):
 def test_default_time_step_is_a_fraction_of_rayleigh():
     scene = ball_scene()
     scene.add_particles(wd.MultiSphere([[0, 0, 0]], [R]), "glass", positions=[[0, 0, 0.1]])
-    sim = wd.Simulation(scene, device="cpu", rayleigh_fraction=0.2)
+    sim = wd.Simulation(scene, device=DEVICE, rayleigh_fraction=0.2)
     t_r = math.pi * R * math.sqrt(GLASS.density / GLASS.shear_modulus) / (0.1631 * GLASS.poisson + 0.8766)
     assert sim.rayleigh_time_step == pytest.approx(t_r, rel=1e-12)
     assert sim.dt == pytest.approx(0.2 * t_r, rel=1e-12)
