@@ -1,6 +1,7 @@
 """warpdem: multi-sphere Hertz-Mindlin DEM on NVIDIA Warp, batched worlds, CPU and CUDA."""
 
 from .errors import ContactCapacityError, SimulationError, WarpDemError
+from .factory import Box, Disc, Factory, FactoryReport
 from .materials import Interaction, Material
 from .scene import Scene
 from .shapes import MassProperties, MultiSphere, hollow_stem, tube_mass_properties
@@ -12,6 +13,10 @@ from .walls import Cylinder, Plane
 __version__ = "0.1.0"
 
 __all__ = [
+    "Box",
+    "Disc",
+    "Factory",
+    "FactoryReport",
     "ContactCapacityError",
     "Cylinder",
     "Interaction",

@@ -66,6 +66,7 @@ def integrate_bodies(
     body_sphere_start: wp.array(dtype=wp.int32),
     body_world: wp.array(dtype=wp.int32),
     body_local: wp.array(dtype=wp.int32),
+    body_active: wp.array(dtype=wp.int32),
     body_mass: wp.array(dtype=wp.float64),
     body_inertia: wp.array(dtype=wp.vec3d),
     body_extent: wp.array(dtype=wp.float64),
@@ -81,7 +82,7 @@ def integrate_bodies(
     """Semi-implicit Euler for translation; Euler's equations with the gyroscopic term in the
     principal frame, then the rolling resistance, then q <- normalize(q + dt/2 (w, 0) q)."""
     b = wp.tid()
-    if status[0] != OK:
+    if status[0] != OK or body_active[b] == 0:
         return
     force = wp.vec3d(0.0, 0.0, 0.0)
     torque = wp.vec3d(0.0, 0.0, 0.0)
@@ -115,3 +116,30 @@ def integrate_bodies(
     body_v[b] = v
     body_w[b] = w
     body_q[b] = q
+
+
+@wp.kernel
+def activate_bodies(
+    ids: wp.array(dtype=wp.int32),
+    com: wp.array(dtype=wp.vec3d),
+    q: wp.array(dtype=wp.quatd),
+    v: wp.array(dtype=wp.vec3d),
+    body_sphere_start: wp.array(dtype=wp.int32),
+    body_world: wp.array(dtype=wp.int32),
+    body_x: wp.array(dtype=wp.vec3d),
+    body_q: wp.array(dtype=wp.quatd),
+    body_v: wp.array(dtype=wp.vec3d),
+    body_w: wp.array(dtype=wp.vec3d),
+    body_active: wp.array(dtype=wp.int32),
+    sphere_group: wp.array(dtype=wp.int32),
+):
+    """Bring reserved bodies into the run: pose, velocity, and their spheres into their world's grid group."""
+    k = wp.tid()
+    b = ids[k]
+    body_x[b] = com[k]
+    body_q[b] = q[k]
+    body_v[b] = v[k]
+    body_w[b] = wp.vec3d(0.0, 0.0, 0.0)
+    body_active[b] = 1
+    for s in range(body_sphere_start[b], body_sphere_start[b + 1]):
+        sphere_group[s] = body_world[b]

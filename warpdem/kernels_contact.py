@@ -58,6 +58,7 @@ def sphere_contacts(
     body_w: wp.array(dtype=wp.vec3d),
     body_mass: wp.array(dtype=wp.float64),
     body_local: wp.array(dtype=wp.int32),
+    body_active: wp.array(dtype=wp.int32),
     # per-world material-pair tables, (world, material, material) flattened
     pair_e_star: wp.array(dtype=wp.float32),
     pair_g_star: wp.array(dtype=wp.float32),
@@ -94,9 +95,12 @@ def sphere_contacts(
     if status[0] != OK:
         return
     capacity = partner_new.shape[1]
+    b_i = sphere_body[i]
+    if body_active[b_i] == 0:
+        count_new[i] = 0
+        return
     x_i = sphere_x[i]
     r_i = sphere_radius[i]
-    b_i = sphere_body[i]
     world = sphere_world[i]
     mat_i = sphere_material[i]
     com_i = body_x[b_i]

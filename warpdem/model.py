@@ -15,7 +15,7 @@ import warp as wp
 
 from ._quat import quat_from_matrix, quat_multiply, quat_rotate
 from .materials import damping_ratio, effective_shear_modulus, effective_youngs_modulus
-from .scene import Scene
+from .scene import ParticleGroup, Scene
 from .timestep import rayleigh_time_step
 from .walls import Cylinder, Plane
 
@@ -41,6 +41,21 @@ class _Bodies:
     sphere_radius: list
     sphere_material: list
     sphere_counts: list
+    active: list
+
+
+_PARK = 1.0e3  # m: where bodies a factory has not created yet wait, far from everything
+
+
+def _parked(f, first: int) -> ParticleGroup:
+    """A factory's reserved bodies as an inactive particle group, each parked at its own far spot."""
+    reach = float(np.max(np.linalg.norm(f.shape.centers, axis=1) + f.shape.radii))
+    x = _PARK + (first + np.arange(f.count)) * (2.0 * reach + 1e-3)
+    pos = np.stack([x, np.full(f.count, _PARK), np.full(f.count, _PARK)], axis=1)
+    q = np.zeros((f.count, 4))
+    q[:, 3] = 1.0
+    zero = np.zeros((f.count, 3))
+    return ParticleGroup(f.shape, f.material, pos, q, zero, zero)
 
 
 def _principal_frame(inertia: np.ndarray):
@@ -80,12 +95,18 @@ class Model:
 
     # -- bodies and spheres ------------------------------------------------------------------------
     def _build_bodies(self, scenes):
-        h = _Bodies(*[[] for _ in range(15)])
+        h = _Bodies(*[[] for _ in range(16)])
         world_body_start, world_sphere_start = [0], [0]
+        self.factory_ranges = []  # (world, factory, first body, end body), global indices
         for wi, scene in enumerate(scenes):
             mat_index = {name: k for k, name in enumerate(self.world_materials[wi])}
             local = 0
-            for g in scene.particles:
+            groups = [(g, True) for g in scene.particles]
+            for f in scene.factories:
+                start = world_body_start[-1] + sum(g.count for g, _ in groups)
+                self.factory_ranges.append((wi, f, start, start + f.count))
+                groups.append((_parked(f, start), False))
+            for g, active in groups:
                 density = scene.materials[g.material].density
                 mass, com, inertia = g.shape.mass_properties(density)
                 moments, axes = _principal_frame(inertia)
@@ -109,6 +130,7 @@ class Model:
                 h.sphere_radius.append(np.tile(g.shape.radii, n))
                 h.sphere_material.append(np.full(n * g.shape.sphere_count, mat_index[g.material]))
                 h.sphere_counts.append(np.full(n, g.shape.sphere_count))
+                h.active.append(np.full(n, int(active)))
                 local += n
             world_body_start.append(world_body_start[-1] + local)
             world_sphere_start.append(world_sphere_start[-1] + scene.sphere_count)
@@ -128,6 +150,8 @@ class Model:
         self.initial = {"x": cat(h.com), "q": cat(h.q), "v": cat(h.v), "w": cat(h.w)}
         self.initial_sphere_positions = np.repeat(self.initial["x"], counts, axis=0) + quat_rotate(
             np.repeat(self.initial["q"], counts, axis=0), cat(h.sphere_local))
+        self.initial_active = cat(h.active).astype(np.int32)
+        self.initial_sphere_group = np.where(self.initial_active[sphere_body] == 1, body_world[sphere_body], -1).astype(np.int32)
         self.min_radius = float(self.sphere_radius_host.min())
         self.max_radius = float(self.sphere_radius_host.max())
         self.max_extent = float(cat(h.extent).max())
@@ -204,9 +228,10 @@ class Model:
 
     @staticmethod
     def _rayleigh_steps(scene: Scene) -> float:
-        """Smallest Rayleigh step over the materials of the scene's particles (s)."""
+        """Smallest Rayleigh step over the materials of the scene's bodies, factories' included (s)."""
+        bodies = [(g.material, g.shape) for g in scene.particles] + [(f.material, f.shape) for f in scene.factories]
         steps = []
-        for name in {g.material for g in scene.particles}:
-            r_min = min(float(g.shape.radii.min()) for g in scene.particles if g.material == name)
+        for name in {m for m, _ in bodies}:
+            r_min = min(float(shape.radii.min()) for m, shape in bodies if m == name)
             steps.append(rayleigh_time_step(scene.materials[name], r_min))
         return min(steps)

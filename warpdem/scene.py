@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._checks import finite_array, real, real_in
+from .factory import Factory
 from .materials import Interaction, Material
 from .shapes import MultiSphere
 from .walls import Cylinder, Plane
@@ -88,6 +89,7 @@ class Scene:
         self.interactions: dict[tuple[str, str], Interaction] = {}
         self.walls: list[WallSpec] = []
         self.particles: list[ParticleGroup] = []
+        self.factories: list[Factory] = []
 
     # -- materials -------------------------------------------------------------------------------
     def add_material(self, name: str, material: Material) -> None:
@@ -155,19 +157,29 @@ class Scene:
         self.particles.append(group)
         return range(first, first + n)
 
+    def add_factory(self, factory: Factory) -> range:
+        """Add a factory; its ``count`` bodies are reserved now (indices returned) and created in the run."""
+        if not isinstance(factory, Factory):
+            raise ValueError(f"factory must be a warpdem.Factory, got {type(factory).__name__}")
+        self._known(factory.material, "factory material")
+        first = self.body_count
+        self.factories.append(factory)
+        return range(first, first + factory.count)
+
     @property
     def body_count(self) -> int:
-        return sum(g.count for g in self.particles)
+        return sum(g.count for g in self.particles) + sum(f.count for f in self.factories)
 
     @property
     def sphere_count(self) -> int:
-        return sum(g.count * g.shape.sphere_count for g in self.particles)
+        return (sum(g.count * g.shape.sphere_count for g in self.particles)
+                + sum(f.count * f.shape.sphere_count for f in self.factories))
 
     def check(self) -> None:
         """Raise ValueError if the scene cannot be simulated (no bodies, a missing interaction)."""
-        if not self.particles:
-            raise ValueError("scene has no particles: call scene.add_particles(...) first")
-        body_materials = sorted({g.material for g in self.particles})
+        if not self.particles and not self.factories:
+            raise ValueError("scene has no particles: call scene.add_particles(...) or scene.add_factory(...) first")
+        body_materials = sorted({g.material for g in self.particles} | {f.material for f in self.factories})
         for i, a in enumerate(body_materials):
             for b in body_materials[i:]:
                 self.interaction(a, b)

@@ -21,6 +21,7 @@ from .kernels_status import advance_clock
 from .kernels_walls import update_walls
 from .model import Model
 from .scene import Scene
+from .spawner import Spawner
 from .state import State, WorldState, kinetic_energies, world_state
 
 __all__ = ["Simulation", "default_device"]
@@ -76,6 +77,7 @@ class Simulation:
         else:
             self.dt = real_in("dt", dt, 0.0, math.inf, low_open=True, high_open=True)
         self.state_arrays = State(self.model, capacity)
+        self.spawner = Spawner(self.model)
         self._parity = 0
         self._steps = 0
         self.cell_size = self.cell_size_factor * self.model.min_radius
@@ -108,6 +110,11 @@ class Simulation:
         while self._steps < target:
             chunk = min(self.check_interval, target - self._steps)
             with wp.ScopedDevice(self.device):
+                if self.spawner.pending:
+                    self._run_factories()
+                    event = self.spawner.next_event(self.time, self.check_interval * self.dt)
+                    if event is not None:
+                        chunk = max(1, min(chunk, int(math.ceil((event - self.time) / self.dt - 1e-9))))
                 for _ in range(chunk):
                     self._launch_step()
             self._settle(chunk)
@@ -121,6 +128,10 @@ class Simulation:
             self._launch_spheres()
         return world_state(self.model, self.state_arrays, int(world))
 
+    def factory_reports(self, world: int = 0) -> list:
+        """A :class:`~warpdem.factory.FactoryReport` per factory of ``world``: placed count and times."""
+        return [r.report for r in self.spawner.runs if r.world == world]
+
     def kinetic_energy(self) -> np.ndarray:
         """Kinetic energy (translation and rotation) of each world, J."""
         return kinetic_energies(self.model, self.state_arrays)
@@ -131,8 +142,12 @@ class Simulation:
         at most ``_MAX_CELLS`` cells (beyond that, distant cells share buckets, which stays correct;
         fewer on the CPU, where every build clears all cells serially)."""
         m = self.model
-        x = m.initial_sphere_positions
-        lo, hi = x.min(axis=0), x.max(axis=0)
+        x = m.initial_sphere_positions[m.initial_active[m.sphere_body_host] == 1]
+        boxes = [f.region.bounds() for _, f, _, _ in m.factory_ranges]
+        lo = np.min([b[0] for b in boxes] + ([x.min(axis=0)] if len(x) else []), axis=0)
+        hi = np.max([b[1] for b in boxes] + ([x.max(axis=0)] if len(x) else []), axis=0)
+        if boxes:
+            lo, hi = lo - m.max_extent, hi + m.max_extent
         for spec in m.wall_specs:
             g = spec.geometry
             if hasattr(g, "radius"):
@@ -145,6 +160,12 @@ class Simulation:
         if np.prod(dims) > cap:
             dims = np.maximum(1, np.floor(dims * (cap / np.prod(dims)) ** (1.0 / 3.0))).astype(np.int64)
         return tuple(int(d) for d in dims)
+
+    def _run_factories(self):
+        """Create the factory bodies due now, placed against the current spheres and walls."""
+        self._launch_walls()
+        self._launch_spheres()
+        self.spawner.create(self.time, self.state_arrays, self.device)
 
     def _launch_walls(self):
         m, s = self.model, self.state_arrays
@@ -164,12 +185,12 @@ class Simulation:
         old, new = s.history[self._parity], s.history[1 - self._parity]
         self._launch_walls()
         self._launch_spheres()
-        self.grid.build(s.sphere_x32, self.cell_size, groups=m.sphere_world)
+        self.grid.build(s.sphere_x32, self.cell_size, groups=s.sphere_group)
         wp.launch(sphere_contacts, dim=m.num_spheres, inputs=[
             self.grid.id, s.status, s.step, float(self.dt), float(self.overlap_limit), float(m.max_radius),
             int(m.num_materials),
             s.sphere_x, s.sphere_x32, s.sphere_v, m.sphere_radius, m.sphere_body, m.sphere_world, m.sphere_material,
-            s.body_x, s.body_w, m.body_mass, m.body_local,
+            s.body_x, s.body_w, m.body_mass, m.body_local, s.body_active,
             m.pair_e_star, m.pair_g_star, m.pair_beta, m.pair_mu_s, m.pair_mu_r,
             m.world_wall_start, m.wall_kind, s.wall_origin, m.wall_axis, m.wall_radius, m.wall_height,
             m.wall_thickness, s.wall_velocity, m.wall_material,
@@ -178,7 +199,7 @@ class Simulation:
                     s.sphere_force, s.sphere_torque, s.sphere_rolling])
         wp.launch(integrate_bodies, dim=m.num_bodies, inputs=[
             s.status, s.step, wp.float64(self.dt), wp.float64(self.max_speed), m.body_sphere_start, m.body_world,
-            m.body_local, m.body_mass, m.body_inertia, m.body_extent, m.world_gravity,
+            m.body_local, s.body_active, m.body_mass, m.body_inertia, m.body_extent, m.world_gravity,
             s.sphere_force, s.sphere_torque, s.sphere_rolling,
         ], outputs=[s.body_x, s.body_q, s.body_v, s.body_w])
         wp.launch(advance_clock, dim=1, inputs=[s.status, s.step])

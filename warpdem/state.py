@@ -51,6 +51,8 @@ class State:
         self.body_q = wp.array(ini["q"], dtype=wp.quatd, device=d)
         self.body_v = wp.array(ini["v"], dtype=wp.vec3d, device=d)
         self.body_w = wp.array(ini["w"], dtype=wp.vec3d, device=d)
+        self.body_active = wp.array(model.initial_active, dtype=wp.int32, device=d)
+        self.sphere_group = wp.array(model.initial_sphere_group, dtype=wp.int32, device=d)
         n = model.num_spheres
         self.sphere_x = wp.zeros(n, dtype=wp.vec3d, device=d)
         self.sphere_x32 = wp.zeros(n, dtype=wp.vec3f, device=d)
@@ -80,7 +82,9 @@ class WorldState:
     velocities (n, 3): of the centre of mass, m/s; angular_velocities (n, 3), rad/s;
     centers_of_mass (n, 3), m; sphere_positions (s, 3), m; sphere_radii (s,), m;
     sphere_body (s,): index of each sphere's body within the world; wall_origins (w, 3): each wall's
-    reference point (a plane's point, a cylinder's bottom centre) now, m.
+    reference point (a plane's point, a cylinder's bottom centre) now, m; active (n,): whether each
+    body exists (a factory's bodies are reserved from the start and exist once created; the others
+    are parked far away). :meth:`existing` keeps only the bodies that exist.
     """
 
     positions: np.ndarray
@@ -92,6 +96,19 @@ class WorldState:
     sphere_radii: np.ndarray
     sphere_body: np.ndarray
     wall_origins: np.ndarray
+    active: np.ndarray
+
+    def existing(self) -> "WorldState":
+        """The same state restricted to bodies that exist, bodies renumbered in order."""
+        keep = np.nonzero(self.active)[0]
+        spheres = self.active[self.sphere_body]
+        renumber = np.cumsum(self.active) - 1
+        return WorldState(
+            positions=self.positions[keep], orientations=self.orientations[keep], velocities=self.velocities[keep],
+            angular_velocities=self.angular_velocities[keep], centers_of_mass=self.centers_of_mass[keep],
+            sphere_positions=self.sphere_positions[spheres], sphere_radii=self.sphere_radii[spheres],
+            sphere_body=renumber[self.sphere_body[spheres]], wall_origins=self.wall_origins,
+            active=np.ones(len(keep), dtype=bool))
 
 
 def world_state(model: Model, state: State, world: int) -> WorldState:
@@ -114,6 +131,7 @@ def world_state(model: Model, state: State, world: int) -> WorldState:
         sphere_radii=model.sphere_radius_host[s0:s1].copy(),
         sphere_body=(model.sphere_body_host[s0:s1] - b0).astype(np.int64),
         wall_origins=state.wall_origin.numpy()[w0:w1].copy(),
+        active=state.body_active.numpy()[b0:b1].astype(bool),
     )
 
 

@@ -58,3 +58,22 @@ class Cylinder:
         object.__setattr__(self, "axis", tuple(_unit("axis", self.axis)))
         for name in ("radius", "height", "thickness"):
             object.__setattr__(self, name, real_in(name, getattr(self, name), 0.0, math.inf, low_open=True, high_open=True))
+
+
+def plane_distance(points: np.ndarray, point, normal) -> np.ndarray:
+    """Signed distance (m) of points (n, 3) from a plane, positive on the side ``normal`` points to."""
+    return (np.asarray(points) - np.asarray(point)) @ np.asarray(normal)
+
+
+def cylinder_distance(points: np.ndarray, center, axis, radius: float, height: float, thickness: float) -> np.ndarray:
+    """Distance (m) of points (n, 3) from a tube wall, negative inside the wall material (host twin of
+    ``kernels_walls.cylinder_distance``)."""
+    rel = np.asarray(points) - np.asarray(center)
+    a = np.asarray(axis)
+    z = rel @ a
+    rho = np.linalg.norm(rel - z[:, None] * a, axis=1)
+    d_rho = rho - np.clip(rho, radius, radius + thickness)
+    d_z = z - np.clip(z, 0.0, height)
+    outside = np.hypot(d_rho, d_z)
+    depth = np.minimum.reduce([rho - radius, radius + thickness - rho, z, height - z])
+    return np.where(outside > 0.0, outside, -depth)

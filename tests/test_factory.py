@@ -1,0 +1,81 @@
+"""Particle factories: scheduled creation, no overlaps at creation, seeded placement, honest reports."""
+
+import numpy as np
+import pytest
+
+import warpdem as wd
+from helpers import DEVICE, ball_scene, rod
+
+
+def _factory_scene(seed, count=12, rate=2000.0, region=None, gravity=(0, 0, 0)):
+    scene = ball_scene(gravity=gravity)
+    scene.add_wall(wd.Cylinder(center=(0, 0, 0), radius=0.02, height=0.03, thickness=2e-3), material="steel")
+    scene.add_particles(rod(), "glass", positions=[[0.0, 0.0, 0.012]])  # something to avoid
+    region = region or wd.Box(lower=(-0.012, -0.012, 0.004), upper=(0.012, 0.012, 0.02))
+    scene.add_factory(wd.Factory(rod(), material="glass", region=region, rate=rate, count=count, seed=seed))
+    return scene
+
+
+def _overlaps(state, walls):
+    """Smallest gap (m) between spheres of different bodies, and between spheres and the walls."""
+    s = state.existing()
+    x, r, b = s.sphere_positions, s.sphere_radii, s.sphere_body
+    d = np.linalg.norm(x[:, None] - x[None], axis=2) - (r[:, None] + r[None])
+    d[b[:, None] == b[None]] = np.inf
+    from warpdem.walls import cylinder_distance, plane_distance
+    floor = plane_distance(x, s.wall_origins[0], (0, 0, 1)) - r
+    tube = cylinder_distance(x, s.wall_origins[1], (0, 0, 1), 0.02, 0.03, 2e-3) - r
+    return d.min(), min(floor.min(), tube.min())
+
+
+def test_factory_creates_on_schedule_without_overlaps():
+    sim = wd.Simulation(_factory_scene(seed=3), device=DEVICE, dt=1e-5)
+    sim.step(300)  # 3 ms: 12 bodies due at 0.5 ms intervals by 5.5 ms
+    report = sim.factory_reports(0)[0]
+    assert report.placed == 6 and not report.done
+    np.testing.assert_allclose(report.times, np.arange(6) / 2000.0, atol=1.5e-5)
+    sim.step(600)
+    report = sim.factory_reports(0)[0]
+    assert report.done and report.behind_since is None
+    state = sim.state(0)
+    assert state.active.all()
+    gap_bodies, gap_walls = _overlaps(state, sim.model.wall_specs)
+    assert gap_bodies > 0.0 and gap_walls > 0.0  # nothing moves without gravity: creation gaps persist
+
+
+def test_same_seed_places_the_same_bodies():
+    states = []
+    for seed in (5, 5, 6):
+        sim = wd.Simulation(_factory_scene(seed=seed), device=DEVICE, dt=1e-5)
+        sim.step(700)
+        states.append(sim.state(0).existing())
+    np.testing.assert_array_equal(states[0].positions, states[1].positions)
+    np.testing.assert_array_equal(states[0].orientations, states[1].orientations)
+    assert not np.allclose(states[0].positions, states[2].positions)
+
+
+def test_factory_that_cannot_keep_its_rate_keeps_trying_and_reports():
+    small = wd.Box(lower=(-0.004, -0.004, 0.004), upper=(0.004, 0.004, 0.006))
+    sim = wd.Simulation(_factory_scene(seed=1, count=20, rate=1e4, region=small, gravity=(0, 0, -9.81)),
+                        device=DEVICE, dt=1e-5)
+    sim.step(200)
+    report = sim.factory_reports(0)[0]
+    assert 0 < report.placed < 20
+    assert report.behind_since is not None and report.failed_attempts > 0
+    assert "fell behind its rate" in report.summary()
+    placed = report.placed
+    sim.step(3000)  # bodies fall away from the region and the factory catches up
+    report = sim.factory_reports(0)[0]
+    assert report.placed > placed
+    assert report.times == sorted(report.times)
+
+
+def test_factory_input_is_checked():
+    with pytest.raises(ValueError, match=r"rate must lie in \(0, inf\)"):
+        wd.Factory(rod(), material="glass", region=wd.Disc(center=(0, 0, 0.1), radius=0.01), rate=0.0, count=3)
+    with pytest.raises(ValueError, match="region must be a warpdem.Box or warpdem.Disc"):
+        wd.Factory(rod(), material="glass", region=(0, 0, 0), rate=10.0, count=3)
+    scene = ball_scene()
+    with pytest.raises(ValueError, match="factory material 'sand' is not a known material"):
+        scene.add_factory(wd.Factory(rod(), material="sand", region=wd.Disc(center=(0, 0, 0.1), radius=0.01),
+                                     rate=10.0, count=3))

@@ -1,0 +1,138 @@
+"""Runs the factories of a batch: decides when bodies are due and finds them free poses.
+
+Factory bodies are reserved in the model, parked far away and inactive (out of the broadphase
+and the integration) until they are created. Creation happens on the host between chunks of
+steps: it reads the current sphere and wall positions, draws poses from the factory's generator
+and keeps the first one that overlaps neither a sphere nor a wall, then activates the body on the
+device.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from ._quat import quat_multiply, quat_rotate
+from .factory import Factory, FactoryReport, random_quaternions
+from .kernels_bodies import activate_bodies
+from .walls import Cylinder, Plane, cylinder_distance, plane_distance
+
+__all__ = ["Spawner"]
+
+
+@dataclass
+class _Run:
+    world: int
+    factory: Factory
+    bodies: np.ndarray  # global body indices reserved for this factory
+    local_sphere_offsets: np.ndarray  # template sphere centres in the body frame (m)
+    radii: np.ndarray
+    rng: np.random.Generator
+    report: FactoryReport
+
+
+class Spawner:
+    """The factories of all worlds of one model."""
+
+    def __init__(self, model):
+        self.model = model
+        self.runs = [
+            _Run(w, f, np.arange(b0, b1), f.shape.centers, f.shape.radii, np.random.default_rng(f.seed), FactoryReport(f.count))
+            for (w, f, b0, b1) in model.factory_ranges
+        ]
+        self.active = model.initial_active.astype(bool).copy()
+
+    @property
+    def pending(self) -> bool:
+        return any(not r.report.done for r in self.runs)
+
+    def next_event(self, time: float, retry: float) -> float | None:
+        """Simulated time of the next creation try after ``time``, or None when all are placed."""
+        times = []
+        for r in self.runs:
+            if r.report.done:
+                continue
+            t = r.factory.due_time(r.report.placed)
+            times.append(t if t > time else time + retry)
+        return min(times) if times else None
+
+    def create(self, time: float, state, device) -> int:
+        """Create every body that is due at ``time`` and fits; returns how many were created."""
+        due = [r for r in self.runs if r.report.placed < r.factory.due(time)]
+        if not due:
+            return 0
+        m = self.model
+        x = state.sphere_x.numpy()
+        walls = state.wall_origin.numpy()
+        sphere_active = self.active[m.sphere_body_host]
+        ids, coms, quats, vels = [], [], [], []
+        for r in due:
+            s0, s1 = m.world_sphere_start[r.world], m.world_sphere_start[r.world + 1]
+            mask = sphere_active[s0:s1]
+            near_x = x[s0:s1][mask]
+            near_r = m.sphere_radius_host[s0:s1][mask]
+            w0, w1 = m.world_wall_start_host[r.world], m.world_wall_start_host[r.world + 1]
+            while r.report.placed < r.factory.due(time):
+                pose = self._find_pose(r, near_x, near_r, m.wall_specs[w0:w1], walls[w0:w1])
+                if pose is None:
+                    if r.report.behind_since is None:
+                        r.report.behind_since = time
+                    break
+                origin, q, spheres = pose
+                b = r.bodies[r.report.placed]
+                ids.append(b)
+                coms.append(origin + quat_rotate(q, m.body_com_local[b]))
+                quats.append(quat_multiply(q, m.body_q_principal[b]))
+                vels.append(r.factory.velocity)
+                near_x = np.concatenate([near_x, spheres])
+                near_r = np.concatenate([near_r, r.radii])
+                self.active[b] = True
+                r.report.placed += 1
+                r.report.times.append(time)
+        if ids:
+            wp.launch(activate_bodies, dim=len(ids), device=device, inputs=[
+                wp.array(np.array(ids, dtype=np.int32), dtype=wp.int32, device=device),
+                wp.array(np.array(coms), dtype=wp.vec3d, device=device),
+                wp.array(np.array(quats), dtype=wp.quatd, device=device),
+                wp.array(np.array(vels), dtype=wp.vec3d, device=device),
+                m.body_sphere_start, m.body_world,
+            ], outputs=[state.body_x, state.body_q, state.body_v, state.body_w, state.body_active, state.sphere_group])
+        return len(ids)
+
+    @staticmethod
+    def _find_pose(r: _Run, near_x, near_r, wall_specs, wall_origins):
+        """A random pose of the run's template that overlaps nothing, or None after max_attempts."""
+        reach = float(np.max(np.linalg.norm(r.local_sphere_offsets, axis=1) + r.radii))
+        r_max = float(near_r.max()) if len(near_r) else 0.0
+        for _ in range(r.factory.max_attempts):
+            origin = r.factory.region.sample(r.rng)
+            q = random_quaternions(r.rng, 1)[0]
+            spheres = origin + quat_rotate(np.repeat(q[None], len(r.radii), 0), r.local_sphere_offsets)
+            if not _clear_of_walls(spheres, r.radii, wall_specs, wall_origins):
+                r.report.failed_attempts += 1
+                continue
+            if len(near_x):
+                close = np.nonzero(np.sum((near_x - origin) ** 2, axis=1) < (reach + r_max) ** 2)[0]
+                if len(close):
+                    d = np.linalg.norm(spheres[:, None, :] - near_x[close][None], axis=2)
+                    if np.any(d < r.radii[:, None] + near_r[close][None]):
+                        r.report.failed_attempts += 1
+                        continue
+            return origin, q, spheres
+        return None
+
+
+def _clear_of_walls(spheres, radii, specs, origins) -> bool:
+    for spec, origin in zip(specs, origins):
+        g = spec.geometry
+        if isinstance(g, Plane):
+            d = plane_distance(spheres, origin, g.normal)
+        elif isinstance(g, Cylinder):
+            d = cylinder_distance(spheres, origin, g.axis, g.radius, g.height, g.thickness)
+        else:  # pragma: no cover - Scene.add_wall admits only these
+            raise TypeError(type(g))
+        if np.any(d < radii):
+            return False
+    return True
