@@ -1,5 +1,6 @@
 """warpdem: multi-sphere Hertz-Mindlin DEM on NVIDIA Warp, batched worlds, CPU and CUDA."""
 
+from . import measure, scenarios
 from .errors import ContactCapacityError, SimulationError, WarpDemError
 from .factory import Box, Disc, Factory, FactoryReport
 from .materials import Interaction, Material
@@ -31,6 +32,8 @@ __all__ = [
     "WorldState",
     "default_device",
     "hollow_stem",
+    "measure",
     "rayleigh_time_step",
+    "scenarios",
     "tube_mass_properties",
 ]

@@ -1,6 +1,11 @@
 """The ``warpdem`` command line.
 
+    warpdem pile [--preset quick] [--set stem_stem_static_friction=0.27 ...] [--seed 0]
+                 [--device cpu|cuda] [--rerun PATH|spawn] [--out result.json]
     warpdem settle [--stems N] [--time T] [--seed S] [--device cpu|cuda] [--out result.json]
+
+``pile`` (the default command) runs the cylinder-lifting angle-of-repose test of the reference
+study and prints the angle; with no arguments it runs the quick preset, on CUDA if present.
 
 ``settle`` lays study stems in the steel tube and lets them settle under gravity until the bed is
 at rest (kinetic energy per body below a threshold) or the time limit is reached, printing the
@@ -59,9 +64,62 @@ def _settle(args) -> int:
     return 0
 
 
+def _parse_set(items) -> dict[str, float]:
+    params = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"warpdem pile: --set takes NAME=VALUE, got {item!r}")
+        try:
+            params[name.strip()] = float(value)
+        except ValueError:
+            raise SystemExit(f"warpdem pile: --set {name}: {value!r} is not a number") from None
+    return params
+
+
+def _pile(args) -> int:
+    import warp as wp
+
+    from . import scenarios
+
+    wp.config.log_level = wp.LOG_WARNING
+    try:
+        params = scenarios.resolve_parameters(_parse_set(args.set))
+        preset = scenarios.PRESETS[args.preset]
+    except ValueError as e:
+        raise SystemExit(f"warpdem pile: {e}") from None
+    print(f"cylinder-lifting test, preset {preset.name!r}, seed {args.seed}"
+          + (f"\n  {preset.demonstration}" if preset.demonstration else ""), flush=True)
+    print("  " + ", ".join(f"{k}={v:g}" for k, v in params.items()), flush=True)
+    result = scenarios.cylinder_lift(params, preset=preset, seed=args.seed, device=args.device, log=args.rerun,
+                                     progress=not args.quiet)
+    for ph in result.phases:
+        print(f"  {ph['name']:<7} {ph['start']:7.3f} -> {ph['end']:7.3f} s  ({ph['reason']})")
+    print(f"  factory: {result.factory}")
+    if result.limits_reached:
+        print(f"  time limit reached in: {', '.join(result.limits_reached)}")
+    sectors = ", ".join("-" if a != a else f"{a:.1f}" for a in result.sector_angles)
+    print(f"angle of repose: {result.angle:.2f} deg (sectors {sectors}; spread {result.spread:.2f} deg), "
+          f"pile {result.pile_height * 1e3:.1f} mm high, {result.pile_radius * 1e3:.1f} mm radius; "
+          f"{result.simulated_time:.3f} s simulated in {result.wall_time:.1f} s on {result.device}")
+    with open(args.out, "w") as fh:
+        fh.write(result.to_json(indent=2))
+    print(f"result written to {args.out}" + (f"; rerun recording {args.rerun}" if args.rerun else ""))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="warpdem", description="DEM calibration tools on NVIDIA Warp")
     sub = ap.add_subparsers(dest="command")
+    p = sub.add_parser("pile", help="the cylinder-lifting angle-of-repose test (default)")
+    p.add_argument("--preset", default="quick", choices=["paper", "quick", "tiny"])
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="a coefficient by its name (repeatable); the others take the middle of their range")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default=None, help="cpu or cuda (default: cuda if present)")
+    p.add_argument("--rerun", default=None, metavar="PATH|spawn", help="write a rerun recording (or spawn a viewer)")
+    p.add_argument("--out", default="result.json", help="where to write the result JSON (default result.json)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     s = sub.add_parser("settle", help="settle a bed of study stems in the steel tube")
     s.add_argument("--stems", type=int, default=30)
     s.add_argument("--time", type=float, default=0.05, help="time limit, simulated s")
@@ -71,13 +129,11 @@ def main(argv=None) -> int:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--device", default=None, help="cpu or cuda (default: cuda if present)")
     s.add_argument("--out", default=None, help="write the result as JSON here")
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] not in ("pile", "settle", "-h", "--help"):
+        argv = ["pile"] + argv
     args = ap.parse_args(argv)
-    if args.command in (None, "settle"):
-        if args.command is None:
-            args = ap.parse_args(["settle"] + list(argv or sys.argv[1:]))
-        return _settle(args)
-    ap.error(f"unknown command {args.command}")
-    return 2
+    return _pile(args) if args.command == "pile" else _settle(args)
 
 
 if __name__ == "__main__":

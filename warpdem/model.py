@@ -221,7 +221,7 @@ class Model:
         self.wall_height = arr([r[4] for r in rows], wp.float64)
         self.wall_thickness = arr([r[5] for r in rows], wp.float64)
         self.wall_velocity0 = arr([r[6].velocity for r in rows], wp.vec3d, (3,))
-        self.wall_start = arr([r[6].start_time for r in rows], wp.float64)
+        self.wall_start = arr([min(r[6].start_time, 1e300) for r in rows], wp.float64)
         self.wall_stop = arr([r[6].stop_time if math.isfinite(r[6].stop_time) else 1e300 for r in rows], wp.float64)
         self.wall_material = arr([r[7] for r in rows], wp.int32)
         self.world_wall_start_host = np.array(start)

@@ -125,12 +125,14 @@ class Scene:
     def add_wall(self, geometry, material: str, velocity=(0.0, 0.0, 0.0), start_time: float = 0.0,
                  stop_time: float = math.inf) -> int:
         """Add a plane or cylinder wall moving with ``velocity`` (m/s) between ``start_time`` and
-        ``stop_time`` (s). Returns the wall's index in the scene."""
+        ``stop_time`` (s); ``start_time=math.inf`` keeps it at rest until
+        :meth:`Simulation.set_wall_motion` starts it. Returns the wall's index in the scene."""
         if not isinstance(geometry, (Plane, Cylinder)):
             raise ValueError(f"wall geometry must be a warpdem.Plane or warpdem.Cylinder, got {type(geometry).__name__}")
         self._known(material)
         v = finite_array("velocity", velocity, (3,))[0]
-        t0 = real_in("start_time", start_time, 0.0, math.inf, low_open=False, high_open=True)
+        t0 = math.inf if start_time == math.inf else real_in("start_time", start_time, 0.0, math.inf,
+                                                             low_open=False, high_open=True)
         t1 = real("stop_time", stop_time) if math.isfinite(float(stop_time)) else math.inf
         if t1 < t0:
             raise ValueError(f"stop_time must be >= start_time ({t0:g}), got {t1:g}")

@@ -132,6 +132,28 @@ class Simulation:
         """A :class:`~warpdem.factory.FactoryReport` per factory of ``world``: placed count and times."""
         return [r.report for r in self.spawner.runs if r.world == world]
 
+    def set_wall_motion(self, world: int, wall: int, start_time: float | None = None,
+                        stop_time: float | None = None) -> None:
+        """Change when wall ``wall`` (its index in the world's scene) of ``world`` moves, s.
+
+        The wall keeps its velocity; its displacement stays continuous only if the change does not
+        rewrite a moving interval that has already passed (the scenario starts a lift now and stops
+        it later).
+        """
+        m, s = self.model, self.state_arrays
+        if not (0 <= int(world) < self.num_worlds):
+            raise ValueError(f"world must lie in [0, {self.num_worlds - 1}], got {world}")
+        first, end = m.world_wall_start_host[world], m.world_wall_start_host[world + 1]
+        if not (0 <= int(wall) < end - first):
+            raise ValueError(f"wall must lie in [0, {end - first - 1}] for world {world}, got {wall}")
+        k = int(first + wall)
+        for arr, value, name in ((s.wall_start, start_time, "start_time"), (s.wall_stop, stop_time, "stop_time")):
+            if value is not None:
+                v = real_in(name, value, 0.0, math.inf, low_open=False, high_open=False)
+                host = arr.numpy()
+                host[k] = min(v, 1e300)
+                arr.assign(host)
+
     def kinetic_energy(self) -> np.ndarray:
         """Kinetic energy (translation and rotation) of each world, J."""
         return kinetic_energies(self.model, self.state_arrays)
@@ -171,7 +193,7 @@ class Simulation:
         m, s = self.model, self.state_arrays
         if m.num_walls:
             wp.launch(update_walls, dim=m.num_walls,
-                      inputs=[s.step, wp.float64(self.dt), m.wall_origin0, m.wall_velocity0, m.wall_start, m.wall_stop],
+                      inputs=[s.step, wp.float64(self.dt), m.wall_origin0, m.wall_velocity0, s.wall_start, s.wall_stop],
                       outputs=[s.wall_origin, s.wall_velocity])
 
     def _launch_spheres(self):

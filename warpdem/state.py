@@ -63,6 +63,8 @@ class State:
         self.history = [ContactHistory(n, capacity, model.max_walls_per_world, d) for _ in range(2)]
         self.wall_origin = wp.array(model.wall_origin0.numpy(), dtype=wp.vec3d, device=d)
         self.wall_velocity = wp.zeros(model.num_walls, dtype=wp.vec3f, device=d)
+        self.wall_start = wp.array(model.wall_start.numpy(), dtype=wp.float64, device=d)
+        self.wall_stop = wp.array(model.wall_stop.numpy(), dtype=wp.float64, device=d)
         self.step = wp.zeros(1, dtype=wp.int32, device=d)
         self.status = wp.zeros(4, dtype=wp.int32, device=d)
         self.needed = wp.zeros(1, dtype=wp.int32, device=d)

@@ -1,0 +1,93 @@
+"""The cylinder-lifting scenario end to end (tiny preset), its rerun recording, and the CLI."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import warpdem as wd
+from warpdem import cli
+from helpers import DEVICE
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rrd") / "tiny.rrd"
+    result = wd.scenarios.cylinder_lift({"stem_stem_static_friction": 0.5}, preset="tiny", seed=1, device=DEVICE,
+                                        log=str(path), progress=False)
+    return result, path
+
+
+def test_tiny_run_gives_a_plausible_pile(tiny_run):
+    r, _ = tiny_run
+    assert 5.0 < r.angle < 45.0
+    valid = [a for a in r.sector_angles if math.isfinite(a)]
+    assert len(r.sector_angles) == 4 and len(valid) >= 3
+    assert len(r.excluded_sectors) == 4 - len(valid)  # a left-out sector is reported
+    assert [ph["name"] for ph in r.phases] == ["fill", "lift", "settle"]
+    assert r.phases[1]["reason"] == "tube clear"
+    assert 0.0 < r.pile_height < 0.04 and r.pile_radius > r.pile_height
+    assert r.params["stem_stem_static_friction"] == 0.5
+    assert r.params["stem_poisson"] == pytest.approx(0.35)  # the middle of 0.2-0.5
+    assert r.preset == "tiny" and r.seed == 1 and r.device == DEVICE
+    assert "test scale" in r.scaled and "placed 40 of 40" in r.factory
+    assert r.simulated_time > 0.2 and r.wall_time > 0.0
+    assert {"warpdem", "warp", "numpy"} <= set(r.versions)
+    d = json.loads(r.to_json())
+    assert d["angle"] == pytest.approx(r.angle) and d["params"] == r.params
+    # the final pile is at rest on the floor, clear of the lifted tube
+    s = r.final_state
+    assert np.all(s.sphere_positions[:, 2] - s.sphere_radii > -0.25 * s.sphere_radii)  # soft scaled stems
+    assert np.all(np.linalg.norm(s.velocities, axis=1) < 0.1)
+
+
+def test_rerun_recording_holds_the_run(tiny_run):
+    rr = pytest.importorskip("rerun")
+    result, path = tiny_run
+    store = rr.chunk.RrdReader(str(path)).stream().collect()
+    rows = {}
+    for chunk in store.stream().to_chunks():
+        rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+    for entity in ("/world/floor", "/world/tube", "/world/stems", "/metrics/kinetic_energy", "/metrics/tube_height",
+                   "/params", "/result"):
+        assert entity in rows, entity
+    assert rows["/world/stems"] >= 10 and rows["/world/tube"] >= 10  # frames on the sim_time timeline
+    assert rows["/metrics/kinetic_energy"] > 100
+    for k, angle in enumerate(result.sector_angles):
+        assert f"/world/profile/sector_{k}" in rows
+        assert (f"/world/fit/sector_{k}" in rows) == math.isfinite(angle)  # a fitted line per measured sector
+
+
+def test_cli_runs_the_pile_through_its_entry_point(tmp_path, capsys):
+    out = tmp_path / "result.json"
+    code = cli.main(["pile", "--preset", "tiny", "--set", "stem_stem_rolling_friction=0.12", "--seed", "2",
+                     "--device", DEVICE, "--out", str(out), "--quiet"])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "angle of repose:" in text and "result written to" in text
+    d = json.loads(out.read_text())
+    assert d["params"]["stem_stem_rolling_friction"] == 0.12 and d["seed"] == 2
+    assert 5.0 < d["angle"] < 50.0
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--set", "stem_friction=0.3"], "unknown parameter 'stem_friction'"),
+    (["--set", "stem_stem_static_friction=0.9"], r"stem_stem_static_friction must lie in \[0.2, 0.6\]"),
+    (["--set", "stem_poisson"], "--set takes NAME=VALUE"),
+    (["--set", "stem_poisson=abc"], "is not a number"),
+])
+def test_cli_refuses_bad_parameters(args, message):
+    with pytest.raises(SystemExit, match=message):
+        cli.main(["pile", "--preset", "tiny"] + args)
+
+
+def test_scenario_refuses_bad_parameters():
+    with pytest.raises(ValueError, match="unknown parameter 'poisson'"):
+        wd.scenarios.cylinder_lift({"poisson": 0.3}, preset="tiny")
+    with pytest.raises(ValueError, match=r"stem_shear_modulus must lie in \[5e\+07, 9e\+07\]"):
+        wd.scenarios.cylinder_lift({"stem_shear_modulus": 1e9}, preset="tiny")
+    with pytest.raises(ValueError, match="stem_stem_restitution must be finite"):
+        wd.scenarios.cylinder_lift({"stem_stem_restitution": float("nan")}, preset="tiny")
+    with pytest.raises(ValueError, match="preset must be one of paper, quick, tiny"):
+        wd.scenarios.cylinder_lift(preset="huge")

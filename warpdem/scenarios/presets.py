@@ -1,0 +1,84 @@
+"""Presets of the cylinder-lifting test: the study's protocol and its scaled-down demonstrations."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+__all__ = ["PRESETS", "Preset"]
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Everything that sets the size and length of a cylinder-lifting run (SI units).
+
+    The stem template is ``hollow_stem(stem_outer_diameter, stem_wall_thickness, stem_length,
+    rings=stem_rings)``; ``stiffness_scale`` multiplies the stem's shear modulus (1 = as given);
+    the factory fills a disc slab above the tube at ``fill_rate`` bodies/s with ``fill_velocity``
+    downwards; a phase ends when the mean kinetic energy per stem falls below that of a stem moving
+    at ``rest_speed`` (after ``min_phase_time``), or at its time limit (which is reported).
+    """
+
+    name: str
+    stems: int
+    stem_outer_diameter: float
+    stem_wall_thickness: float
+    stem_length: float
+    stem_rings: int | None
+    stiffness_scale: float
+    tube_radius: float
+    tube_height: float
+    tube_thickness: float
+    lift_speed: float
+    fill_height: float
+    fill_radius: float
+    fill_slab: float
+    fill_rate: float
+    fill_velocity: float
+    rest_speed: float
+    min_phase_time: float
+    fill_time_limit: float
+    lift_time_limit: float
+    settle_time_limit: float
+    rayleigh_fraction: float
+    check_period: float
+    frame_rate: float
+    measure_sectors: int
+    measure_bin_width: float
+    measure_min_points: int
+    demonstration: str | None
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+PRESETS = {
+    "paper": Preset(
+        name="paper", stems=500, stem_outer_diameter=5.2e-3, stem_wall_thickness=1e-3, stem_length=25e-3,
+        stem_rings=None, stiffness_scale=1.0, tube_radius=0.05, tube_height=0.18, tube_thickness=2e-3,
+        lift_speed=0.05, fill_height=0.185, fill_radius=0.035, fill_slab=0.08, fill_rate=5000.0, fill_velocity=0.5,
+        rest_speed=0.005, min_phase_time=0.2, fill_time_limit=2.5, lift_time_limit=4.0, settle_time_limit=1.5,
+        rayleigh_fraction=0.2, check_period=2e-3, frame_rate=30.0,
+        measure_sectors=8, measure_bin_width=5.2e-3, measure_min_points=4, demonstration=None,
+    ),
+    "quick": Preset(
+        name="quick", stems=60, stem_outer_diameter=5.2e-3, stem_wall_thickness=2e-3, stem_length=25e-3,
+        stem_rings=None, stiffness_scale=0.01, tube_radius=0.025, tube_height=0.08, tube_thickness=2e-3,
+        lift_speed=0.05, fill_height=0.085, fill_radius=0.012, fill_slab=0.04, fill_rate=2000.0, fill_velocity=0.5,
+        rest_speed=0.01, min_phase_time=0.1, fill_time_limit=1.0, lift_time_limit=1.5, settle_time_limit=0.8,
+        rayleigh_fraction=0.2, check_period=2e-3, frame_rate=30.0,
+        measure_sectors=8, measure_bin_width=4e-3, measure_min_points=4,
+        demonstration=("demonstration scale: 60 stems instead of 500; coarse stems of 66 spheres (2 mm spheres, "
+                       "6 per ring) instead of 308; stem shear modulus x 0.01; tube 50 mm x 80 mm instead of "
+                       "100 mm x 180 mm"),
+    ),
+    "tiny": Preset(
+        name="tiny", stems=40, stem_outer_diameter=5.2e-3, stem_wall_thickness=2e-3, stem_length=10e-3,
+        stem_rings=4, stiffness_scale=0.002, tube_radius=0.016, tube_height=0.04, tube_thickness=2e-3,
+        lift_speed=0.1, fill_height=0.043, fill_radius=0.009, fill_slab=0.03, fill_rate=2000.0, fill_velocity=0.5,
+        rest_speed=0.02, min_phase_time=0.05, fill_time_limit=0.6, lift_time_limit=0.6, settle_time_limit=0.4,
+        rayleigh_fraction=0.2, check_period=2e-3, frame_rate=30.0,
+        measure_sectors=4, measure_bin_width=3e-3, measure_min_points=3,
+        demonstration=("test scale: 40 short stems (10 mm, 24 spheres) instead of 500 stems of 308 spheres; stem "
+                       "shear modulus x 0.002; tube 32 mm x 40 mm; lifted at 0.1 m/s instead of 0.05 m/s"),
+    ),
+}
