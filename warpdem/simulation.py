@@ -112,7 +112,7 @@ class Simulation:
             with wp.ScopedDevice(self.device):
                 if self.spawner.pending:
                     self._run_factories()
-                    event = self.spawner.next_event(self.time, self.check_interval * self.dt)
+                    event = self.spawner.next_event()
                     if event is not None:
                         chunk = max(1, min(chunk, int(math.ceil((event - self.time) / self.dt - 1e-9))))
                 for _ in range(chunk):
@@ -187,7 +187,7 @@ class Simulation:
         """Create the factory bodies due now, placed against the current spheres and walls."""
         self._launch_walls()
         self._launch_spheres()
-        self.spawner.create(self.time, self.state_arrays, self.device)
+        self.spawner.create(self.time, self.state_arrays, self.device, retry=self.check_interval * self.dt)
 
     def _launch_walls(self):
         m, s = self.model, self.state_arrays

@@ -31,6 +31,7 @@ class _Run:
     radii: np.ndarray
     rng: np.random.Generator
     report: FactoryReport
+    next_try: float = 0.0  # s: this run is looked at no earlier, so other worlds' events never change it
 
 
 class Spawner:
@@ -42,25 +43,25 @@ class Spawner:
             _Run(w, f, np.arange(b0, b1), f.shape.centers, f.shape.radii, np.random.default_rng(f.seed), FactoryReport(f.count))
             for (w, f, b0, b1) in model.factory_ranges
         ]
+        for r in self.runs:
+            r.next_try = r.factory.due_time(0)
         self.active = model.initial_active.astype(bool).copy()
 
     @property
     def pending(self) -> bool:
         return any(not r.report.done for r in self.runs)
 
-    def next_event(self, time: float, retry: float) -> float | None:
-        """Simulated time of the next creation try after ``time``, or None when all are placed."""
-        times = []
-        for r in self.runs:
-            if r.report.done:
-                continue
-            t = r.factory.due_time(r.report.placed)
-            times.append(t if t > time else time + retry)
+    def next_event(self) -> float | None:
+        """Simulated time of the next creation try, or None when all are placed."""
+        times = [r.next_try for r in self.runs if not r.report.done]
         return min(times) if times else None
 
-    def create(self, time: float, state, device) -> int:
-        """Create every body that is due at ``time`` and fits; returns how many were created."""
-        due = [r for r in self.runs if r.report.placed < r.factory.due(time)]
+    def create(self, time: float, state, device, retry: float) -> int:
+        """Create the bodies due at ``time`` that fit, for the runs whose next try has come; a run that
+        could not place a due body tries again ``retry`` s later. Returns how many were created."""
+        eps = 1e-12 + 1e-9 * abs(time)
+        due = [r for r in self.runs
+               if not r.report.done and r.next_try <= time + eps and r.report.placed < r.factory.due(time + eps)]
         if not due:
             return 0
         m = self.model
@@ -74,11 +75,13 @@ class Spawner:
             near_x = x[s0:s1][mask]
             near_r = m.sphere_radius_host[s0:s1][mask]
             w0, w1 = m.world_wall_start_host[r.world], m.world_wall_start_host[r.world + 1]
-            while r.report.placed < r.factory.due(time):
+            r.next_try = None
+            while r.report.placed < r.factory.due(time + eps):
                 pose = self._find_pose(r, near_x, near_r, m.wall_specs[w0:w1], walls[w0:w1])
                 if pose is None:
                     if r.report.behind_since is None:
                         r.report.behind_since = time
+                    r.next_try = time + retry
                     break
                 origin, q, spheres = pose
                 b = r.bodies[r.report.placed]
@@ -91,6 +94,8 @@ class Spawner:
                 self.active[b] = True
                 r.report.placed += 1
                 r.report.times.append(time)
+            if r.next_try is None:
+                r.next_try = r.factory.due_time(r.report.placed) if not r.report.done else np.inf
         if ids:
             wp.launch(activate_bodies, dim=len(ids), device=device, inputs=[
                 wp.array(np.array(ids, dtype=np.int32), dtype=wp.int32, device=device),

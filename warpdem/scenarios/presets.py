@@ -61,15 +61,15 @@ PRESETS = {
         measure_sectors=8, measure_bin_width=5.2e-3, measure_min_points=4, demonstration=None,
     ),
     "quick": Preset(
-        name="quick", stems=60, stem_outer_diameter=5.2e-3, stem_wall_thickness=2e-3, stem_length=25e-3,
+        name="quick", stems=90, stem_outer_diameter=5.2e-3, stem_wall_thickness=2e-3, stem_length=25e-3,
         stem_rings=None, stiffness_scale=0.01, tube_radius=0.025, tube_height=0.08, tube_thickness=2e-3,
-        lift_speed=0.05, fill_height=0.085, fill_radius=0.012, fill_slab=0.04, fill_rate=2000.0, fill_velocity=0.5,
-        rest_speed=0.01, min_phase_time=0.1, fill_time_limit=1.0, lift_time_limit=1.5, settle_time_limit=0.8,
+        lift_speed=0.1, fill_height=0.085, fill_radius=0.012, fill_slab=0.05, fill_rate=2000.0, fill_velocity=0.5,
+        rest_speed=0.01, min_phase_time=0.1, fill_time_limit=1.0, lift_time_limit=1.0, settle_time_limit=0.6,
         rayleigh_fraction=0.2, check_period=2e-3, frame_rate=30.0,
         measure_sectors=8, measure_bin_width=4e-3, measure_min_points=4,
-        demonstration=("demonstration scale: 60 stems instead of 500; coarse stems of 66 spheres (2 mm spheres, "
+        demonstration=("demonstration scale: 90 stems instead of 500; coarse stems of 66 spheres (2 mm spheres, "
                        "6 per ring) instead of 308; stem shear modulus x 0.01; tube 50 mm x 80 mm instead of "
-                       "100 mm x 180 mm"),
+                       "100 mm x 180 mm, lifted at 0.1 m/s instead of 0.05 m/s"),
     ),
     "tiny": Preset(
         name="tiny", stems=40, stem_outer_diameter=5.2e-3, stem_wall_thickness=2e-3, stem_length=10e-3,

@@ -1,0 +1,101 @@
+"""The Gymnasium environments on the CPU with the tiny preset."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import envs
+from envs import CylinderLiftEnv, CylinderLiftVectorEnv, PARAMETER_NAMES
+from helpers import DEVICE
+
+ACTION = np.array([0.3, 0.5])  # stem_stem_static_friction, stem_stem_rolling_friction (X4, X5)
+PARAMS = ["stem_stem_rolling_friction", "stem_stem_static_friction"]  # any order: the action is in Table 2's
+
+
+def _make(**kw):
+    return gym.make(envs.ENV_ID, preset="tiny", device=DEVICE, **kw)
+
+
+def test_registration_and_spaces():
+    env = _make()
+    assert isinstance(env.unwrapped, CylinderLiftEnv)
+    assert env.unwrapped.param_names == PARAMETER_NAMES
+    np.testing.assert_allclose(env.action_space.low, [0.2, 50e6, 0.1, 0.2, 0.05, 0.4, 0.3, 0.2])
+    np.testing.assert_allclose(env.action_space.high, [0.5, 90e6, 0.6, 0.6, 0.15, 0.8, 0.6, 0.4])
+    assert env.observation_space == gym.spaces.Box(0.0, 90.0, (1,), np.float32)
+    sub = _make(params=PARAMS, fixed={"stem_steel_rolling_friction": 0.26})
+    assert sub.unwrapped.param_names == ("stem_stem_static_friction", "stem_stem_rolling_friction")
+    np.testing.assert_allclose(sub.unwrapped.to_coded([0.4, 0.1]), [0.0, 0.0])
+    np.testing.assert_allclose(sub.unwrapped.to_physical([-1.0, 1.0]), [0.2, 0.15])
+    vec = gym.make_vec(envs.ENV_ID, num_envs=3, preset="tiny", device=DEVICE)
+    assert isinstance(vec, CylinderLiftVectorEnv)
+    assert vec.action_space.shape == (3, 8) and vec.observation_space.shape == (3, 1)
+    assert vec.metadata["autoreset_mode"] == gym.vector.AutoresetMode.DISABLED
+
+
+def test_bad_actions_and_arguments_are_refused():
+    env = _make(params=PARAMS)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"stem_stem_static_friction must lie in \[0.2, 0.6\], got 0.7"):
+        env.step(np.array([0.7, 0.1]))
+    with pytest.raises(ValueError, match="stem_stem_rolling_friction must be finite"):
+        env.step(np.array([0.3, np.nan]))
+    with pytest.raises(ValueError, match="action must have shape"):
+        env.step(np.array([0.3, 0.1, 0.2]))
+    with pytest.raises(ValueError, match="unknown parameter 'friction' in params"):
+        _make(params=["friction"])
+    with pytest.raises(ValueError, match=r"fixed\['stem_poisson'\] must lie in \[0.2, 0.5\]"):
+        _make(params=PARAMS, fixed={"stem_poisson": 0.7})
+    vec = CylinderLiftVectorEnv(2, preset="tiny", device=DEVICE)
+    with pytest.raises(RuntimeError, match="call reset"):
+        vec.step(vec.action_space.sample())
+
+
+@pytest.fixture(scope="module")
+def runs():
+    """Two single envs (seeds 7 and 8) and one vector env of two (seed 7), the same actions."""
+    phys = CylinderLiftEnv(preset="tiny", device=DEVICE, params=PARAMS).to_physical(ACTION)
+    singles = []
+    for seed in (7, 8):
+        env = _make(params=PARAMS)
+        env.reset(seed=seed)
+        singles.append(env.step(phys))
+    vec = gym.make_vec(envs.ENV_ID, num_envs=2, preset="tiny", device=DEVICE, params=PARAMS)
+    vec.reset(seed=7)
+    batch = vec.step(np.stack([phys, phys]))
+    return phys, singles, batch
+
+
+def test_step_is_a_whole_test(runs):
+    phys, singles, _ = runs
+    obs, reward, terminated, truncated, info = singles[0]
+    assert obs.shape == (1,) and obs.dtype == np.float32 and 0 < obs[0] < 90
+    assert reward == pytest.approx(-abs(info["angle"] - 30.82))
+    assert terminated is True and truncated is False
+    assert info["params"]["stem_stem_static_friction"] == pytest.approx(phys[0])
+    assert info["params"]["stem_poisson"] == pytest.approx(0.35)
+    assert info["seed"] == 7 and info["simulated_time"] > 0
+    assert len(info["sector_angles"]) + len(info["excluded_sectors"]) == 4 and len(info["sector_angles"]) >= 3
+
+
+def test_vector_env_runs_the_batch_as_worlds_matching_single_envs(runs):
+    _, singles, (obs, reward, terminated, truncated, info) = runs
+    assert obs.shape == (2, 1) and terminated.all() and not truncated.any()
+    np.testing.assert_array_equal(info["seed"], [7, 8])
+    np.testing.assert_allclose(obs[:, 0], [s[0][0] for s in singles], atol=0.05)
+    assert obs[0, 0] != obs[1, 0]  # different seeds, different piles
+
+
+def test_same_seed_and_action_give_the_same_angle(runs):
+    phys, singles, _ = runs
+    env = _make(params=PARAMS)
+    env.reset(seed=7)
+    again = env.step(phys)
+    assert again[0][0] == singles[0][0][0]
+
+
+def test_gymnasium_environment_checks():
+    env = CylinderLiftEnv(preset="tiny", device=DEVICE, params=["stem_stem_static_friction"])
+    with pytest.warns(UserWarning, match="normalized"):  # physical units, as documented
+        check_env(env, skip_render_check=True)
