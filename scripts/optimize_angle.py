@@ -1,0 +1,102 @@
+"""Find contact coefficients that reproduce a target angle of repose, through the Gymnasium env.
+
+    python scripts/optimize_angle.py [--preset quick] [--target 30.82]
+        [--params stem_stem_static_friction stem_stem_rolling_friction stem_steel_rolling_friction]
+        [--popsize 4] [--generations 4] [--seed 0] [--device cpu|cuda] [--out evaluations.csv]
+
+SciPy's differential evolution over the chosen coefficients (the others at the middle of their
+ranges), minimising (angle - target)^2. It is vectorised: each generation is one step of the
+native vector env, i.e. the whole population runs as worlds of one simulation. Every candidate is
+simulated with the same particle seed (common random numbers), so differences between candidates
+come from the coefficients rather than from the packing. Prints a progress line per generation
+and a table of the best evaluations; writes every evaluation to a CSV file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+
+import gymnasium as gym
+import numpy as np
+from scipy.optimize import differential_evolution
+
+import envs
+
+SIGNIFICANT = ["stem_stem_static_friction", "stem_stem_rolling_friction", "stem_steel_rolling_friction"]
+
+
+class BatchedObjective:
+    """(angle - target)^2 of a whole population, evaluated as one vector-env step."""
+
+    def __init__(self, args):
+        self.args = args
+        self.env = None
+        self.rows: list[dict] = []
+        self.generation = 0
+        self.start = time.perf_counter()
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:  # x: (k, population) in physical units
+        population = x.T
+        if self.env is None or self.env.num_envs != len(population):
+            self.env = gym.make_vec(envs.ENV_ID, num_envs=len(population), preset=self.args.preset,
+                                    device=self.args.device, params=self.args.params,
+                                    target_angle=self.args.target)
+        self.env.reset(seed=[self.args.seed] * len(population))
+        obs, reward, _, _, info = self.env.step(population)
+        angles = obs[:, 0].astype(np.float64)
+        for i, a in enumerate(angles):
+            row = {"generation": self.generation, "angle": float(a), "error": float(a - self.args.target)}
+            row.update({n: float(info[n][i]) for n in self.env.param_names})
+            self.rows.append(row)
+        best = min(self.rows, key=lambda r: abs(r["error"]))
+        print(f"generation {self.generation}: {len(population)} worlds, best |error| so far "
+              f"{abs(best['error']):.3f} deg (angle {best['angle']:.2f}), wall {time.perf_counter() - self.start:.0f} s",
+              flush=True)
+        self.generation += 1
+        return (angles - self.args.target) ** 2
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--preset", default="quick", choices=["paper", "quick", "tiny"])
+    ap.add_argument("--target", type=float, default=30.82, help="target angle of repose, degrees")
+    ap.add_argument("--params", nargs="+", default=SIGNIFICANT, help="coefficients to optimise")
+    ap.add_argument("--popsize", type=int, default=4, help="population per coefficient (scipy's popsize)")
+    ap.add_argument("--generations", type=int, default=4, help="generations after the initial one")
+    ap.add_argument("--seed", type=int, default=0, help="particle seed of every run, and the optimiser's seed")
+    ap.add_argument("--device", default=None)
+    ap.add_argument("--out", default="evaluations.csv")
+    args = ap.parse_args(argv)
+    import warp as wp
+    wp.config.log_level = wp.LOG_WARNING
+
+    probe = envs.CylinderLiftEnv(preset=args.preset, device=args.device, params=args.params)
+    args.params = list(probe.param_names)
+    bounds = list(zip(probe.action_space.low, probe.action_space.high))
+    objective = BatchedObjective(args)
+    print(f"optimising {', '.join(args.params)} for {args.target} deg on the {args.preset} preset", flush=True)
+    result = differential_evolution(objective, bounds, vectorized=True, updating="deferred", popsize=args.popsize,
+                                    maxiter=args.generations, seed=args.seed, polish=False, tol=0.0)
+    rows = sorted(objective.rows, key=lambda r: abs(r["error"]))
+    names = args.params
+    print("\nbest evaluations:")
+    header = f"{'rank':>4}  {'gen':>3}  " + "  ".join(f"{n:>27}" for n in names) + f"  {'angle':>7}  {'error':>7}"
+    print(header)
+    for k, r in enumerate(rows[:10]):
+        print(f"{k + 1:>4}  {r['generation']:>3}  " + "  ".join(f"{r[n]:>27.4g}" for n in names)
+              + f"  {r['angle']:>7.2f}  {r['error']:>+7.2f}")
+    print(f"\nbest: " + ", ".join(f"{n}={v:.4g}" for n, v in zip(names, result.x))
+          + f" -> angle error {np.sqrt(result.fun):.3f} deg after {len(objective.rows)} simulated tests")
+    with open(args.out, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=["generation", *names, "angle", "error"])
+        w.writeheader()
+        w.writerows(objective.rows)
+    print(f"evaluations written to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
