@@ -11,11 +11,18 @@ from warpdem import cli
 from helpers import DEVICE
 
 
+try:
+    import rerun  # noqa: F401  (a dependency; absent only on a bare GPU machine)
+    HAVE_RERUN = True
+except ImportError:
+    HAVE_RERUN = False
+
+
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     path = tmp_path_factory.mktemp("rrd") / "tiny.rrd"
     result = wd.scenarios.cylinder_lift({"stem_stem_static_friction": 0.5}, preset="tiny", seed=1, device=DEVICE,
-                                        log=str(path), progress=False)
+                                        log=str(path) if HAVE_RERUN else None, progress=False)
     return result, path
 
 

@@ -24,6 +24,7 @@ def _run(script, *args):
 
 
 def test_optimize_angle_tiny(tmp_path, capsys):
+    pytest.importorskip("scipy")
     out = tmp_path / "ev.csv"
     code = _run("optimize_angle.py", "--preset", "tiny", "--params", "stem_stem_static_friction", "--popsize", "1",
                 "--generations", "0", "--device", DEVICE, "--out", str(out))

@@ -151,7 +151,10 @@ class Model:
         self.initial_sphere_positions = np.repeat(self.initial["x"], counts, axis=0) + quat_rotate(
             np.repeat(self.initial["q"], counts, axis=0), cat(h.sphere_local))
         self.initial_active = cat(h.active).astype(np.int32)
-        self.initial_sphere_group = np.where(self.initial_active[sphere_body] == 1, body_world[sphere_body], -1).astype(np.int32)
+        # spheres of bodies not yet created sit in a group of their own, which no world queries
+        self.parking_group = len(scenes)
+        self.initial_sphere_group = np.where(self.initial_active[sphere_body] == 1, body_world[sphere_body],
+                                             self.parking_group).astype(np.int32)
         self.min_radius = float(self.sphere_radius_host.min())
         self.max_radius = float(self.sphere_radius_host.max())
         self.max_extent = float(cat(h.extent).max())
@@ -166,7 +169,9 @@ class Model:
         self.body_local = wp.array(cat(h.local), dtype=wp.int32, device=d)
         self.body_mass = wp.array(cat(h.mass), dtype=wp.float64, device=d)
         self.body_inertia = wp.array(cat(h.inertia), dtype=wp.vec3d, device=d)
-        self.body_extent = wp.array(cat(h.extent), dtype=wp.float64, device=d)
+        self.body_extent_host = cat(h.extent)
+        self.body_sphere_start_host = body_sphere_start
+        self.body_extent = wp.array(self.body_extent_host, dtype=wp.float64, device=d)
         self.world_gravity = wp.array(np.array([s.gravity for s in scenes]), dtype=wp.vec3d, device=d)
 
     # -- coefficient tables --------------------------------------------------------------------------

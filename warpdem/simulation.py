@@ -55,10 +55,12 @@ class Simulation:
             declared exploding.
         overlap_limit: overlap, as a fraction of the smaller radius, above which a run is stopped.
         check_interval: steps between the host's looks at the device status.
+        use_graphs: replay pairs of steps as captured graphs (CUDA graphs, or Warp's CPU graphs),
+            which removes the Python cost of launching each kernel; results are the same as without.
     """
 
     def __init__(self, scenes, device=None, *, dt=None, rayleigh_fraction=0.2, contact_capacity=12,
-                 cell_size_factor=2.5, max_speed=100.0, overlap_limit=0.5, check_interval=200):
+                 cell_size_factor=2.5, max_speed=100.0, overlap_limit=0.5, check_interval=200, use_graphs=True):
         if isinstance(scenes, Scene):
             scenes = [scenes]
         scenes = list(scenes)
@@ -83,6 +85,8 @@ class Simulation:
         self.cell_size = self.cell_size_factor * self.model.min_radius
         self.grid = wp.HashGrid(*self._grid_dims(), device=self.device)
         self.grid.reserve(self.model.num_spheres, with_groups=True)
+        self.use_graphs = bool(use_graphs)
+        self._graphs: dict[int, object] = {}
 
     # -- public ------------------------------------------------------------------------------------------
     @property
@@ -115,8 +119,7 @@ class Simulation:
                     event = self.spawner.next_event()
                     if event is not None:
                         chunk = max(1, min(chunk, int(math.ceil((event - self.time) / self.dt - 1e-9))))
-                for _ in range(chunk):
-                    self._launch_step()
+                self._run_steps(chunk)
             self._settle(chunk)
 
     def state(self, world: int = 0) -> WorldState:
@@ -202,6 +205,29 @@ class Simulation:
                   inputs=[s.status, s.body_x, s.body_q, s.body_v, s.body_w, m.sphere_body, m.sphere_local],
                   outputs=[s.sphere_x, s.sphere_x32, s.sphere_v])
 
+    def _run_steps(self, n: int) -> None:
+        """Launch ``n`` steps: pairs of steps replay a captured graph (one per starting parity), the
+        odd one out is launched directly."""
+        if self.use_graphs:
+            for _ in range(n // 2):
+                graph = self._graphs.get(self._parity)
+                if graph is None:
+                    graph = self._graphs[self._parity] = self._capture_pair()
+                wp.capture_launch(graph)
+            n = n % 2
+        for _ in range(n):
+            self._launch_step()
+
+    def _capture_pair(self):
+        """Record two steps (from the current parity back to it) as a graph. Everything a step reads
+        lives in device arrays that are updated in place, so replays see the current values."""
+        parity = self._parity
+        with wp.ScopedCapture(device=self.device, force_module_load=True) as capture:
+            self._launch_step()
+            self._launch_step()
+        self._parity = parity  # capture recorded the launches; replays do the flipping
+        return capture.graph
+
     def _launch_step(self):
         m, s = self.model, self.state_arrays
         old, new = s.history[self._parity], s.history[1 - self._parity]
@@ -248,6 +274,7 @@ class Simulation:
                     f"world {world}, step {step}: a sphere has {needed} contacts, more than the largest contact "
                     f"buffer ({_MAX_CAPACITY} per sphere); bodies are likely packed into each other")
             s.grow(capacity, self._parity, self.model)
+            self._graphs.clear()  # the history buffers are new arrays
             s.status.zero_()
             s.needed.zero_()
             return

@@ -66,31 +66,34 @@ class Spawner:
             return 0
         m = self.model
         x = state.sphere_x.numpy()
+        com = state.body_x.numpy()
         walls = state.wall_origin.numpy()
-        sphere_active = self.active[m.sphere_body_host]
+        extent = m.body_extent_host
         ids, coms, quats, vels = [], [], [], []
         for r in due:
-            s0, s1 = m.world_sphere_start[r.world], m.world_sphere_start[r.world + 1]
-            mask = sphere_active[s0:s1]
-            near_x = x[s0:s1][mask]
-            near_r = m.sphere_radius_host[s0:s1][mask]
+            b0, b1 = m.world_body_start[r.world], m.world_body_start[r.world + 1]
+            bodies = [b for b in range(b0, b1) if self.active[b]]
+            near = _Neighbourhood(com[bodies], extent[bodies],
+                                  [x[m.body_sphere_start_host[b]:m.body_sphere_start_host[b + 1]] for b in bodies],
+                                  [m.sphere_radius_host[m.body_sphere_start_host[b]:m.body_sphere_start_host[b + 1]]
+                                   for b in bodies])
             w0, w1 = m.world_wall_start_host[r.world], m.world_wall_start_host[r.world + 1]
             r.next_try = None
             while r.report.placed < r.factory.due(time + eps):
-                pose = self._find_pose(r, near_x, near_r, m.wall_specs[w0:w1], walls[w0:w1])
+                b = r.bodies[r.report.placed]
+                pose = self._find_pose(r, near, m.body_com_local[b], extent[b], m.wall_specs[w0:w1], walls[w0:w1])
                 if pose is None:
                     if r.report.behind_since is None:
                         r.report.behind_since = time
                     r.next_try = time + retry
                     break
                 origin, q, spheres = pose
-                b = r.bodies[r.report.placed]
+                c = origin + quat_rotate(q, m.body_com_local[b])
                 ids.append(b)
-                coms.append(origin + quat_rotate(q, m.body_com_local[b]))
+                coms.append(c)
                 quats.append(quat_multiply(q, m.body_q_principal[b]))
                 vels.append(r.factory.velocity)
-                near_x = np.concatenate([near_x, spheres])
-                near_r = np.concatenate([near_r, r.radii])
+                near.add(c, extent[b], spheres, r.radii)
                 self.active[b] = True
                 r.report.placed += 1
                 r.report.times.append(time)
@@ -107,26 +110,46 @@ class Spawner:
         return len(ids)
 
     @staticmethod
-    def _find_pose(r: _Run, near_x, near_r, wall_specs, wall_origins):
+    def _find_pose(r: _Run, near: "_Neighbourhood", com_local, extent: float, wall_specs, wall_origins):
         """A random pose of the run's template that overlaps nothing, or None after max_attempts."""
-        reach = float(np.max(np.linalg.norm(r.local_sphere_offsets, axis=1) + r.radii))
-        r_max = float(near_r.max()) if len(near_r) else 0.0
+        n = len(r.radii)
         for _ in range(r.factory.max_attempts):
             origin = r.factory.region.sample(r.rng)
             q = random_quaternions(r.rng, 1)[0]
-            spheres = origin + quat_rotate(np.repeat(q[None], len(r.radii), 0), r.local_sphere_offsets)
-            if not _clear_of_walls(spheres, r.radii, wall_specs, wall_origins):
+            qs = np.repeat(q[None], n, 0)
+            spheres = origin + quat_rotate(qs, r.local_sphere_offsets)
+            if not _clear_of_walls(spheres, r.radii, wall_specs, wall_origins) or \
+                    near.overlaps(origin + quat_rotate(q, com_local), extent, spheres, r.radii):
                 r.report.failed_attempts += 1
                 continue
-            if len(near_x):
-                close = np.nonzero(np.sum((near_x - origin) ** 2, axis=1) < (reach + r_max) ** 2)[0]
-                if len(close):
-                    d = np.linalg.norm(spheres[:, None, :] - near_x[close][None], axis=2)
-                    if np.any(d < r.radii[:, None] + near_r[close][None]):
-                        r.report.failed_attempts += 1
-                        continue
             return origin, q, spheres
         return None
+
+
+class _Neighbourhood:
+    """Existing bodies of one world: a bounding-sphere test first, then sphere against sphere."""
+
+    def __init__(self, centres, extents, spheres, radii):
+        self.centres = list(np.asarray(centres).reshape(-1, 3))
+        self.extents = list(np.asarray(extents).reshape(-1))
+        self.spheres = list(spheres)
+        self.radii = list(radii)
+
+    def add(self, centre, extent, spheres, radii) -> None:
+        self.centres.append(np.asarray(centre))
+        self.extents.append(float(extent))
+        self.spheres.append(spheres)
+        self.radii.append(radii)
+
+    def overlaps(self, centre, extent, spheres, radii) -> bool:
+        if not self.centres:
+            return False
+        d = np.linalg.norm(np.asarray(self.centres) - centre, axis=1)
+        for k in np.nonzero(d < np.asarray(self.extents) + extent)[0]:
+            gap = np.linalg.norm(spheres[:, None, :] - self.spheres[k][None], axis=2)
+            if np.any(gap < radii[:, None] + self.radii[k][None]):
+                return True
+        return False
 
 
 def _clear_of_walls(spheres, radii, specs, origins) -> bool:
