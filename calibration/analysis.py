@@ -316,14 +316,16 @@ class RSMResult:
         """
         k = len(self.names)
         rng = np.random.default_rng(seed)
+        b0, b, B = self._quadratic_form()
 
         def pred(x):
-            return float(self.fit.predict(pd.DataFrame([x], columns=[f"x{i}" for i in range(k)])).iloc[0])
+            return b0 + b @ x + x @ B @ x
 
+        constraint = {"type": "eq", "fun": lambda x: pred(x) - target, "jac": lambda x: b + 2.0 * B @ x}
         best = None
         for x0 in np.vstack([np.zeros(k), rng.uniform(-bounds, bounds, (starts - 1, k))]):
-            res = optimize.minimize(lambda x: float(x @ x), x0, method="SLSQP", bounds=[(-bounds, bounds)] * k,
-                                    constraints=[{"type": "eq", "fun": lambda x: pred(x) - target}],
+            res = optimize.minimize(lambda x: float(x @ x), x0, jac=lambda x: 2.0 * x, method="SLSQP",
+                                    bounds=[(-bounds, bounds)] * k, constraints=[constraint],
                                     options={"ftol": 1e-12, "maxiter": 200})
             if res.success and abs(pred(res.x) - target) < 1e-6 and (best is None or res.fun < best.fun):
                 best = res

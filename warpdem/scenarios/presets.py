@@ -61,14 +61,14 @@ PRESETS = {
         measure_sectors=8, measure_bin_width=5.2e-3, measure_min_points=4, demonstration=None,
     ),
     "quick": Preset(
-        name="quick", stems=70, stem_outer_diameter=5.2e-3, stem_wall_thickness=2e-3, stem_length=25e-3,
-        stem_rings=None, stiffness_scale=0.05, tube_radius=0.025, tube_height=0.06, tube_thickness=2e-3,
+        name="quick", stems=60, stem_outer_diameter=5.2e-3, stem_wall_thickness=2e-3, stem_length=25e-3,
+        stem_rings=None, stiffness_scale=0.03, tube_radius=0.025, tube_height=0.06, tube_thickness=2e-3,
         lift_speed=0.1, fill_height=0.063, fill_radius=0.012, fill_slab=0.05, fill_rate=2000.0, fill_velocity=0.2,
         rest_speed=0.01, min_phase_time=0.1, fill_time_limit=1.0, lift_time_limit=1.0, settle_time_limit=0.6,
         rayleigh_fraction=0.2, check_period=2e-3, frame_rate=30.0,
         measure_sectors=8, measure_bin_width=4e-3, measure_min_points=4,
-        demonstration=("demonstration scale: 70 stems instead of 500; coarse stems of 66 spheres (2 mm spheres, "
-                       "6 per ring) instead of 308; stem shear modulus x 0.05; tube 50 mm x 60 mm instead of "
+        demonstration=("demonstration scale: 60 stems instead of 500; coarse stems of 66 spheres (2 mm spheres, "
+                       "6 per ring) instead of 308; stem shear modulus x 0.03; tube 50 mm x 60 mm instead of "
                        "100 mm x 180 mm, lifted at 0.1 m/s instead of 0.05 m/s"),
     ),
     "tiny": Preset(
