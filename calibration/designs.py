@@ -56,7 +56,7 @@ def decode(coded: pd.DataFrame | dict, factors: dict) -> pd.DataFrame:
     """Coded levels -> natural values for the factor columns named in ``factors``."""
     df = pd.DataFrame(coded).copy()
     for n, (lo, hi) in factors.items():
-        df[n] = 0.5 * (lo + hi) + df[n] * 0.5 * (hi - lo)
+        df[n] = lo * (1.0 - df[n]) / 2.0 + hi * (1.0 + df[n]) / 2.0  # exact at -1, 0 and +1
     return df
 
 

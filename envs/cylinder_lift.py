@@ -79,7 +79,7 @@ class ParameterSpace:
 
     def to_physical(self, coded) -> np.ndarray:
         x = np.asarray(coded, dtype=np.float64)
-        return 0.5 * (self.low + self.high) + x * 0.5 * (self.high - self.low)
+        return self.low * (1.0 - x) / 2.0 + self.high * (1.0 + x) / 2.0  # exact at -1, 0 and +1
 
     def check(self, actions: np.ndarray, rows: int) -> np.ndarray:
         """Actions as a (rows, k) float64 array; ValueError naming the coefficient and its range."""
@@ -198,7 +198,7 @@ class CylinderLiftEnv(gym.Env):
 
     | index | name | unit | low | high |
     |---|---|---|---|---|
-    | X1 | stem_poisson | - | 0.2 | 0.5 |
+    | X1 | stem_poisson | - | 0.2 | 0.49 (the study's 0.5 is the incompressible limit the engine refuses) |
     | X2 | stem_shear_modulus | Pa | 50e6 | 90e6 |
     | X3 | stem_stem_restitution | - | 0.1 | 0.6 |
     | X4 | stem_stem_static_friction | - | 0.2 | 0.6 |

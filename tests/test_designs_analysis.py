@@ -22,7 +22,7 @@ def test_plackett_burman_is_orthogonal_with_dummies_centre_and_seeded_order():
     assert list(d["run_order"]) == list(designs.plackett_burman(8, seed=3, factors=PARAMETER_RANGES)["run_order"])
     nat = designs.to_natural(d)
     assert nat["stem_shear_modulus"].max() == 90e6 and nat["stem_shear_modulus"].min() == 50e6
-    assert nat.loc[12, "stem_poisson"] == pytest.approx(0.35)
+    assert nat.loc[12, "stem_poisson"] == pytest.approx(0.345)
     with pytest.raises(ValueError, match="cannot hold"):
         designs.plackett_burman(12, n_runs=12)
 

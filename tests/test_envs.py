@@ -22,7 +22,7 @@ def test_registration_and_spaces():
     assert isinstance(env.unwrapped, CylinderLiftEnv)
     assert env.unwrapped.param_names == PARAMETER_NAMES
     np.testing.assert_allclose(env.action_space.low, [0.2, 50e6, 0.1, 0.2, 0.05, 0.4, 0.3, 0.2])
-    np.testing.assert_allclose(env.action_space.high, [0.5, 90e6, 0.6, 0.6, 0.15, 0.8, 0.6, 0.4])
+    np.testing.assert_allclose(env.action_space.high, [0.49, 90e6, 0.6, 0.6, 0.15, 0.8, 0.6, 0.4])
     assert env.observation_space == gym.spaces.Box(0.0, 90.0, (1,), np.float32)
     sub = _make(params=PARAMS, fixed={"stem_steel_rolling_friction": 0.26})
     assert sub.unwrapped.param_names == ("stem_stem_static_friction", "stem_stem_rolling_friction")
@@ -45,7 +45,7 @@ def test_bad_actions_and_arguments_are_refused():
         env.step(np.array([0.3, 0.1, 0.2]))
     with pytest.raises(ValueError, match="unknown parameter 'friction' in params"):
         _make(params=["friction"])
-    with pytest.raises(ValueError, match=r"fixed\['stem_poisson'\] must lie in \[0.2, 0.5\]"):
+    with pytest.raises(ValueError, match=r"fixed\['stem_poisson'\] must lie in \[0.2, 0.49\]"):
         _make(params=PARAMS, fixed={"stem_poisson": 0.7})
     vec = CylinderLiftVectorEnv(2, preset="tiny", device=DEVICE)
     with pytest.raises(RuntimeError, match="call reset"):
@@ -74,7 +74,7 @@ def test_step_is_a_whole_test(runs):
     assert reward == pytest.approx(-abs(info["angle"] - 30.82))
     assert terminated is True and truncated is False
     assert info["params"]["stem_stem_static_friction"] == pytest.approx(phys[0])
-    assert info["params"]["stem_poisson"] == pytest.approx(0.35)
+    assert info["params"]["stem_poisson"] == pytest.approx(0.345)
     assert info["seed"] == 7 and info["simulated_time"] > 0
     assert len(info["sector_angles"]) + len(info["excluded_sectors"]) == 4 and len(info["sector_angles"]) >= 3
 

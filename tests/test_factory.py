@@ -55,7 +55,7 @@ def test_same_seed_places_the_same_bodies():
 
 
 def test_factory_that_cannot_keep_its_rate_keeps_trying_and_reports():
-    small = wd.Box(lower=(-0.004, -0.004, 0.004), upper=(0.004, 0.004, 0.006))
+    small = wd.Box(lower=(-0.004, -0.004, 0.02), upper=(0.004, 0.004, 0.022))
     sim = wd.Simulation(_factory_scene(seed=1, count=20, rate=1e4, region=small, gravity=(0, 0, -9.81)),
                         device=DEVICE, dt=1e-5)
     sim.step(200)

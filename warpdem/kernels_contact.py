@@ -183,3 +183,27 @@ def sphere_contacts(
     sphere_force[i] = force
     sphere_torque[i] = torque
     sphere_rolling[i] = rolling
+
+
+@wp.kernel
+def placement_overlaps(
+    grid: wp.uint64,
+    sphere_x: wp.array(dtype=wp.vec3d),
+    sphere_radius: wp.array(dtype=wp.float32),
+    max_radius: float,
+    margin: float,
+    world: wp.int32,
+    candidate_x: wp.array(dtype=wp.vec3d),
+    candidate_radius: wp.array(dtype=wp.float32),
+    candidate_attempt: wp.array(dtype=wp.int32),
+    hit: wp.array(dtype=wp.int32),
+):
+    """Flag each attempted pose (a set of candidate spheres) that overlaps an existing sphere of
+    ``world``, with ``margin`` (m) to spare for the motion since the grid was built."""
+    k = wp.tid()
+    x = candidate_x[k]
+    r = candidate_radius[k]
+    query = wp.hash_grid_query(grid, wp.vec3f(x), r + max_radius + margin, world)
+    for j in query:
+        if wp.length(x - sphere_x[j]) < wp.float64(r + sphere_radius[j] + margin):
+            hit[candidate_attempt[k]] = 1

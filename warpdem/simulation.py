@@ -16,7 +16,7 @@ import warp as wp
 from ._checks import real_in
 from .errors import ContactCapacityError, SimulationError
 from .kernels_bodies import integrate_bodies, spheres_from_bodies
-from .kernels_contact import sphere_contacts
+from .kernels_contact import placement_overlaps, sphere_contacts
 from .kernels_status import advance_clock
 from .kernels_walls import update_walls
 from .model import Model
@@ -190,7 +190,25 @@ class Simulation:
         """Create the factory bodies due now, placed against the current spheres and walls."""
         self._launch_walls()
         self._launch_spheres()
-        self.spawner.create(self.time, self.state_arrays, self.device, retry=self.check_interval * self.dt)
+        self.spawner.create(self.time, self.state_arrays, self.device, retry=self.check_interval * self.dt,
+                            grid_check=self._placement_hits)
+
+    def _placement_hits(self, world: int, spheres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """Which of the attempted poses (spheres (a, n, 3)) overlap an existing sphere of ``world``, by the
+        broadphase grid of the last step (with a margin of 5 % of the smallest radius for the motion since)."""
+        a, n = spheres.shape[:2]
+        if self._steps == 0:  # no grid built yet
+            s = self.state_arrays
+            self.grid.build(s.sphere_x32, self.cell_size, groups=s.sphere_group)
+        d = self.device
+        hit = wp.zeros(a, dtype=wp.int32, device=d)
+        wp.launch(placement_overlaps, dim=a * n, device=d, inputs=[
+            self.grid.id, self.state_arrays.sphere_x, self.model.sphere_radius, float(self.model.max_radius),
+            float(0.05 * self.model.min_radius), int(world),
+            wp.array(spheres.reshape(-1, 3), dtype=wp.vec3d, device=d),
+            wp.array(np.tile(radii, a).astype(np.float32), dtype=wp.float32, device=d),
+            wp.array(np.repeat(np.arange(a, dtype=np.int32), n), dtype=wp.int32, device=d)], outputs=[hit])
+        return hit.numpy().astype(bool)
 
     def _launch_walls(self):
         m, s = self.model, self.state_arrays

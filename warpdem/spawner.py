@@ -56,7 +56,7 @@ class Spawner:
         times = [r.next_try for r in self.runs if not r.report.done]
         return min(times) if times else None
 
-    def create(self, time: float, state, device, retry: float) -> int:
+    def create(self, time: float, state, device, retry: float, grid_check=None) -> int:
         """Create the bodies due at ``time`` that fit, for the runs whose next try has come; a run that
         could not place a due body tries again ``retry`` s later. Returns how many were created."""
         eps = 1e-12 + 1e-9 * abs(time)
@@ -79,9 +79,12 @@ class Spawner:
                                    for b in bodies])
             w0, w1 = m.world_wall_start_host[r.world], m.world_wall_start_host[r.world + 1]
             r.next_try = None
+            placed_now = _Neighbourhood([], [], [], [])  # bodies created in this round (not yet in the grid)
             while r.report.placed < r.factory.due(time + eps):
                 b = r.bodies[r.report.placed]
-                pose = self._find_pose(r, near, m.body_com_local[b], extent[b], m.wall_specs[w0:w1], walls[w0:w1])
+                pose = self._find_pose(r, near if grid_check is None else placed_now, m.body_com_local[b], extent[b],
+                                       m.wall_specs[w0:w1], walls[w0:w1],
+                                       None if grid_check is None else (lambda xs, rs: grid_check(r.world, xs, rs)))
                 if pose is None:
                     if r.report.behind_since is None:
                         r.report.behind_since = time
@@ -94,6 +97,7 @@ class Spawner:
                 quats.append(quat_multiply(q, m.body_q_principal[b]))
                 vels.append(r.factory.velocity)
                 near.add(c, extent[b], spheres, r.radii)
+                placed_now.add(c, extent[b], spheres, r.radii)
                 self.active[b] = True
                 r.report.placed += 1
                 r.report.times.append(time)
@@ -110,19 +114,29 @@ class Spawner:
         return len(ids)
 
     @staticmethod
-    def _find_pose(r: _Run, near: "_Neighbourhood", com_local, extent: float, wall_specs, wall_origins):
-        """A random pose of the run's template that overlaps nothing, or None after max_attempts."""
+    def _find_pose(r: _Run, near: "_Neighbourhood", com_local, extent: float, wall_specs, wall_origins,
+                   grid_check=None, batch: int = 32):
+        """A random pose of the run's template that overlaps nothing, or None after max_attempts.
+
+        Poses are drawn ``batch`` at a time; ``grid_check(spheres (a, n, 3), radii (n,))`` (the device's
+        broadphase) rejects those touching existing spheres; ``near`` holds bodies it cannot see.
+        """
         n = len(r.radii)
-        for _ in range(r.factory.max_attempts):
-            origin = r.factory.region.sample(r.rng)
-            q = random_quaternions(r.rng, 1)[0]
-            qs = np.repeat(q[None], n, 0)
-            spheres = origin + quat_rotate(qs, r.local_sphere_offsets)
-            if not _clear_of_walls(spheres, r.radii, wall_specs, wall_origins) or \
-                    near.overlaps(origin + quat_rotate(q, com_local), extent, spheres, r.radii):
-                r.report.failed_attempts += 1
-                continue
-            return origin, q, spheres
+        tried = 0
+        while tried < r.factory.max_attempts:
+            a = min(batch, r.factory.max_attempts - tried)
+            origins = np.array([r.factory.region.sample(r.rng) for _ in range(a)])
+            qs = random_quaternions(r.rng, a)
+            spheres = origins[:, None, :] + quat_rotate(np.repeat(qs[:, None, :], n, 1),
+                                                        np.broadcast_to(r.local_sphere_offsets, (a, n, 3)))
+            blocked = np.zeros(a, dtype=bool) if grid_check is None else grid_check(spheres, r.radii)
+            for k in range(a):
+                tried += 1
+                if blocked[k] or not _clear_of_walls(spheres[k], r.radii, wall_specs, wall_origins) or \
+                        near.overlaps(origins[k] + quat_rotate(qs[k], com_local), extent, spheres[k], r.radii):
+                    r.report.failed_attempts += 1
+                    continue
+                return origins[k], qs[k], spheres[k]
         return None
 
 

@@ -18,9 +18,11 @@ __all__ = ["PARAMETER_RANGES", "STEEL", "STEM_DENSITY", "middle_parameters", "se
 STEM_DENSITY = 758.0
 STEEL = Material(poisson=0.30, shear_modulus=7.9e10, density=7800.0)
 
-#: Table 2's order X1..X8, (low, high) in physical units
+#: Table 2's order X1..X8, (low, high) in physical units. One deviation: the study's upper Poisson's
+#: ratio 0.5 is the incompressible limit, which :class:`~warpdem.Material` refuses (v must lie in
+#: (-1, 0.5)), so the range ends at 0.49 (its middle is 0.345 instead of the study's 0.35).
 PARAMETER_RANGES = {
-    "stem_poisson": (0.2, 0.5),
+    "stem_poisson": (0.2, 0.49),
     "stem_shear_modulus": (50e6, 90e6),
     "stem_stem_restitution": (0.1, 0.6),
     "stem_stem_static_friction": (0.2, 0.6),

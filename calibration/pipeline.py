@@ -1,0 +1,179 @@
+"""The reference study's campaign end to end, driven through the env:
+
+Plackett-Burman (8 factors + 3 dummies, 12 runs + centre) -> screening -> steepest ascent on the
+significant factors (the study's equal-step path) -> Box-Behnken around the best step -> full and
+reduced quadratic models -> the setting for the target angle -> verification runs -> a report
+(markdown and PNGs) in one folder. Every simulation goes through a :class:`Campaign`, so a killed
+run resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from warpdem.study import PARAMETER_RANGES
+
+from . import designs, plots
+from .analysis import main_effects_anova, response_surface
+from .campaign import Campaign
+
+__all__ = ["StudyOptions", "reproduce_study"]
+
+
+@dataclass
+class StudyOptions:
+    """Settings of a campaign (the defaults are the study's)."""
+
+    preset: str = "quick"
+    device: str | None = None
+    target: float = 30.82
+    seed: int = 0
+    alpha: float = 0.05
+    steps: int = 6
+    bbd_center_points: int = 4
+    verification_runs: int = 3
+    batch_size: int = 16
+    min_factors: int = 3
+    notes: list = field(default_factory=list)
+
+
+def _choose_factors(anova: pd.DataFrame, opts: StudyOptions) -> list[str]:
+    effects = anova.loc[list(PARAMETER_RANGES)]
+    significant = list(effects.index[effects["p"] < opts.alpha])
+    if len(significant) < opts.min_factors:
+        extra = [n for n in effects["effect"].abs().sort_values(ascending=False).index if n not in significant]
+        added = extra[:opts.min_factors - len(significant)]
+        opts.notes.append(f"{len(significant)} factor(s) significant at p < {opts.alpha}; added the largest "
+                          f"remaining |effect| ({', '.join(added)}) to have {opts.min_factors} for the Box-Behnken design")
+        significant += added
+    return sorted(significant, key=list(PARAMETER_RANGES).index)
+
+
+def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
+    """Run the whole campaign; write ``report.md``, the figures and ``campaign.sqlite`` into ``out_dir``."""
+    opts = opts or StudyOptions()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    camp = Campaign(out / "campaign.sqlite", preset=opts.preset, device=opts.device, batch_size=opts.batch_size)
+    try:
+        # 1. screening
+        pb = designs.plackett_burman(8, n_runs=12, center_points=1, seed=opts.seed, factors=PARAMETER_RANGES)
+        print("Plackett-Burman screening (13 runs)", flush=True)
+        pb_runs = camp.run(pb, "plackett_burman", seed=opts.seed)
+        y_pb = pb_runs.sort_values("row")["angle"].to_numpy()
+        screening = main_effects_anova(pb, y_pb, factors=list(PARAMETER_RANGES))
+        chosen = _choose_factors(screening, opts)
+        plots.pareto_plot(screening, out / "pareto.png")
+        # 2. steepest ascent (the study's equal-step path)
+        effects = {n: float(screening.loc[n, "effect"]) for n in chosen}
+        path = designs.steepest_ascent(effects, PARAMETER_RANGES, steps=opts.steps, method="equal")
+        print(f"steepest ascent over {', '.join(chosen)} ({opts.steps} steps)", flush=True)
+        sa_runs = camp.run(path, "steepest_ascent", seed=opts.seed + 10_000).sort_values("row")
+        sa_nat = designs.to_natural(path)
+        sa_nat["angle"] = sa_runs["angle"].to_numpy()
+        sa_nat["relative_error"] = np.abs(sa_nat["angle"] - opts.target) / opts.target
+        best = int(np.argmin(sa_nat["relative_error"].to_numpy()))
+        # 3. Box-Behnken around the best step: its neighbours on the path are the low and high levels
+        ranges = {}
+        for n in chosen:
+            lo_i, hi_i = max(best - 1, 0), min(best + 1, opts.steps - 1)
+            a, b = sorted((sa_nat[n].iloc[lo_i], sa_nat[n].iloc[hi_i]))
+            if best in (0, opts.steps - 1):
+                half = abs(sa_nat[n].iloc[1] - sa_nat[n].iloc[0])
+                centre = sa_nat[n].iloc[best]
+                a, b = max(PARAMETER_RANGES[n][0], centre - half), min(PARAMETER_RANGES[n][1], centre + half)
+                opts.notes.append(f"the best steepest-ascent step is at the end of the path: {n} ranges "
+                                  f"[{a:.4g}, {b:.4g}] around it, inside the study's range")
+            ranges[n] = (float(a), float(b))
+        bbd = designs.box_behnken(len(chosen), center_points=opts.bbd_center_points, seed=opts.seed, factors=ranges)
+        print(f"Box-Behnken design ({len(bbd)} runs)", flush=True)
+        bbd_runs = camp.run(bbd, "box_behnken", seed=opts.seed + 20_000).sort_values("row")
+        data = designs.to_natural(bbd)[chosen]
+        data["angle"] = bbd_runs["angle"].to_numpy()
+        # 4. models
+        full = response_surface(data, ranges, "angle")
+        reduced = full.reduce(opts.alpha)
+        model = reduced
+        try:
+            solution = model.solve(opts.target)
+        except ValueError:
+            opts.notes.append(f"the reduced model does not reach {opts.target} deg inside the design; used the full one")
+            model = full
+            solution = model.solve(opts.target)
+        ridge = model.ridge(np.linspace(0.0, 1.0, 11), descent=model.predict(
+            pd.DataFrame([{n: 0.5 * sum(ranges[n]) for n in chosen}]))[0] > opts.target)
+        plots.contour_plot(model, out / "contours.png", at=solution["natural"], target=opts.target)
+        plots.ridge_plot(ridge, chosen, out / "ridge.png", target=opts.target)
+        # 5. verification
+        verify = pd.DataFrame([{n: 0.0 for n in chosen}] * opts.verification_runs)
+        for n in chosen:
+            lo, hi = ranges[n]
+            verify[n] = (solution["natural"][n] - 0.5 * (lo + hi)) / (0.5 * (hi - lo))
+        verify.attrs["factors"] = ranges
+        print(f"verification ({opts.verification_runs} runs)", flush=True)
+        ver = camp.run(verify, "verification", seed=opts.seed + 30_000)
+        angles = ver.sort_values("row")["angle"].to_numpy()
+        plots.verification_plot(angles, opts.target, solution["prediction_interval"], out / "verification.png")
+        camp.export_csv(out / "runs.csv")
+    finally:
+        camp.close()
+    summary = {
+        "preset": opts.preset, "device": str(opts.device), "target": opts.target, "seed": opts.seed,
+        "chosen_factors": chosen, "best_step": best, "bbd_ranges": ranges,
+        "solution": {k: float(v) for k, v in solution["natural"].items()},
+        "predicted": solution["predicted"], "prediction_interval": solution["prediction_interval"],
+        "verification_angles": angles.tolist(), "verification_mean": float(np.mean(angles)),
+        "relative_error": float(abs(np.mean(angles) - opts.target) / opts.target),
+        "model_terms": [t for t in model.coefficients.index if t != "intercept"], "notes": opts.notes,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out / "report.md").write_text(_report(opts, screening, sa_nat, best, data, full, reduced, model, solution, ridge,
+                                           angles, summary))
+    return summary
+
+
+def _table(df: pd.DataFrame, fmt="{:.4g}") -> str:
+    cols = list(df.columns)
+    lines = ["| " + " | ".join([""] + [str(c) for c in cols]) + " |", "|" + "---|" * (len(cols) + 1)]
+    for idx, row in df.iterrows():
+        cells = [fmt.format(v) if isinstance(v, (float, np.floating)) else str(v) for v in row]
+        lines.append("| " + " | ".join([str(idx)] + cells) + " |")
+    return "\n".join(lines)
+
+
+def _report(opts, screening, sa, best, data, full, reduced, model, solution, ridge, angles, summary) -> str:
+    lof = full.lack_of_fit
+    parts = [
+        f"# Calibration campaign: target angle of repose {opts.target} deg", "",
+        f"Preset `{opts.preset}`, device `{opts.device}`, seed {opts.seed}. Every run went through the "
+        "`warpdem/CylinderLift-v0` vector env; all runs are in `campaign.sqlite` and `runs.csv`.", "",
+        "## 1. Plackett-Burman screening", "", _table(screening[["sum_sq", "df", "F", "p", "effect"]]), "",
+        f"Chosen for the next stages: {', '.join(summary['chosen_factors'])}. ![Pareto](pareto.png)", "",
+        "## 2. Steepest ascent (equal steps)", "", _table(sa.drop(columns=["std_order", "run_order", "point_type"])), "",
+        f"Smallest relative error at step {best}; the Box-Behnken design spans its neighbours:", "",
+        _table(pd.DataFrame(summary["bbd_ranges"], index=["low", "high"]).T), "",
+        "## 3. Box-Behnken design and response surface", "", _table(data), "",
+        "Full quadratic model (coded and natural coefficients):", "", _table(full.coefficients), "",
+        _table(full.anova), "",
+        f"R^2 {full.rsquared:.4f}, adjusted {full.rsquared_adj:.4f}, predicted {full.predicted_rsquared:.4f}, "
+        f"residual SE {full.residual_se:.4f}; lack of fit F {lof['F']:.3g}, p {lof['p']:.3g}.", "",
+        "Reduced model (non-significant terms dropped, hierarchy kept):", "", _table(reduced.coefficients), "",
+        f"R^2 {reduced.rsquared:.4f}, adjusted {reduced.rsquared_adj:.4f}, residual SE {reduced.residual_se:.4f}.", "",
+        "## 4. The setting for the target", "",
+        "The setting closest to the design centre that the " + ("reduced" if model is reduced else "full") +
+        f" model predicts at {opts.target} deg: " + ", ".join(f"{k} = {v:.4g}" for k, v in solution["natural"].items()) +
+        f" (95 % prediction interval {solution['prediction_interval'][0]:.2f} - {solution['prediction_interval'][1]:.2f} deg).",
+        "", "![contours](contours.png) ![ridge](ridge.png)", "", "Ridge trace:", "", _table(ridge), "",
+        "## 5. Verification", "",
+        "Runs at that setting on new seeds: " + ", ".join(f"{a:.2f}" for a in angles) +
+        f" deg, mean {np.mean(angles):.2f} deg, relative error {summary['relative_error']:.2%}. "
+        "![verification](verification.png)", "",
+    ]
+    if summary["notes"]:
+        parts += ["## Notes", ""] + [f"- {n}" for n in summary["notes"]] + [""]
+    return "\n".join(parts)
