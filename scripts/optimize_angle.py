@@ -88,7 +88,7 @@ def main(argv=None) -> int:
     for k, r in enumerate(rows[:10]):
         print(f"{k + 1:>4}  {r['generation']:>3}  " + "  ".join(f"{r[n]:>27.4g}" for n in names)
               + f"  {r['angle']:>7.2f}  {r['error']:>+7.2f}")
-    print(f"\nbest: " + ", ".join(f"{n}={v:.4g}" for n, v in zip(names, result.x))
+    print("\nbest: " + ", ".join(f"{n}={v:.4g}" for n, v in zip(names, result.x))
           + f" -> angle error {np.sqrt(result.fun):.3f} deg after {len(objective.rows)} simulated tests")
     with open(args.out, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=["generation", *names, "angle", "error"])

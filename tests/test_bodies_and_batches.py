@@ -1,11 +1,10 @@
 """Rigid multi-sphere bodies, batched worlds, determinism, buffer growth and moving walls."""
 
 import numpy as np
-import pytest
 
 import warpdem as wd
 from warpdem.state import WorldState
-from helpers import DEVICE, GLASS, ball_scene, rod, rod_stack_scene
+from helpers import DEVICE, ball_scene, rod, rod_stack_scene
 
 
 def _momenta(sim, world=0):

@@ -1,6 +1,5 @@
 """Designs, screening ANOVA and response surfaces against closed forms and the study's tables."""
 
-import warnings
 
 import numpy as np
 import pandas as pd

@@ -41,10 +41,12 @@ def middle_parameters() -> dict[str, float]:
     return {k: 0.5 * (lo + hi) for k, (lo, hi) in PARAMETER_RANGES.items()}
 
 
-def study_scene(params: dict[str, float] | None = None, gravity=(0.0, 0.0, -9.81)) -> Scene:
+def study_scene(params: dict[str, float] | None = None, gravity=(0.0, 0.0, -9.81),
+                stiffness_scale: float = 1.0) -> Scene:
     """A scene with the stem and steel materials and the stem-stem and stem-steel interactions.
 
     ``params`` overrides any of :data:`PARAMETER_RANGES` by name; the others take the middle.
+    ``stiffness_scale`` multiplies the stem's shear modulus (a scaled-down demonstration).
     """
     p = middle_parameters()
     for k, v in (params or {}).items():
@@ -52,8 +54,8 @@ def study_scene(params: dict[str, float] | None = None, gravity=(0.0, 0.0, -9.81
             raise ValueError(f"unknown parameter {k!r}; known: {', '.join(PARAMETER_RANGES)}")
         p[k] = float(v)
     scene = Scene(gravity=gravity)
-    scene.add_material("stem", Material(poisson=p["stem_poisson"], shear_modulus=p["stem_shear_modulus"],
-                                        density=STEM_DENSITY))
+    scene.add_material("stem", Material(poisson=p["stem_poisson"],
+                                        shear_modulus=p["stem_shear_modulus"] * stiffness_scale, density=STEM_DENSITY))
     scene.add_material("steel", STEEL)
     scene.set_interaction("stem", "stem", Interaction(p["stem_stem_restitution"], p["stem_stem_static_friction"],
                                                       p["stem_stem_rolling_friction"]))

@@ -20,13 +20,12 @@ import numpy as np
 
 from .._checks import real
 from ..factory import Disc, Factory
-from ..materials import Interaction, Material
 from ..measure import repose_angle
 from ..progress import Progress
 from ..scene import Scene
 from ..shapes import hollow_stem
 from ..simulation import Simulation
-from ..study import PARAMETER_RANGES, STEEL, STEM_DENSITY, middle_parameters
+from ..study import PARAMETER_RANGES, middle_parameters, study_scene
 from ..walls import Cylinder, Plane
 from .presets import PRESETS, Preset
 
@@ -60,16 +59,7 @@ def _preset(preset) -> Preset:
 
 def build_scene(preset: Preset, params: dict[str, float], seed: int) -> Scene:
     """The cylinder-lifting scene of one world: materials, floor, tube at rest, the stem factory."""
-    p = params
-    scene = Scene(gravity=(0.0, 0.0, -9.81))
-    scene.add_material("stem", Material(poisson=p["stem_poisson"],
-                                        shear_modulus=p["stem_shear_modulus"] * preset.stiffness_scale,
-                                        density=STEM_DENSITY))
-    scene.add_material("steel", STEEL)
-    scene.set_interaction("stem", "stem", Interaction(p["stem_stem_restitution"], p["stem_stem_static_friction"],
-                                                      p["stem_stem_rolling_friction"]))
-    scene.set_interaction("stem", "steel", Interaction(p["stem_steel_restitution"], p["stem_steel_static_friction"],
-                                                       p["stem_steel_rolling_friction"]))
+    scene = study_scene(params, stiffness_scale=preset.stiffness_scale)
     scene.add_wall(Plane(point=(0, 0, 0), normal=(0, 0, 1)), material="steel")
     scene.add_wall(Cylinder(center=(0, 0, 0), radius=preset.tube_radius, height=preset.tube_height,
                             thickness=preset.tube_thickness), material="steel",
