@@ -1,7 +1,7 @@
 """Throughput of warpdem on a bed of hollow stems settling in the study's tube, beside Warp's own
 ``warp.examples.core.example_dem`` kernels run in the same process at the same sphere count.
 
-    python scripts/bench.py [--device D] [--worlds W] [--stems N] [--steps K]
+    python scripts/bench.py [--device D] [--worlds W] [--stems N] [--steps K] [--checkpoint PATH]
 
 The last line reads ``sphere-steps/s: X  baseline: Y  ratio: X/Y``. The baseline runs
 example_dem's ``apply_forces`` and ``integrate`` kernels exactly as its ``Example`` does (a
@@ -16,6 +16,7 @@ import argparse
 import math
 import platform
 import time
+from pathlib import Path
 
 import numpy as np
 import warp as wp
@@ -24,16 +25,20 @@ import warpdem as wd
 from warpdem.study import settling_bed_scene
 
 
-def run_warpdem(device, worlds: int, stems: int, steps: int, warmup: int, seed: int):
+def run_warpdem(device, worlds: int, stems: int, steps: int, warmup: int, seed: int, checkpoint=None):
     scenes = [settling_bed_scene(stems, seed=seed + w) for w in range(worlds)]
     sim = wd.Simulation(scenes, device=device)
     spheres = sim.model.num_spheres
+    if checkpoint is not None and Path(checkpoint).exists():
+        sim.load_checkpoint(checkpoint)  # continue the same bed where an earlier run stopped
     sim.step(warmup)
     wp.synchronize_device(sim.device)
     t0 = time.perf_counter()
     sim.step(steps)
     wp.synchronize_device(sim.device)
     elapsed = time.perf_counter() - t0
+    if checkpoint is not None:
+        sim.save_checkpoint(checkpoint)
     return sim, spheres, elapsed
 
 
@@ -90,6 +95,8 @@ def main(argv=None):
     ap.add_argument("--warmup", type=int, default=None, help="untimed steps first (compile, settle buffers)")
     ap.add_argument("--baseline-frames", type=int, default=None, help="timed frames of 64 substeps for the baseline")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--checkpoint", default=None, metavar="PATH",
+                    help="resume the bed from PATH if it exists, and save it there after the timed steps")
     args = ap.parse_args(argv)
     wp.config.quiet = True
     wp.init()
@@ -99,7 +106,7 @@ def main(argv=None):
     warmup = args.warmup if args.warmup is not None else (200 if cuda else 5)
     frames = args.baseline_frames or (20 if cuda else 1)
 
-    sim, spheres, elapsed = run_warpdem(device, args.worlds, args.stems, steps, warmup, args.seed)
+    sim, spheres, elapsed = run_warpdem(device, args.worlds, args.stems, steps, warmup, args.seed, args.checkpoint)
     ours = spheres * steps / elapsed
     base, graphed = run_example_dem(device, spheres, frames)
     name = device.name if cuda else platform.processor() or "cpu"

@@ -98,3 +98,18 @@ def test_scenario_refuses_bad_parameters():
         wd.scenarios.cylinder_lift({"stem_stem_restitution": float("nan")}, preset="tiny")
     with pytest.raises(ValueError, match="preset must be one of paper, quick, tiny"):
         wd.scenarios.cylinder_lift(preset="huge")
+
+
+def test_a_paused_run_resumes_from_its_checkpoint_to_the_same_pile(tiny_run, tmp_path):
+    ref, _ = tiny_run
+    path = tmp_path / "tiny.npz"
+    with pytest.raises(wd.scenarios.RunPaused) as paused:
+        wd.scenarios.cylinder_lift({"stem_stem_static_friction": 0.5}, preset="tiny", seed=1, device=DEVICE,
+                                   progress=False, checkpoint=path, wall_limit=4.0)
+    assert path.exists() and 0 < paused.value.simulated_time < ref.simulated_time
+    resumed = wd.scenarios.cylinder_lift({"stem_stem_static_friction": 0.5}, preset="tiny", seed=1, device=DEVICE,
+                                         progress=False, checkpoint=path)
+    if DEVICE == "cpu":  # the CPU is deterministic: the same pile to the last bit
+        assert resumed.angle == ref.angle and resumed.phases == ref.phases
+    else:
+        assert resumed.angle == pytest.approx(ref.angle, abs=5.0)

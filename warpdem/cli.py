@@ -2,6 +2,7 @@
 
     warpdem pile [--preset quick] [--set stem_stem_static_friction=0.27 ...] [--seed 0]
                  [--device cpu|cuda] [--rerun PATH|spawn] [--out result.json]
+                 [--checkpoint run.npz [--wall-limit S]]
     warpdem settle [--stems N] [--time T] [--seed S] [--device cpu|cuda] [--out result.json]
 
 ``pile`` (the default command) runs the cylinder-lifting angle-of-repose test of the reference
@@ -91,8 +92,13 @@ def _pile(args) -> int:
     print(f"cylinder-lifting test, preset {preset.name!r}, seed {args.seed}"
           + (f"\n  {preset.demonstration}" if preset.demonstration else ""), flush=True)
     print("  " + ", ".join(f"{k}={v:g}" for k, v in params.items()), flush=True)
-    result = scenarios.cylinder_lift(params, preset=preset, seed=args.seed, device=args.device, log=args.rerun,
-                                     progress=not args.quiet)
+    try:
+        result = scenarios.cylinder_lift(params, preset=preset, seed=args.seed, device=args.device, log=args.rerun,
+                                         progress=not args.quiet, checkpoint=args.checkpoint,
+                                         wall_limit=args.wall_limit)
+    except scenarios.RunPaused as paused:
+        print(f"paused: {paused}")
+        return 3
     for ph in result.phases:
         print(f"  {ph['name']:<7} {ph['start']:7.3f} -> {ph['end']:7.3f} s  ({ph['reason']})")
     print(f"  factory: {result.factory}")
@@ -120,6 +126,10 @@ def main(argv=None) -> int:
     p.add_argument("--rerun", default=None, metavar="PATH|spawn", help="write a rerun recording (or spawn a viewer)")
     p.add_argument("--out", default="result.json", help="where to write the result JSON (default result.json)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--checkpoint", default=None, metavar="PATH",
+                   help="resume from PATH if it exists; save the run there every minute and at the end")
+    p.add_argument("--wall-limit", type=float, default=None, metavar="S",
+                   help="with --checkpoint: save and stop (exit code 3) after S s of wall time; rerun to continue")
     s = sub.add_parser("settle", help="settle a bed of study stems in the steel tube")
     s.add_argument("--stems", type=int, default=30)
     s.add_argument("--time", type=float, default=0.05, help="time limit, simulated s")

@@ -86,6 +86,7 @@ class Simulation:
         self.grid = wp.HashGrid(*self._grid_dims(), device=self.device)
         self.grid.reserve(self.model.num_spheres, with_groups=True)
         self.use_graphs = bool(use_graphs)
+        self._grid_valid = False
         self._graphs: dict[int, object] = {}
 
     # -- public ------------------------------------------------------------------------------------------
@@ -130,6 +131,17 @@ class Simulation:
             self._launch_walls()
             self._launch_spheres()
         return world_state(self.model, self.state_arrays, int(world))
+
+    def save_checkpoint(self, path, extra: dict | None = None, extra_arrays: dict | None = None):
+        """Save the full state to ``path`` (.npz); :meth:`load_checkpoint` continues from it exactly."""
+        from .checkpoint import save_checkpoint
+        return save_checkpoint(self, path, extra, extra_arrays)
+
+    def load_checkpoint(self, path):
+        """Restore the state saved by :meth:`save_checkpoint` (this simulation must be built from the same
+        scenes); returns the ``extra`` dict and arrays saved with it."""
+        from .checkpoint import load_checkpoint
+        return load_checkpoint(self, path)
 
     def factory_reports(self, world: int = 0) -> list:
         """A :class:`~warpdem.factory.FactoryReport` per factory of ``world``: placed count and times."""
@@ -197,9 +209,10 @@ class Simulation:
         """Which of the attempted poses (spheres (a, n, 3)) overlap an existing sphere of ``world``, by the
         broadphase grid of the last step (with a margin of 5 % of the smallest radius for the motion since)."""
         a, n = spheres.shape[:2]
-        if self._steps == 0:  # no grid built yet
+        if not self._grid_valid:  # no step has built the grid since the start or a resume
             s = self.state_arrays
             self.grid.build(s.sphere_x32, self.cell_size, groups=s.sphere_group)
+            self._grid_valid = True
         d = self.device
         hit = wp.zeros(a, dtype=wp.int32, device=d)
         wp.launch(placement_overlaps, dim=a * n, device=d, inputs=[
@@ -226,6 +239,7 @@ class Simulation:
     def _run_steps(self, n: int) -> None:
         """Launch ``n`` steps: pairs of steps replay a captured graph (one per starting parity), the
         odd one out is launched directly."""
+        self._grid_valid = self._grid_valid or n > 0
         if self.use_graphs:
             for _ in range(n // 2):
                 graph = self._graphs.get(self._parity)

@@ -1,7 +1,7 @@
 """Ready-made laboratory tests: the cylinder-lifting angle of repose."""
 
-from .cylinder_lift import PileResult, build_scene, cylinder_lift, cylinder_lift_batch, resolve_parameters
+from .cylinder_lift import PileResult, RunPaused, build_scene, cylinder_lift, cylinder_lift_batch, resolve_parameters
 from .presets import PRESETS, Preset
 
-__all__ = ["PRESETS", "PileResult", "Preset", "build_scene", "cylinder_lift", "cylinder_lift_batch",
+__all__ = ["PRESETS", "PileResult", "Preset", "RunPaused", "build_scene", "cylinder_lift", "cylinder_lift_batch",
            "resolve_parameters"]

@@ -15,6 +15,7 @@ import math
 import platform
 import time
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -29,7 +30,7 @@ from ..study import PARAMETER_RANGES, middle_parameters, study_scene
 from ..walls import Cylinder, Plane
 from .presets import PRESETS, Preset
 
-__all__ = ["PileResult", "cylinder_lift", "cylinder_lift_batch", "resolve_parameters"]
+__all__ = ["PileResult", "RunPaused", "cylinder_lift", "cylinder_lift_batch", "resolve_parameters"]
 
 TUBE = 1  # the tube's index among a scene's walls (the floor is 0)
 
@@ -130,19 +131,47 @@ class _World:
         self.phases: list[dict] = []
         self.measurement = None
         self.final_state = None
+        self.final_positions = None  # (sphere positions, radii) of a world finished before a resume
         self.end_time = None
+
+    def measure(self, pr: Preset) -> None:
+        s = self.final_state
+        self.measurement = repose_angle(s.sphere_positions, s.sphere_radii, floor_z=0.0, sectors=pr.measure_sectors,
+                                        bin_width=pr.measure_bin_width, min_points=pr.measure_min_points)
+
+    def saved(self) -> dict:
+        return {"phase": self.phase, "phase_start": self.phase_start, "phases": self.phases, "end_time": self.end_time}
+
+    def restore(self, saved: dict, arrays: dict, pr: Preset | None = None) -> None:
+        self.phase, self.phase_start = saved["phase"], saved["phase_start"]
+        self.phases, self.end_time = saved["phases"], saved["end_time"]
+        if f"{self.index}_x" in arrays:
+            self.final_positions = (arrays[f"{self.index}_x"], arrays[f"{self.index}_r"])
 
     def end_phase(self, t: float, reason: str, nxt: str) -> None:
         self.phases.append({"name": self.phase, "start": self.phase_start, "end": t, "reason": reason})
         self.phase, self.phase_start = nxt, t
 
 
+class RunPaused(Exception):
+    """A run stopped at its wall-time limit after saving its checkpoint; run it again to continue."""
+
+    def __init__(self, checkpoint, simulated_time: float):
+        self.checkpoint, self.simulated_time = checkpoint, simulated_time
+        super().__init__(f"wall-time limit reached at t = {simulated_time:.4f} s simulated; state saved to "
+                         f"{checkpoint}: run again with the same arguments to continue")
+
+
 def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0, device=None, log=None,
-                        progress=True, log_world: int = 0) -> list[PileResult]:
+                        progress=True, log_world: int = 0, checkpoint=None, checkpoint_interval: float = 60.0,
+                        wall_limit: float | None = None) -> list[PileResult]:
     """Run one cylinder-lifting test per parameter set, all as worlds of one simulation.
 
     ``seeds`` is an int (world i gets seed + i) or a list, one per world. ``log`` (an .rrd path or
-    "spawn") records world ``log_world``.
+    "spawn") records world ``log_world`` (a resumed run records from where it resumed).
+    ``checkpoint``: a path; if it exists the run resumes from it, and the state is saved there every
+    ``checkpoint_interval`` s of wall time. With ``wall_limit`` (s) the run saves and raises
+    :class:`RunPaused` when that much wall time has passed, so a long run can finish across calls.
     """
     pr = _preset(preset)
     full = [resolve_parameters(p) for p in params_list]
@@ -169,8 +198,29 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
         meta = dict(full[log_world], preset=pr.name, seed=seed_list[log_world], device=str(sim.device.alias))
         logger = PileLogger(log, _stem(pr), pr.tube_radius, pr.tube_height, pr.tube_thickness, meta, pr.frame_rate)
     check_steps = max(1, int(round(pr.check_period / sim.dt)))
+    if checkpoint is not None and Path(checkpoint).exists():
+        extra, arrays = sim.load_checkpoint(checkpoint)
+        for w, saved in zip(worlds, extra["worlds"]):
+            w.restore(saved, arrays)
+    last_save = time.perf_counter()
+
+    def save():
+        extra = {"worlds": [w.saved() for w in worlds]}
+        arrays = {f"{w.index}_{k}": v for w in worlds if w.final_state is not None
+                  for k, v in (("x", w.final_state.sphere_positions), ("r", w.final_state.sphere_radii))}
+        sim.save_checkpoint(checkpoint, extra, arrays)
+
     try:
         while any(w.phase != "done" for w in worlds):
+            now = time.perf_counter()
+            if checkpoint is not None and now - last_save >= checkpoint_interval:
+                save()
+                last_save = now
+            if wall_limit is not None and now - wall0 >= wall_limit:
+                if checkpoint is None:
+                    raise ValueError("wall_limit needs a checkpoint path to save the run to")
+                save()
+                raise RunPaused(checkpoint, sim.time)
             sim.step(check_steps)
             t = sim.time
             energy = sim.kinetic_energy()
@@ -197,9 +247,7 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
                     if at_rest or t - w.phase_start >= pr.settle_time_limit:
                         w.end_phase(t, "at rest" if at_rest else "time limit", "done")
                         w.final_state = sim.state(w.index).existing()
-                        w.measurement = repose_angle(w.final_state.sphere_positions, w.final_state.sphere_radii,
-                                                     floor_z=0.0, sectors=pr.measure_sectors,
-                                                     bin_width=pr.measure_bin_width, min_points=pr.measure_min_points)
+                        w.measure(pr)
                         w.end_time = t
                         if logger is not None and w.index == log_world:
                             logger.final(t, w.measurement)
@@ -216,6 +264,14 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
         bar.close()
         if logger is not None:
             logger.close()
+    if checkpoint is not None:
+        save()
+    for w in worlds:
+        if w.measurement is None and w.final_positions is not None:  # finished before the resume
+            x, r = w.final_positions
+            w.final_state = sim.state(w.index).existing()
+            w.measurement = repose_angle(x, r, floor_z=0.0, sectors=pr.measure_sectors,
+                                         bin_width=pr.measure_bin_width, min_points=pr.measure_min_points)
     wall = time.perf_counter() - wall0
     versions = _versions()
     results = []
@@ -233,7 +289,11 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
 
 
 def cylinder_lift(params: dict | None = None, preset="paper", seed: int = 0, device=None, log=None,
-                  progress=True) -> PileResult:
+                  progress=True, checkpoint=None, checkpoint_interval: float = 60.0,
+                  wall_limit: float | None = None) -> PileResult:
     """One cylinder-lifting test: ``params`` (any of the study's eight coefficients by name; the others
-    at the middle of their ranges) to a :class:`PileResult`."""
-    return cylinder_lift_batch([params], preset=preset, seeds=[seed], device=device, log=log, progress=progress)[0]
+    at the middle of their ranges) to a :class:`PileResult`. ``checkpoint``, ``checkpoint_interval``
+    and ``wall_limit`` as in :func:`cylinder_lift_batch`."""
+    return cylinder_lift_batch([params], preset=preset, seeds=[seed], device=device, log=log, progress=progress,
+                               checkpoint=checkpoint, checkpoint_interval=checkpoint_interval,
+                               wall_limit=wall_limit)[0]
