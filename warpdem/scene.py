@@ -29,11 +29,6 @@ class WallSpec:
     start_time: float
     stop_time: float
 
-    def displacement(self, time: float) -> np.ndarray:
-        """Displacement from the initial pose at ``time`` (s), m."""
-        moving = min(max(time - self.start_time, 0.0), self.stop_time - self.start_time)
-        return self.velocity * moving
-
 
 @dataclass(frozen=True)
 class ParticleGroup:

@@ -1,10 +1,10 @@
 """Runs the factories of a batch: decides when bodies are due and finds them free poses.
 
 Factory bodies are reserved in the model, parked far away and inactive (out of the broadphase
-and the integration) until they are created. Creation happens on the host between chunks of
-steps: it reads the current sphere and wall positions, draws poses from the factory's generator
-and keeps the first one that overlaps neither a sphere nor a wall, then activates the body on the
-device.
+and the integration) until they are created. Creation happens between chunks of steps: poses
+drawn from the factory's generator are tested against the existing spheres on the device (the
+last step's grid), against the walls and the bodies created in the same round on the host; the
+first free pose is activated on the device.
 """
 
 from __future__ import annotations
@@ -56,35 +56,28 @@ class Spawner:
         times = [r.next_try for r in self.runs if not r.report.done]
         return min(times) if times else None
 
-    def create(self, time: float, state, device, retry: float, grid_check=None) -> int:
+    def create(self, time: float, state, device, retry: float, grid_check) -> int:
         """Create the bodies due at ``time`` that fit, for the runs whose next try has come; a run that
-        could not place a due body tries again ``retry`` s later. Returns how many were created."""
+        could not place a due body tries again ``retry`` s later. ``grid_check(world, spheres (a, n, 3),
+        radii (n,))`` flags the attempted poses that touch existing spheres (the device's broadphase).
+        Returns how many were created."""
         eps = 1e-12 + 1e-9 * abs(time)
         due = [r for r in self.runs
                if not r.report.done and r.next_try <= time + eps and r.report.placed < r.factory.due(time + eps)]
         if not due:
             return 0
         m = self.model
-        x = state.sphere_x.numpy()
-        com = state.body_x.numpy()
         walls = state.wall_origin.numpy()
         extent = m.body_extent_host
         ids, coms, quats, vels = [], [], [], []
         for r in due:
-            b0, b1 = m.world_body_start[r.world], m.world_body_start[r.world + 1]
-            bodies = [b for b in range(b0, b1) if self.active[b]]
-            near = _Neighbourhood(com[bodies], extent[bodies],
-                                  [x[m.body_sphere_start_host[b]:m.body_sphere_start_host[b + 1]] for b in bodies],
-                                  [m.sphere_radius_host[m.body_sphere_start_host[b]:m.body_sphere_start_host[b + 1]]
-                                   for b in bodies])
             w0, w1 = m.world_wall_start_host[r.world], m.world_wall_start_host[r.world + 1]
             r.next_try = None
-            placed_now = _Neighbourhood([], [], [], [])  # bodies created in this round (not yet in the grid)
+            placed_now = _Neighbourhood()  # bodies created in this round, which the grid does not hold yet
             while r.report.placed < r.factory.due(time + eps):
                 b = r.bodies[r.report.placed]
-                pose = self._find_pose(r, near if grid_check is None else placed_now, m.body_com_local[b], extent[b],
-                                       m.wall_specs[w0:w1], walls[w0:w1],
-                                       None if grid_check is None else (lambda xs, rs: grid_check(r.world, xs, rs)))
+                pose = self._find_pose(r, placed_now, m.body_com_local[b], extent[b], m.wall_specs[w0:w1],
+                                       walls[w0:w1], lambda xs, rs: grid_check(r.world, xs, rs))
                 if pose is None:
                     if r.report.behind_since is None:
                         r.report.behind_since = time
@@ -96,7 +89,6 @@ class Spawner:
                 coms.append(c)
                 quats.append(quat_multiply(q, m.body_q_principal[b]))
                 vels.append(r.factory.velocity)
-                near.add(c, extent[b], spheres, r.radii)
                 placed_now.add(c, extent[b], spheres, r.radii)
                 self.active[b] = True
                 r.report.placed += 1
@@ -115,7 +107,7 @@ class Spawner:
 
     @staticmethod
     def _find_pose(r: _Run, near: "_Neighbourhood", com_local, extent: float, wall_specs, wall_origins,
-                   grid_check=None, batch: int = 32):
+                   grid_check, batch: int = 32):
         """A random pose of the run's template that overlaps nothing, or None after max_attempts.
 
         Poses are drawn ``batch`` at a time; ``grid_check(spheres (a, n, 3), radii (n,))`` (the device's
@@ -129,7 +121,7 @@ class Spawner:
             qs = random_quaternions(r.rng, a)
             spheres = origins[:, None, :] + quat_rotate(np.repeat(qs[:, None, :], n, 1),
                                                         np.broadcast_to(r.local_sphere_offsets, (a, n, 3)))
-            blocked = np.zeros(a, dtype=bool) if grid_check is None else grid_check(spheres, r.radii)
+            blocked = grid_check(spheres, r.radii)
             for k in range(a):
                 tried += 1
                 if blocked[k] or not _clear_of_walls(spheres[k], r.radii, wall_specs, wall_origins) or \
@@ -141,13 +133,10 @@ class Spawner:
 
 
 class _Neighbourhood:
-    """Existing bodies of one world: a bounding-sphere test first, then sphere against sphere."""
+    """Bodies of one world the grid cannot see yet: a bounding-sphere test first, then sphere against sphere."""
 
-    def __init__(self, centres, extents, spheres, radii):
-        self.centres = list(np.asarray(centres).reshape(-1, 3))
-        self.extents = list(np.asarray(extents).reshape(-1))
-        self.spheres = list(spheres)
-        self.radii = list(radii)
+    def __init__(self):
+        self.centres, self.extents, self.spheres, self.radii = [], [], [], []
 
     def add(self, centre, extent, spheres, radii) -> None:
         self.centres.append(np.asarray(centre))

@@ -142,7 +142,7 @@ class _World:
     def saved(self) -> dict:
         return {"phase": self.phase, "phase_start": self.phase_start, "phases": self.phases, "end_time": self.end_time}
 
-    def restore(self, saved: dict, arrays: dict, pr: Preset | None = None) -> None:
+    def restore(self, saved: dict, arrays: dict) -> None:
         self.phase, self.phase_start = saved["phase"], saved["phase_start"]
         self.phases, self.end_time = saved["phases"], saved["end_time"]
         if f"{self.index}_x" in arrays:
