@@ -1,7 +1,7 @@
 """Throughput of warpdem on a bed of hollow stems settling in the study's tube, beside Warp's own
 ``warp.examples.core.example_dem`` kernels run in the same process at the same sphere count.
 
-    python scripts/bench.py [--device D] [--worlds W] [--stems N] [--steps K] [--checkpoint PATH]
+    python scripts/bench.py [--device D] [--worlds W] [--stems N] [--steps K] [--skin S] [--checkpoint PATH]
 
 The last line reads ``sphere-steps/s: X  baseline: Y  ratio: X/Y``. The baseline runs
 example_dem's ``apply_forces`` and ``integrate`` kernels exactly as its ``Example`` does (a
@@ -25,21 +25,30 @@ import warpdem as wd
 from warpdem.study import settling_bed_scene
 
 
-def run_warpdem(device, worlds: int, stems: int, steps: int, warmup: int, seed: int, checkpoint=None):
+def run_warpdem(device, worlds: int, stems: int, steps: int, warmup: int, seed: int, checkpoint=None, **options):
+    """Build the bed, run ``warmup`` steps, time ``steps``; returns (sim, spheres, seconds, builds in the
+    timed steps, device memory held by the run at its end in bytes, or None on the CPU)."""
+    device = wp.get_device(device)
+    if device.is_cuda:
+        wp.synchronize_device(device)
+        mem0 = wp.get_mempool_used_mem_current(device)
     scenes = [settling_bed_scene(stems, seed=seed + w) for w in range(worlds)]
-    sim = wd.Simulation(scenes, device=device)
+    sim = wd.Simulation(scenes, device=device, **options)
     spheres = sim.model.num_spheres
     if checkpoint is not None and Path(checkpoint).exists():
         sim.load_checkpoint(checkpoint)  # continue the same bed where an earlier run stopped
     sim.step(warmup)
     wp.synchronize_device(sim.device)
+    builds0 = sim.neighbor_builds
     t0 = time.perf_counter()
     sim.step(steps)
     wp.synchronize_device(sim.device)
     elapsed = time.perf_counter() - t0
+    builds = sim.neighbor_builds - builds0
+    used = wp.get_mempool_used_mem_current(device) - mem0 if device.is_cuda else None
     if checkpoint is not None:
         sim.save_checkpoint(checkpoint)
-    return sim, spheres, elapsed
+    return sim, spheres, elapsed, builds, used
 
 
 def run_example_dem(device, count: int, frames: int):
@@ -95,6 +104,7 @@ def main(argv=None):
     ap.add_argument("--warmup", type=int, default=None, help="untimed steps first (compile, settle buffers)")
     ap.add_argument("--baseline-frames", type=int, default=None, help="timed frames of 64 substeps for the baseline")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--skin", type=float, default=0.5, help="neighbour-list skin, in smallest sphere radii")
     ap.add_argument("--checkpoint", default=None, metavar="PATH",
                     help="resume the bed from PATH if it exists, and save it there after the timed steps")
     args = ap.parse_args(argv)
@@ -106,14 +116,18 @@ def main(argv=None):
     warmup = args.warmup if args.warmup is not None else (200 if cuda else 5)
     frames = args.baseline_frames or (20 if cuda else 1)
 
-    sim, spheres, elapsed = run_warpdem(device, args.worlds, args.stems, steps, warmup, args.seed, args.checkpoint)
+    sim, spheres, elapsed, builds, used = run_warpdem(device, args.worlds, args.stems, steps, warmup, args.seed,
+                                                      args.checkpoint, skin=args.skin)
     ours = spheres * steps / elapsed
     base, graphed = run_example_dem(device, spheres, frames)
     name = device.name if cuda else platform.processor() or "cpu"
     print(f"device: {device.alias} ({name})  warp {wp.config.version}  numpy {np.__version__}")
     print(f"warpdem: {args.worlds} world(s) x {args.stems} stems = {sim.model.num_bodies} bodies, {spheres} spheres; "
           f"dt {sim.dt:.4g} s; {steps} steps in {elapsed:.3f} s ({elapsed / steps * 1e3:.3f} ms/step, "
-          f"{elapsed / (steps * sim.dt):.4g} s wall per simulated s); contact slots {sim.contact_capacity}")
+          f"{elapsed / (steps * sim.dt):.4g} s wall per simulated s); neighbour slots {sim.contact_capacity}, "
+          f"{builds} list builds in the timed steps (skin {sim.skin * 1e3:.3g} mm)")
+    if used is not None:
+        print(f"device memory held by the run: {used / 2**20:.1f} MiB = {used / spheres:.0f} B/sphere")
     print(f"baseline: warp.examples.core.example_dem kernels, {spheres} spheres, {frames} frame(s) x 64 substeps, "
           f"graph capture {'on' if graphed else 'off'}")
     print(f"sphere-steps/s: {ours:.4g}  baseline: {base:.4g}  ratio: {ours / base:.3g}")

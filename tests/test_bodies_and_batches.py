@@ -53,10 +53,27 @@ def test_batched_worlds_match_each_world_run_alone():
         alone.step(1500)
         a, b = alone.state(0), batch.state(w)
         moved = max(moved, float(np.abs(a.velocities).max()))
-        np.testing.assert_allclose(b.centers_of_mass, a.centers_of_mass, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(b.orientations, a.orientations, rtol=0, atol=1e-6)
-        np.testing.assert_allclose(b.velocities, a.velocities, rtol=0, atol=1e-6)
+        # the same bits: a world's forces do not depend on the others, nor on when the list was rebuilt
+        np.testing.assert_array_equal(b.centers_of_mass, a.centers_of_mass)
+        np.testing.assert_array_equal(b.orientations, a.orientations)
+        np.testing.assert_array_equal(b.velocities, a.velocities)
     assert moved > 1e-3
+
+
+def test_neighbor_list_skin_changes_the_speed_not_the_result():
+    """Skin 0 rebuilds the list at every step that moves a sphere; a wide skin seldom does. Rows are
+    sorted and idle pairs carry no displacement, so the runs agree to the last bit."""
+    runs = []
+    for skin in (0.0, 0.5, 3.0):
+        sim = wd.Simulation(_scenes(), device=DEVICE, skin=skin)
+        sim.step(1200)
+        runs.append((sim.neighbor_builds, [sim.state(w) for w in range(3)]))
+    assert runs[0][0] > runs[1][0] > runs[2][0] >= 1
+    assert runs[0][0] > 1000
+    for _, states in runs[1:]:
+        for a, b in zip(runs[0][1], states):
+            np.testing.assert_array_equal(a.centers_of_mass, b.centers_of_mass)
+            np.testing.assert_array_equal(a.angular_velocities, b.angular_velocities)
 
 
 def test_same_input_gives_the_same_result():

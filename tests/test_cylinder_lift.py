@@ -105,7 +105,7 @@ def test_a_paused_run_resumes_from_its_checkpoint_to_the_same_pile(tiny_run, tmp
     path = tmp_path / "tiny.npz"
     with pytest.raises(wd.scenarios.RunPaused) as paused:
         wd.scenarios.cylinder_lift({"stem_stem_static_friction": 0.5}, preset="tiny", seed=1, device=DEVICE,
-                                   progress=False, checkpoint=path, wall_limit=4.0)
+                                   progress=False, checkpoint=path, wall_limit=min(1.0, 0.3 * ref.wall_time))
     assert path.exists() and 0 < paused.value.simulated_time < ref.simulated_time
     resumed = wd.scenarios.cylinder_lift({"stem_stem_static_friction": 0.5}, preset="tiny", seed=1, device=DEVICE,
                                          progress=False, checkpoint=path)

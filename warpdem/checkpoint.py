@@ -1,7 +1,8 @@
 """Checkpoints: a run's full state in one ``.npz`` file, so that a run continues exactly.
 
-Saved: every changing device array (bodies, activity and grid groups, the valid contact-history
-buffer, wall timing, step counter), the step count and buffer parity, the time step, the factory
+Saved: every changing device array (bodies, activity and grid groups, wall timing, step counter),
+the contact history (each listed pair with its tangential displacement, and the wall
+displacements), the step count, the time step, the factory
 reports and each factory's random-generator state, and a fingerprint of the model (worlds, bodies,
 spheres, walls) that a resuming simulation must match. A resumed run gives the same result, bit
 for bit on the same device, as one that never stopped.
@@ -15,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
-from .state import ContactHistory
+from .state import NeighborList
 
 __all__ = ["load_checkpoint", "save_checkpoint"]
 
@@ -35,11 +36,11 @@ def save_checkpoint(sim, path, extra: dict | None = None, extra_arrays: dict | N
     own progress) and come back from :func:`load_checkpoint`.
     """
     s = sim.state_arrays
-    valid = s.history[sim._parity]
+    nl = s.neighbors
     arrays = {name: getattr(s, name).numpy() for name in _BODY}
-    arrays.update({"h_count": valid.count.numpy(), "h_partner": valid.partner.numpy(),
-                   "h_spring": valid.spring.numpy(), "h_wall_spring": valid.wall_spring.numpy(),
-                   "spawner_active": sim.spawner.active})
+    pair_i, pair_j, spring = nl.pairs()
+    arrays.update({"pair_i": pair_i, "pair_j": pair_j, "pair_spring": spring, "wall_spring": nl.wall_spring.numpy(),
+                   "capacity": np.array(nl.capacity), "spawner_active": sim.spawner.active})
     runs = [{"placed": r.report.placed, "times": r.report.times, "failed_attempts": r.report.failed_attempts,
              "behind_since": r.report.behind_since, "next_try": r.next_try,
              "rng": r.rng.bit_generator.state} for r in sim.spawner.runs]
@@ -66,18 +67,12 @@ def load_checkpoint(sim, path) -> tuple[dict, dict]:
         s = sim.state_arrays
         for name in _BODY:
             getattr(s, name).assign(data[name])
-        capacity = data["h_partner"].shape[1]
-        if capacity != s.history[0].capacity:
-            s.history = [ContactHistory(sim.model.num_spheres, capacity, sim.model.max_walls_per_world, sim.device)
-                         for _ in range(2)]
+        capacity = int(data["capacity"])
+        if capacity != s.neighbors.capacity:
+            s.neighbors = NeighborList(sim.model.num_spheres, capacity, sim.model.max_walls_per_world, sim.device)
         sim._graphs.clear()
-        sim._grid_valid = False
-        sim._parity = 0
-        h = s.history[0]
-        h.count.assign(data["h_count"])
-        h.partner.assign(data["h_partner"])
-        h.spring.assign(data["h_spring"])
-        h.wall_spring.assign(data["h_wall_spring"])
+        s.neighbors.assign_pairs(data["pair_i"], data["pair_j"], data["pair_spring"])
+        s.neighbors.wall_spring.assign(data["wall_spring"])
         s.status.zero_()
         s.needed.zero_()
         sim._steps = int(meta["steps"])

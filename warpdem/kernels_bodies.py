@@ -1,7 +1,7 @@
 """Rigid-body kernels: sphere poses from body poses, and the integration of the bodies.
 
 Body state is float64 (positions, quaternions (x, y, z, w), velocities, world-frame angular
-velocities); the per-sphere forces come in float32 and are summed in float64 in index order.
+velocities); the per-sphere forces come in float32 and are summed per body in float64.
 """
 
 from __future__ import annotations
@@ -24,11 +24,15 @@ def spheres_from_bodies(
     body_w: wp.array(dtype=wp.vec3d),
     sphere_body: wp.array(dtype=wp.int32),
     sphere_local: wp.array(dtype=wp.vec3d),
+    x_ref: wp.array(dtype=wp.vec3f),
+    half_skin: float,
     sphere_x: wp.array(dtype=wp.vec3d),
     sphere_x32: wp.array(dtype=wp.vec3f),
     sphere_v: wp.array(dtype=wp.vec3f),
+    rebuild: wp.array(dtype=wp.int32),
 ):
-    """x_s = X + R(q) p_local (m), v_s = V + w x (x_s - X) (m/s)."""
+    """x_s = X + R(q) p_local (m), v_s = V + w x (x_s - X) (m/s); raises ``rebuild`` when the sphere is
+    more than ``half_skin`` (m) from where the neighbour list was last built."""
     s = wp.tid()
     if status[0] != OK:
         return
@@ -36,7 +40,10 @@ def spheres_from_bodies(
     arm = wp.quat_rotate(body_q[b], sphere_local[s])
     x = body_x[b] + arm
     sphere_x[s] = x
-    sphere_x32[s] = wp.vec3f(x)
+    x32 = wp.vec3f(x)
+    sphere_x32[s] = x32
+    if wp.length(x32 - x_ref[s]) > half_skin:
+        rebuild[0] = 1
     sphere_v[s] = wp.vec3f(body_v[b] + wp.cross(body_w[b], arm))
 
 
@@ -80,17 +87,30 @@ def integrate_bodies(
     body_w: wp.array(dtype=wp.vec3d),
 ):
     """Semi-implicit Euler for translation; Euler's equations with the gyroscopic term in the
-    principal frame, then the rolling resistance, then q <- normalize(q + dt/2 (w, 0) q)."""
-    b = wp.tid()
+    principal frame, then the rolling resistance, then q <- normalize(q + dt/2 (w, 0) q).
+
+    Launched tiled, one block per body: the block's threads sum strided parts of the body's
+    spheres and a tile reduction adds the parts (a fixed order, so runs repeat exactly; on the CPU
+    the block is one thread and the sum runs in sphere order). Thread 0 writes the body.
+    """
+    b, lane = wp.tid()
     if status[0] != OK or body_active[b] == 0:
         return
-    force = wp.vec3d(0.0, 0.0, 0.0)
-    torque = wp.vec3d(0.0, 0.0, 0.0)
-    rolling = wp.float64(0.0)
-    for s in range(body_sphere_start[b], body_sphere_start[b + 1]):
-        force += wp.vec3d(sphere_force[s])
-        torque += wp.vec3d(sphere_torque[s])
-        rolling += wp.float64(sphere_rolling[s])
+    part_f = wp.vec3d(0.0, 0.0, 0.0)
+    part_t = wp.vec3d(0.0, 0.0, 0.0)
+    part_r = wp.float64(0.0)
+    s = body_sphere_start[b] + lane
+    end = body_sphere_start[b + 1]
+    while s < end:
+        part_f += wp.vec3d(sphere_force[s])
+        part_t += wp.vec3d(sphere_torque[s])
+        part_r += wp.float64(sphere_rolling[s])
+        s += wp.block_dim()
+    force = wp.tile_sum(wp.tile(part_f, preserve_type=True))[0]
+    torque = wp.tile_sum(wp.tile(part_t, preserve_type=True))[0]
+    rolling = wp.tile_sum(wp.tile(part_r))[0]
+    if lane != 0:
+        return
     m = body_mass[b]
     v = body_v[b] + (force / m + world_gravity[body_world[b]]) * dt
     x = body_x[b] + v * dt

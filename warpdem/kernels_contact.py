@@ -1,11 +1,12 @@
-"""Contact forces: one thread per sphere (in cell order), gathering its sphere and wall contacts.
+"""Contact forces: one thread per sphere (in the cell order of the last neighbour-list build),
+gathering the forces of its sphere and wall contacts.
 
-Each sphere keeps its contacts' tangential displacements in its own row of a fixed-capacity slot
-list (partner sphere, displacement), read from the previous step's buffer and written to the next
-one, so no thread writes another's data and no atomics touch forces. A pair is evaluated in its
-canonical orientation (a = min(i, j), b = max(i, j)) by both of its spheres, so the two copies of
-force and history agree bit for bit and momentum is conserved. Wall contacts keep one slot per
-(sphere, wall of its world).
+A sphere's candidate partners and their tangential displacements are its row of the neighbour
+list (``kernels_neighbors``), updated in place: no thread writes another's data and no atomics
+touch forces. A pair is evaluated in its canonical orientation (a = min(i, j), b = max(i, j)) by
+both of its spheres, so the two copies of force and displacement agree bit for bit and momentum is
+conserved. A pair that does not touch has its displacement set to zero (the contact has ended).
+Wall contacts keep one displacement per (sphere, wall of its world).
 """
 
 from __future__ import annotations
@@ -15,10 +16,10 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 from .contact_law import hertz_mindlin, rolling_moment
-from .kernels_status import CONTACT_OVERFLOW, DEEP_OVERLAP, OK, raise_status
+from .kernels_status import DEEP_OVERLAP, OK, raise_status
 from .kernels_walls import wall_distance
 
-__all__ = ["sphere_contacts"]
+__all__ = ["placement_overlaps", "sphere_contacts"]
 
 
 @wp.func
@@ -26,28 +27,15 @@ def pair_index(world: wp.int32, a: wp.int32, b: wp.int32, num_materials: wp.int3
     return (world * num_materials + a) * num_materials + b
 
 
-@wp.func
-def find_spring(partners: wp.array2d(dtype=wp.int32), springs: wp.array2d(dtype=wp.vec3f), count: wp.int32,
-                row: wp.int32, partner: wp.int32):
-    """The stored tangential displacement of (row, partner), zero for a new contact."""
-    for k in range(count):
-        if partners[row, k] == partner:
-            return springs[row, k]
-    return wp.vec3f(0.0, 0.0, 0.0)
-
-
 @wp.kernel
 def sphere_contacts(
-    grid: wp.uint64,
     status: wp.array(dtype=wp.int32),
     step: wp.array(dtype=wp.int32),
     dt: float,
     overlap_limit: float,
-    max_radius: float,
     num_materials: wp.int32,
     # spheres
     sphere_x: wp.array(dtype=wp.vec3d),
-    sphere_x32: wp.array(dtype=wp.vec3f),
     sphere_v: wp.array(dtype=wp.vec3f),
     sphere_radius: wp.array(dtype=wp.float32),
     sphere_body: wp.array(dtype=wp.int32),
@@ -75,29 +63,25 @@ def sphere_contacts(
     wall_thickness: wp.array(dtype=wp.float64),
     wall_velocity: wp.array(dtype=wp.vec3f),
     wall_material: wp.array(dtype=wp.int32),
-    # contact history, previous step
-    count_old: wp.array(dtype=wp.int32),
-    partner_old: wp.array2d(dtype=wp.int32),
-    spring_old: wp.array2d(dtype=wp.vec3f),
-    wall_spring_old: wp.array2d(dtype=wp.vec3f),
+    # neighbour list (live copy current[0]) with the sphere displacements, and the wall displacements
+    current: wp.array(dtype=wp.int32),
+    order: wp.array2d(dtype=wp.int32),
+    count: wp.array2d(dtype=wp.int32),
+    nbr: wp.array3d(dtype=wp.int32),
+    spring: wp.array3d(dtype=wp.vec3f),
+    wall_spring: wp.array2d(dtype=wp.vec3f),
     # outputs
-    count_new: wp.array(dtype=wp.int32),
-    partner_new: wp.array2d(dtype=wp.int32),
-    spring_new: wp.array2d(dtype=wp.vec3f),
-    wall_spring_new: wp.array2d(dtype=wp.vec3f),
-    needed: wp.array(dtype=wp.int32),
     sphere_force: wp.array(dtype=wp.vec3f),
     sphere_torque: wp.array(dtype=wp.vec3f),
     sphere_rolling: wp.array(dtype=wp.float32),
 ):
-    tid = wp.tid()
-    i = wp.hash_grid_point_id(grid, tid)
+    t = wp.tid()
     if status[0] != OK:
         return
-    capacity = partner_new.shape[1]
+    p = current[0]
+    i = order[p, t]
     b_i = sphere_body[i]
     if body_active[b_i] == 0:
-        count_new[i] = 0
         return
     x_i = sphere_x[i]
     r_i = sphere_radius[i]
@@ -107,23 +91,19 @@ def sphere_contacts(
     w_i = wp.vec3f(body_w[b_i])
     v_i = sphere_v[i]
     m_i = body_mass[b_i]
-    n_old = count_old[i]
 
     force = wp.vec3f(0.0, 0.0, 0.0)
     torque = wp.vec3f(0.0, 0.0, 0.0)
     rolling = float(0.0)
-    count = int(0)
 
-    query = wp.hash_grid_query(grid, sphere_x32[i], r_i + max_radius, world)
-    for j in query:
-        b_j = sphere_body[j]
-        if b_j == b_i:
-            continue
+    for slot in range(count[p, t]):
+        j = nbr[p, slot, t]
         d = x_i - sphere_x[j]
         dist = wp.length(d)
         r_j = sphere_radius[j]
         overlap = r_i + r_j - wp.float32(dist)
         if overlap <= 0.0:
+            spring[p, slot, t] = wp.vec3f(0.0, 0.0, 0.0)
             continue
         # canonical orientation a = min(i, j), b = max(i, j)
         a = wp.min(i, j)
@@ -139,13 +119,9 @@ def sphere_contacts(
         m_star = wp.float32(wp.float64(1.0) / (wp.float64(1.0) / body_mass[sphere_body[a]] + wp.float64(1.0) / body_mass[sphere_body[b]]))
         r_star = r_a * sphere_radius[b] / (r_a + sphere_radius[b])
         k = pair_index(world, sphere_material[a], sphere_material[b], num_materials)
-        s_old = find_spring(partner_old, spring_old, n_old, i, j)
-        f_ab, s_new, fn = hertz_mindlin(n, overlap, v_a - v_b, s_old, dt, pair_e_star[k], pair_g_star[k], r_star,
-                                        m_star, pair_beta[k], pair_mu_s[k])
-        if count < capacity:
-            partner_new[i, count] = j
-            spring_new[i, count] = s_new
-        count += 1
+        f_ab, s_new, fn = hertz_mindlin(n, overlap, v_a - v_b, spring[p, slot, t], dt, pair_e_star[k], pair_g_star[k],
+                                        r_star, m_star, pair_beta[k], pair_mu_s[k])
+        spring[p, slot, t] = s_new
         if overlap > overlap_limit * wp.min(r_i, r_j):
             raise_status(status, DEEP_OVERLAP, world, step[0], body_local[b_i])
         f_i = f_ab * sign
@@ -161,14 +137,14 @@ def sphere_contacts(
                                 wall_height[wall], wall_thickness[wall])
         overlap = r_i - gap
         if overlap <= 0.0:
-            wall_spring_new[i, slot] = wp.vec3f(0.0, 0.0, 0.0)
+            wall_spring[i, slot] = wp.vec3f(0.0, 0.0, 0.0)
             continue
         x_c = x_i - wp.vec3d(n * (r_i - 0.5 * overlap))
         v_c = v_i + wp.cross(w_i, wp.vec3f(x_c - x_i)) - wall_velocity[wall]
         k = pair_index(world, mat_i, wall_material[wall], num_materials)
-        f, s_new, fn = hertz_mindlin(n, overlap, v_c, wall_spring_old[i, slot], dt, pair_e_star[k], pair_g_star[k],
+        f, s_new, fn = hertz_mindlin(n, overlap, v_c, wall_spring[i, slot], dt, pair_e_star[k], pair_g_star[k],
                                      r_i, wp.float32(m_i), pair_beta[k], pair_mu_s[k])
-        wall_spring_new[i, slot] = s_new
+        wall_spring[i, slot] = s_new
         if overlap > overlap_limit * r_i:
             raise_status(status, DEEP_OVERLAP, world, step[0], body_local[b_i])
         arm = wp.vec3f(x_c - com_i)
@@ -176,10 +152,6 @@ def sphere_contacts(
         torque += wp.cross(arm, f)
         rolling += rolling_moment(pair_mu_r[k], fn, wp.length(arm))
 
-    count_new[i] = wp.min(count, capacity)
-    if count > capacity:
-        wp.atomic_max(needed, 0, count)
-        raise_status(status, CONTACT_OVERFLOW, world, step[0], body_local[b_i])
     sphere_force[i] = force
     sphere_torque[i] = torque
     sphere_rolling[i] = rolling

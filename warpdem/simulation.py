@@ -1,9 +1,12 @@
 """Simulation: runs a batch of worlds with one set of kernel launches per step.
 
-A step is: walls.update -> spheres.from_bodies -> broadphase (grouped hash grid) -> contact
-forces -> bodies.integrate -> clock. Nothing is allocated inside the step loop; the host looks at
-the device status once per chunk of steps, grows the contact buffer and redoes the failed step if
-it was full, and raises :class:`~warpdem.SimulationError` naming the world and step otherwise.
+A step is: walls.update -> spheres.from_bodies -> [neighbour-list rebuild: grouped hash grid and
+one query per sphere, only when a sphere has moved more than 0.45 skin since the last one]
+-> contact forces over the list -> bodies.integrate -> clock. The rebuild is a conditional node of
+the captured step (``wp.capture_if``), so nothing returns to the host inside a chunk of steps.
+Nothing is allocated inside the step loop; the host looks at the device status once per chunk,
+grows the neighbour list and redoes the failed step if a row was full, and raises
+:class:`~warpdem.SimulationError` naming the world and step otherwise.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from ._checks import real_in
 from .errors import ContactCapacityError, SimulationError
 from .kernels_bodies import integrate_bodies, spheres_from_bodies
 from .kernels_contact import placement_overlaps, sphere_contacts
+from .kernels_neighbors import build_neighbors, finish_build
 from .kernels_status import advance_clock
 from .kernels_walls import update_walls
 from .model import Model
@@ -32,6 +36,8 @@ _CAUSES = {
     4: "an overlap exceeded overlap_limit of a sphere radius: contacts too soft or bodies created overlapping",
 }
 _MAX_CAPACITY = 1024
+_GRAPH_STEPS = 10  # steps per captured graph
+_BODY_BLOCK = 64  # threads summing one body's sphere forces (on CUDA; one on the CPU)
 _MAX_CELLS = {"cpu": 1 << 21, "cuda": 1 << 23}
 
 
@@ -49,24 +55,28 @@ class Simulation:
         dt: time step in s; default ``rayleigh_fraction`` times the smallest Rayleigh step over the
             particle materials of all worlds.
         rayleigh_fraction: fraction of the Rayleigh step, in (0, 1] (EDEM's "20 %" is 0.2).
-        contact_capacity: initial sphere-contact slots per sphere (grows when full).
+        contact_capacity: initial neighbour-list slots per sphere (grows when full).
+        skin: neighbour-list skin as a multiple of the smallest sphere radius (>= 0): pairs closer
+            than this are listed, and the list is rebuilt once a sphere has moved 0.45 of it. The
+            results do not depend on it (only the speed does).
         cell_size_factor: broadphase cell size as a multiple of the smallest sphere radius (>= 1).
         max_speed: speed (m/s, of a body's centre or its farthest point) above which a run is
             declared exploding.
         overlap_limit: overlap, as a fraction of the smaller radius, above which a run is stopped.
         check_interval: steps between the host's looks at the device status.
-        use_graphs: replay pairs of steps as captured graphs (CUDA graphs, or Warp's CPU graphs),
-            which removes the Python cost of launching each kernel; results are the same as without.
+        use_graphs: replay captured graphs of steps (CUDA graphs, or Warp's CPU graphs), which
+            removes the Python cost of launching each kernel; results are the same as without.
     """
 
     def __init__(self, scenes, device=None, *, dt=None, rayleigh_fraction=0.2, contact_capacity=12,
-                 cell_size_factor=2.5, max_speed=100.0, overlap_limit=0.5, check_interval=200, use_graphs=True):
+                 skin=0.5, cell_size_factor=2.5, max_speed=100.0, overlap_limit=0.5, check_interval=200, use_graphs=True):
         if isinstance(scenes, Scene):
             scenes = [scenes]
         scenes = list(scenes)
         wp.init()
         self.device = wp.get_device(device if device is not None else default_device())
         self.rayleigh_fraction = real_in("rayleigh_fraction", rayleigh_fraction, 0.0, 1.0, low_open=True, high_open=False)
+        skin_factor = real_in("skin", skin, 0.0, math.inf, low_open=False, high_open=True)
         self.cell_size_factor = real_in("cell_size_factor", cell_size_factor, 1.0, math.inf, low_open=False, high_open=True)
         self.max_speed = real_in("max_speed", max_speed, 0.0, math.inf, low_open=True, high_open=True)
         self.overlap_limit = real_in("overlap_limit", overlap_limit, 0.0, 1.0, low_open=True, high_open=False)
@@ -80,13 +90,12 @@ class Simulation:
             self.dt = real_in("dt", dt, 0.0, math.inf, low_open=True, high_open=True)
         self.state_arrays = State(self.model, capacity)
         self.spawner = Spawner(self.model)
-        self._parity = 0
+        self.skin = skin_factor * self.model.min_radius
         self._steps = 0
         self.cell_size = self.cell_size_factor * self.model.min_radius
         self.grid = wp.HashGrid(*self._grid_dims(), device=self.device)
         self.grid.reserve(self.model.num_spheres, with_groups=True)
         self.use_graphs = bool(use_graphs)
-        self._grid_valid = False
         self._graphs: dict[int, object] = {}
 
     # -- public ------------------------------------------------------------------------------------------
@@ -106,7 +115,13 @@ class Simulation:
 
     @property
     def contact_capacity(self) -> int:
-        return self.state_arrays.history[0].capacity
+        """Neighbour-list slots per sphere."""
+        return self.state_arrays.neighbors.capacity
+
+    @property
+    def neighbor_builds(self) -> int:
+        """Neighbour-list builds so far (a diagnostic of the skin: fewer builds, longer rows)."""
+        return int(self.state_arrays.neighbors.builds.numpy()[0])
 
     def step(self, n: int = 1) -> None:
         """Advance every world by ``n`` steps of ``dt``."""
@@ -206,13 +221,11 @@ class Simulation:
                             grid_check=self._placement_hits)
 
     def _placement_hits(self, world: int, spheres: np.ndarray, radii: np.ndarray) -> np.ndarray:
-        """Which of the attempted poses (spheres (a, n, 3)) overlap an existing sphere of ``world``, by the
-        broadphase grid of the last step (with a margin of 5 % of the smallest radius for the motion since)."""
+        """Which of the attempted poses (spheres (a, n, 3)) overlap an existing sphere of ``world`` (by the grid,
+        built here on the current spheres, with a margin of 5 % of the smallest radius)."""
         a, n = spheres.shape[:2]
-        if not self._grid_valid:  # no step has built the grid since the start or a resume
-            s = self.state_arrays
-            self.grid.build(s.sphere_x32, self.cell_size, groups=s.sphere_group)
-            self._grid_valid = True
+        s = self.state_arrays
+        self.grid.build(s.sphere_x32, self.cell_size, groups=s.sphere_group)
         d = self.device
         hit = wp.zeros(a, dtype=wp.int32, device=d)
         wp.launch(placement_overlaps, dim=a * n, device=d, inputs=[
@@ -232,81 +245,83 @@ class Simulation:
 
     def _launch_spheres(self):
         m, s = self.model, self.state_arrays
+        nl = s.neighbors
         wp.launch(spheres_from_bodies, dim=m.num_spheres, device=self.device,
-                  inputs=[s.status, s.body_x, s.body_q, s.body_v, s.body_w, m.sphere_body, m.sphere_local],
-                  outputs=[s.sphere_x, s.sphere_x32, s.sphere_v])
+                  inputs=[s.status, s.body_x, s.body_q, s.body_v, s.body_w, m.sphere_body, m.sphere_local,
+                          nl.x_ref, float(0.45 * self.skin)],
+                  outputs=[s.sphere_x, s.sphere_x32, s.sphere_v, nl.rebuild])
+
+    def _launch_rebuild(self):
+        """Grid on the current spheres, then the other copy of the neighbour list from it."""
+        m, s = self.model, self.state_arrays
+        nl = s.neighbors
+        self.grid.build(s.sphere_x32, self.cell_size, groups=s.sphere_group)
+        wp.launch(build_neighbors, dim=m.num_spheres, inputs=[
+            self.grid.id, s.status, s.step, nl.current, float(self.skin), float(m.max_radius),
+            s.sphere_x, s.sphere_x32, m.sphere_radius, m.sphere_body, m.sphere_world, m.body_local, s.body_active,
+        ], outputs=[nl.order, nl.row_of, nl.count, nl.nbr, nl.spring, nl.x_ref, s.needed])
+        wp.launch(finish_build, dim=1, inputs=[s.status, nl.current], outputs=[nl.rebuild, nl.builds])
 
     def _run_steps(self, n: int) -> None:
-        """Launch ``n`` steps: pairs of steps replay a captured graph (one per starting parity), the
-        odd one out is launched directly."""
-        self._grid_valid = self._grid_valid or n > 0
+        """Launch ``n`` steps: whole graphs of ``_GRAPH_STEPS`` steps, then one-step graphs."""
         if self.use_graphs:
-            for _ in range(n // 2):
-                graph = self._graphs.get(self._parity)
-                if graph is None:
-                    graph = self._graphs[self._parity] = self._capture_pair()
-                wp.capture_launch(graph)
-            n = n % 2
+            for length in (_GRAPH_STEPS, 1):
+                while n >= length:
+                    graph = self._graphs.get(length)
+                    if graph is None:
+                        graph = self._graphs[length] = self._capture(length)
+                    wp.capture_launch(graph)
+                    n -= length
         for _ in range(n):
             self._launch_step()
 
-    def _capture_pair(self):
-        """Record two steps (from the current parity back to it) as a graph. Everything a step reads
-        lives in device arrays that are updated in place, so replays see the current values."""
-        parity = self._parity
+    def _capture(self, length: int):
+        """Record ``length`` steps as a graph. Everything a step reads lives in device arrays updated in
+        place (the live copy of the neighbour list included), so replays see the current values."""
         with wp.ScopedCapture(device=self.device, force_module_load=True) as capture:
-            self._launch_step()
-            self._launch_step()
-        self._parity = parity  # capture recorded the launches; replays do the flipping
+            for _ in range(length):
+                self._launch_step()
         return capture.graph
 
     def _launch_step(self):
         m, s = self.model, self.state_arrays
-        old, new = s.history[self._parity], s.history[1 - self._parity]
+        nl = s.neighbors
         self._launch_walls()
         self._launch_spheres()
-        self.grid.build(s.sphere_x32, self.cell_size, groups=s.sphere_group)
+        wp.capture_if(nl.rebuild, on_true=self._launch_rebuild)
         wp.launch(sphere_contacts, dim=m.num_spheres, inputs=[
-            self.grid.id, s.status, s.step, float(self.dt), float(self.overlap_limit), float(m.max_radius),
-            int(m.num_materials),
-            s.sphere_x, s.sphere_x32, s.sphere_v, m.sphere_radius, m.sphere_body, m.sphere_world, m.sphere_material,
+            s.status, s.step, float(self.dt), float(self.overlap_limit), int(m.num_materials),
+            s.sphere_x, s.sphere_v, m.sphere_radius, m.sphere_body, m.sphere_world, m.sphere_material,
             s.body_x, s.body_w, m.body_mass, m.body_local, s.body_active,
             m.pair_e_star, m.pair_g_star, m.pair_beta, m.pair_mu_s, m.pair_mu_r,
             m.world_wall_start, m.wall_kind, s.wall_origin, m.wall_axis, m.wall_radius, m.wall_height,
             m.wall_thickness, s.wall_velocity, m.wall_material,
-            old.count, old.partner, old.spring, old.wall_spring,
-        ], outputs=[new.count, new.partner, new.spring, new.wall_spring, s.needed,
-                    s.sphere_force, s.sphere_torque, s.sphere_rolling])
-        wp.launch(integrate_bodies, dim=m.num_bodies, inputs=[
+            nl.current, nl.order, nl.count, nl.nbr, nl.spring, nl.wall_spring,
+        ], outputs=[s.sphere_force, s.sphere_torque, s.sphere_rolling])
+        wp.launch_tiled(integrate_bodies, dim=[m.num_bodies], block_dim=_BODY_BLOCK, inputs=[
             s.status, s.step, wp.float64(self.dt), wp.float64(self.max_speed), m.body_sphere_start, m.body_world,
             m.body_local, s.body_active, m.body_mass, m.body_inertia, m.body_extent, m.world_gravity,
             s.sphere_force, s.sphere_torque, s.sphere_rolling,
         ], outputs=[s.body_x, s.body_q, s.body_v, s.body_w])
         wp.launch(advance_clock, dim=1, inputs=[s.status, s.step])
-        self._parity = 1 - self._parity
 
     def _settle(self, launched: int) -> None:
         """Read the device status after ``launched`` steps: account for them, or recover / raise."""
         s = self.state_arrays
-        done = int(s.step.numpy()[0])
-        completed = done - self._steps
+        self._steps = int(s.step.numpy()[0])
         status = s.status.numpy()
         if status[0] == 0:
-            self._steps = done
             return
-        # the step after the last completed one failed; its input history is the valid buffer
-        self._parity = (self._parity - launched + completed) % 2
-        self._steps = done
         code, world, step, body = (int(v) for v in status)
-        if code == 1:
+        if code == 1:  # a neighbour-list row was full: the live copy is intact, the step is redone
             needed = int(s.needed.numpy()[0])
             capacity = max(2 * self.contact_capacity, needed + 4)
             if capacity > _MAX_CAPACITY:
                 raise ContactCapacityError(
-                    f"world {world}, step {step}: a sphere has {needed} contacts, more than the largest contact "
-                    f"buffer ({_MAX_CAPACITY} per sphere); bodies are likely packed into each other")
-            s.grow(capacity, self._parity, self.model)
-            self._graphs.clear()  # the history buffers are new arrays
+                    f"world {world}, step {step}: a sphere has {needed} neighbours, more than the largest "
+                    f"neighbour list ({_MAX_CAPACITY} per sphere); bodies are likely packed into each other")
+            s.grow(capacity)
+            self._graphs.clear()  # the list arrays are new
             s.status.zero_()
             s.needed.zero_()
             return

@@ -10,39 +10,85 @@ import warp as wp
 from ._quat import quat_inverse, quat_multiply, quat_rotate
 from .model import Model
 
-__all__ = ["ContactHistory", "State", "WorldState"]
+__all__ = ["NeighborList", "State", "WorldState"]
 
 
-class ContactHistory:
-    """One buffer of per-sphere contact slots: ``count`` (i32, S), ``partner`` (i32, S x K),
-    ``spring`` (vec3f, S x K, tangential displacement m) and ``wall_spring`` (vec3f, S x walls)."""
+class NeighborList:
+    """The two alternating copies of the sphere neighbour list and its contact history
+    (``kernels_neighbors``), plus the wall displacements.
+
+    ``order`` (i32, 2 x S): sphere of each row; ``row_of`` (i32, 2 x S): row of each sphere; ``count``
+    (i32, 2 x S): entries per row; ``nbr`` (i32, 2 x K x S): partner spheres, sorted; ``spring``
+    (vec3f, 2 x K x S): tangential displacement of each entry, m; ``current`` (i32, 1): the live copy;
+    ``rebuild`` (i32, 1): set when the list must be rebuilt before the next contacts; ``x_ref`` (vec3f,
+    S): sphere positions at the last build, m; ``builds`` (i32, 1): builds so far; ``wall_spring``
+    (vec3f, S x walls): tangential displacement of each (sphere, wall of its world) contact, m.
+    """
 
     def __init__(self, num_spheres: int, capacity: int, num_walls: int, device):
-        self.count = wp.zeros(num_spheres, dtype=wp.int32, device=device)
-        self.partner = wp.full((num_spheres, capacity), -1, dtype=wp.int32, device=device)
-        self.spring = wp.zeros((num_spheres, capacity), dtype=wp.vec3f, device=device)
+        identity = np.tile(np.arange(num_spheres, dtype=np.int32), (2, 1))
+        self.order = wp.array(identity, dtype=wp.int32, device=device)
+        self.row_of = wp.array(identity, dtype=wp.int32, device=device)
+        self.count = wp.zeros((2, num_spheres), dtype=wp.int32, device=device)
+        self.nbr = wp.full((2, capacity, num_spheres), -1, dtype=wp.int32, device=device)
+        self.spring = wp.zeros((2, capacity, num_spheres), dtype=wp.vec3f, device=device)
+        self.current = wp.zeros(1, dtype=wp.int32, device=device)
+        self.rebuild = wp.ones(1, dtype=wp.int32, device=device)
+        self.builds = wp.zeros(1, dtype=wp.int32, device=device)
+        self.x_ref = wp.zeros(num_spheres, dtype=wp.vec3f, device=device)
         self.wall_spring = wp.zeros((num_spheres, num_walls), dtype=wp.vec3f, device=device)
 
     @property
     def capacity(self) -> int:
-        return self.partner.shape[1]
+        return self.nbr.shape[1]
 
-    def copy_from(self, other: "ContactHistory") -> None:
-        """Copy ``other``'s contacts into this (larger or equal) buffer."""
-        k = other.capacity
-        partner = np.full(self.partner.shape, -1, dtype=np.int32)
-        spring = np.zeros(self.spring.shape + (3,), dtype=np.float32)
-        partner[:, :k] = other.partner.numpy()
-        spring[:, :k] = other.spring.numpy()
-        self.partner.assign(partner)
-        self.spring.assign(spring)
-        wp.copy(self.count, other.count)
-        wp.copy(self.wall_spring, other.wall_spring)
+    def pairs(self):
+        """The live copy's entries as host arrays: sphere i, partner j (i32) and displacement (n x 3, m)."""
+        p = int(self.current.numpy()[0])
+        count = self.count.numpy()[p]
+        nbr = self.nbr.numpy()[p]
+        spring = self.spring.numpy()[p]
+        rows, slots = np.nonzero(np.arange(nbr.shape[0])[:, None] < count[None, :])
+        i = self.order.numpy()[p][slots]
+        return i.astype(np.int32), nbr[rows, slots].astype(np.int32), spring[rows, slots]
+
+    def assign_pairs(self, i: np.ndarray, j: np.ndarray, spring: np.ndarray) -> None:
+        """Make (i, j, displacement) entries the live copy, one row per sphere in index order, sorted by
+        partner, and ask for a rebuild (which re-sorts the rows into cell order)."""
+        s, k = self.nbr.shape[2], self.capacity
+        key = np.lexsort((j, i))
+        i, j, spring = i[key], j[key], spring[key]
+        count = np.bincount(i, minlength=s).astype(np.int32)
+        if len(i) and count.max() > k:
+            raise ValueError(f"{count.max()} entries in one row, more than the capacity {k}")
+        slot = np.arange(len(i)) - np.repeat(np.cumsum(count) - count, count)
+        nbr = np.full((2, k, s), -1, dtype=np.int32)
+        springs = np.zeros((2, k, s, 3), dtype=np.float32)
+        nbr[0, slot, i] = j
+        springs[0, slot, i] = spring
+        counts = np.zeros((2, s), dtype=np.int32)
+        counts[0] = count
+        identity = np.tile(np.arange(s, dtype=np.int32), (2, 1))
+        self.nbr.assign(nbr)
+        self.spring.assign(springs)
+        self.count.assign(counts)
+        self.order.assign(identity)
+        self.row_of.assign(identity)
+        self.current.zero_()
+        self.rebuild.fill_(1)
+
+    def resized(self, capacity: int) -> "NeighborList":
+        """A copy with ``capacity`` slots per row holding the same live entries, a rebuild pending."""
+        new = NeighborList(self.nbr.shape[2], capacity, self.wall_spring.shape[1], self.nbr.device)
+        new.assign_pairs(*self.pairs())
+        wp.copy(new.wall_spring, self.wall_spring)
+        wp.copy(new.builds, self.builds)
+        return new
 
 
 class State:
     """Changing device arrays of a batch: body poses and velocities (float64), per-sphere poses,
-    velocities and forces, the two contact-history buffers, the step counter and the run status."""
+    velocities and forces, the neighbour list with the contact history, the step counter and the run status."""
 
     def __init__(self, model: Model, capacity: int):
         d = model.device
@@ -60,7 +106,7 @@ class State:
         self.sphere_force = wp.zeros(n, dtype=wp.vec3f, device=d)
         self.sphere_torque = wp.zeros(n, dtype=wp.vec3f, device=d)
         self.sphere_rolling = wp.zeros(n, dtype=wp.float32, device=d)
-        self.history = [ContactHistory(n, capacity, model.max_walls_per_world, d) for _ in range(2)]
+        self.neighbors = NeighborList(n, capacity, model.max_walls_per_world, d)
         self.wall_origin = wp.array(model.wall_origin0.numpy(), dtype=wp.vec3d, device=d)
         self.wall_velocity = wp.zeros(model.num_walls, dtype=wp.vec3f, device=d)
         self.wall_start = wp.array(model.wall_start.numpy(), dtype=wp.float64, device=d)
@@ -69,11 +115,9 @@ class State:
         self.status = wp.zeros(4, dtype=wp.int32, device=d)
         self.needed = wp.zeros(1, dtype=wp.int32, device=d)
 
-    def grow(self, capacity: int, valid: int, model: Model) -> None:
-        """Reallocate both history buffers with ``capacity`` slots, keeping buffer ``valid``'s contacts."""
-        new = [ContactHistory(model.num_spheres, capacity, model.max_walls_per_world, model.device) for _ in range(2)]
-        new[valid].copy_from(self.history[valid])
-        self.history = new
+    def grow(self, capacity: int) -> None:
+        """Give the neighbour list ``capacity`` slots per row, keeping its live entries."""
+        self.neighbors = self.neighbors.resized(capacity)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,118 @@
+"""The sphere neighbour list (a Verlet list with a skin) and the contact history that lives in it.
+
+Every sphere keeps, in its row of the list, the spheres of other bodies of its world whose
+surfaces were closer than ``skin`` (m) when the list was built, sorted by sphere index, and beside
+each its tangential displacement (m). The list is rebuilt (grid build, then one query per sphere)
+only when some sphere has moved more than 0.45 ``skin`` since the last build: until then no pair
+that was outside the list can have come into contact (0.05 ``skin`` is left for rounding). Rows are indexed by the sphere's position in
+the cell order of the build (``order[t]`` is the sphere), stored column-major (slot, row) so that
+the threads of a warp read neighbouring words. Two copies of the list alternate: a build reads
+the current one (carrying each pair's displacement over) and writes the other; ``current[0]`` on
+the device says which is live, so a captured step never depends on a host-side swap.
+
+Because each row is sorted and a pair's displacement is zero whenever it is not touching, the
+forces of a step depend only on which pairs touch, never on when the list was last built: a run
+gives the same result bit for bit whatever its rebuild schedule (alone or batched, resumed or not).
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+from .kernels_status import CONTACT_OVERFLOW, OK, raise_status
+
+__all__ = ["build_neighbors", "finish_build"]
+
+
+@wp.func
+def carried_spring(nbr: wp.array3d(dtype=wp.int32), spring: wp.array3d(dtype=wp.vec3f), p: wp.int32, row: wp.int32,
+                   count: wp.int32, partner: wp.int32):
+    """The displacement stored for ``partner`` in row ``row`` of copy ``p`` (zero if absent); rows are sorted."""
+    for k in range(count):
+        j = nbr[p, k, row]
+        if j == partner:
+            return spring[p, k, row]
+        if j > partner:
+            break
+    return wp.vec3f(0.0, 0.0, 0.0)
+
+
+@wp.kernel
+def build_neighbors(
+    grid: wp.uint64,
+    status: wp.array(dtype=wp.int32),
+    step: wp.array(dtype=wp.int32),
+    current: wp.array(dtype=wp.int32),
+    skin: float,
+    max_radius: float,
+    sphere_x: wp.array(dtype=wp.vec3d),
+    sphere_x32: wp.array(dtype=wp.vec3f),
+    sphere_radius: wp.array(dtype=wp.float32),
+    sphere_body: wp.array(dtype=wp.int32),
+    sphere_world: wp.array(dtype=wp.int32),
+    body_local: wp.array(dtype=wp.int32),
+    body_active: wp.array(dtype=wp.int32),
+    order: wp.array2d(dtype=wp.int32),
+    row_of: wp.array2d(dtype=wp.int32),
+    count: wp.array2d(dtype=wp.int32),
+    nbr: wp.array3d(dtype=wp.int32),
+    spring: wp.array3d(dtype=wp.vec3f),
+    x_ref: wp.array(dtype=wp.vec3f),
+    needed: wp.array(dtype=wp.int32),
+):
+    """Write the list of copy 1 - current[0] from the grid just built, carrying displacements over
+    from copy current[0]; a row with more neighbours than slots flags CONTACT_OVERFLOW."""
+    t = wp.tid()
+    if status[0] != OK:
+        return
+    i = wp.hash_grid_point_id(grid, t)
+    old = current[0]
+    new = 1 - old
+    capacity = nbr.shape[1]
+    order[new, t] = i
+    row_of[new, i] = t
+    x_ref[i] = sphere_x32[i]
+    b_i = sphere_body[i]
+    if body_active[b_i] == 0:
+        count[new, t] = 0
+        return
+    x_i = sphere_x[i]
+    r_i = sphere_radius[i]
+    old_row = row_of[old, i]
+    n_old = count[old, old_row]
+    n = int(0)
+    query = wp.hash_grid_query(grid, sphere_x32[i], r_i + max_radius + skin, sphere_world[i])
+    for j in query:
+        if sphere_body[j] == b_i:
+            continue
+        if r_i + sphere_radius[j] + skin - wp.float32(wp.length(x_i - sphere_x[j])) <= 0.0:
+            continue  # (with skin = 0 this is exactly the contact kernel's test for touching)
+        if n < capacity:
+            s = carried_spring(nbr, spring, old, old_row, n_old, j)
+            k = n
+            while k > 0:  # insertion keeps the row sorted by sphere index
+                if nbr[new, k - 1, t] < j:
+                    break
+                nbr[new, k, t] = nbr[new, k - 1, t]
+                spring[new, k, t] = spring[new, k - 1, t]
+                k -= 1
+            nbr[new, k, t] = j
+            spring[new, k, t] = s
+        n += 1
+    count[new, t] = wp.min(n, capacity)
+    if n > capacity:
+        wp.atomic_max(needed, 0, n)
+        raise_status(status, CONTACT_OVERFLOW, sphere_world[i], step[0], body_local[b_i])
+
+
+@wp.kernel
+def finish_build(status: wp.array(dtype=wp.int32), current: wp.array(dtype=wp.int32),
+                 rebuild: wp.array(dtype=wp.int32), builds: wp.array(dtype=wp.int32)):
+    """Make the new copy live and clear the rebuild flag, unless the build failed (then the old copy
+    stays live and the flag stays up, so the redone step builds again)."""
+    if status[0] == OK:
+        current[0] = 1 - current[0]
+        rebuild[0] = 0
+        builds[0] = builds[0] + 1
