@@ -1,4 +1,5 @@
-"""Throughput of warpdem on a bed of hollow stems settling in the study's tube, beside Warp's own
+"""Throughput of warpdem on a bed of hollow stems settling in the study's tube (laid in layers 20 um
+apart, so they are in contact after the warm-up), beside Warp's own
 ``warp.examples.core.example_dem`` kernels run in the same process at the same sphere count.
 
     python scripts/bench.py [--device D] [--worlds W] [--stems N] [--steps K] [--skin S] [--checkpoint PATH]
@@ -24,15 +25,18 @@ import warp as wp
 import warpdem as wd
 from warpdem.study import settling_bed_scene
 
+BED_GAP = 2e-5  # m between the stems of the bed as laid, so that they are in contact within the warm-up
 
-def run_warpdem(device, worlds: int, stems: int, steps: int, warmup: int, seed: int, checkpoint=None, **options):
+
+def run_warpdem(device, worlds: int, stems: int, steps: int, warmup: int, seed: int, checkpoint=None, gap=BED_GAP,
+                **options):
     """Build the bed, run ``warmup`` steps, time ``steps``; returns (sim, spheres, seconds, builds in the
     timed steps, device memory held by the run at its end in bytes, or None on the CPU)."""
     device = wp.get_device(device)
     if device.is_cuda:
         wp.synchronize_device(device)
         mem0 = wp.get_mempool_used_mem_current(device)
-    scenes = [settling_bed_scene(stems, seed=seed + w) for w in range(worlds)]
+    scenes = [settling_bed_scene(stems, seed=seed + w, gap=gap) for w in range(worlds)]
     sim = wd.Simulation(scenes, device=device, **options)
     spheres = sim.model.num_spheres
     if checkpoint is not None and Path(checkpoint).exists():
@@ -101,9 +105,12 @@ def main(argv=None):
     ap.add_argument("--worlds", type=int, default=1, help="independent worlds in the batch")
     ap.add_argument("--stems", type=int, default=500, help="stems per world")
     ap.add_argument("--steps", type=int, default=None, help="timed steps (default 2000 on CUDA, 20 on CPU)")
-    ap.add_argument("--warmup", type=int, default=None, help="untimed steps first (compile, settle buffers)")
+    ap.add_argument("--warmup", type=int, default=None,
+                    help="untimed steps first (default 20000 on CUDA, 5000 on CPU): the layers, laid 20 um apart, "
+                         "fall into contact (about 2000 steps for the first), so the timed steps see contacts")
     ap.add_argument("--baseline-frames", type=int, default=None, help="timed frames of 64 substeps for the baseline")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--gap", type=float, default=BED_GAP, help="m between the stems as laid")
     ap.add_argument("--skin", type=float, default=0.5, help="neighbour-list skin, in smallest sphere radii")
     ap.add_argument("--checkpoint", default=None, metavar="PATH",
                     help="resume the bed from PATH if it exists, and save it there after the timed steps")
@@ -113,11 +120,11 @@ def main(argv=None):
     device = wp.get_device(args.device or wd.default_device())
     cuda = device.is_cuda
     steps = args.steps or (2000 if cuda else 20)
-    warmup = args.warmup if args.warmup is not None else (200 if cuda else 5)
+    warmup = args.warmup if args.warmup is not None else (20000 if cuda else 5000)
     frames = args.baseline_frames or (20 if cuda else 1)
 
     sim, spheres, elapsed, builds, used = run_warpdem(device, args.worlds, args.stems, steps, warmup, args.seed,
-                                                      args.checkpoint, skin=args.skin)
+                                                      args.checkpoint, gap=args.gap, skin=args.skin)
     ours = spheres * steps / elapsed
     base, graphed = run_example_dem(device, spheres, frames)
     name = device.name if cuda else platform.processor() or "cpu"
@@ -126,6 +133,12 @@ def main(argv=None):
           f"dt {sim.dt:.4g} s; {steps} steps in {elapsed:.3f} s ({elapsed / steps * 1e3:.3f} ms/step, "
           f"{elapsed / (steps * sim.dt):.4g} s wall per simulated s); neighbour slots {sim.contact_capacity}, "
           f"{builds} list builds in the timed steps (skin {sim.skin * 1e3:.3g} mm)")
+    i, j, _ = sim.state_arrays.neighbors.pairs()
+    x = sim.state_arrays.sphere_x.numpy()
+    r = sim.model.sphere_radius_host
+    touching = int(np.count_nonzero(np.linalg.norm(x[i] - x[j], axis=1) < r[i] + r[j]))
+    print(f"contacts: {len(i) / spheres:.2f} listed neighbours and {touching / spheres:.2f} touching per sphere "
+          f"at the end")
     if used is not None:
         print(f"device memory held by the run: {used / 2**20:.1f} MiB = {used / spheres:.0f} B/sphere")
     print(f"baseline: warp.examples.core.example_dem kernels, {spheres} spheres, {frames} frame(s) x 64 substeps, "

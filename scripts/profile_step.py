@@ -18,6 +18,7 @@ from collections import defaultdict
 import warp as wp
 
 import warpdem as wd
+from bench import BED_GAP
 from warpdem.study import settling_bed_scene
 
 
@@ -27,7 +28,7 @@ def main(argv=None):
     ap.add_argument("--worlds", type=int, default=1)
     ap.add_argument("--stems", type=int, default=500)
     ap.add_argument("--steps", type=int, default=400)
-    ap.add_argument("--warmup", type=int, default=400)
+    ap.add_argument("--warmup", type=int, default=20000)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     wp.config.quiet = True
@@ -35,7 +36,8 @@ def main(argv=None):
     device = wp.get_device(args.device)
     if not device.is_cuda:
         raise SystemExit("profile_step.py needs a CUDA device (Warp's activity timing is CUDA only)")
-    sim = wd.Simulation([settling_bed_scene(args.stems, seed=args.seed + w) for w in range(args.worlds)], device=device)
+    sim = wd.Simulation([settling_bed_scene(args.stems, seed=args.seed + w, gap=BED_GAP) for w in range(args.worlds)],
+                        device=device)
     sim.step(args.warmup)
     wp.synchronize_device(device)
     t0 = time.perf_counter()

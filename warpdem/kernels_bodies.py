@@ -10,7 +10,7 @@ import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
-from .kernels_status import NON_FINITE, OK, RUNAWAY_SPEED, raise_status
+from .kernels_status import NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS, raise_status
 
 __all__ = ["integrate_bodies", "spheres_from_bodies"]
 
@@ -25,14 +25,19 @@ def spheres_from_bodies(
     sphere_body: wp.array(dtype=wp.int32),
     sphere_local: wp.array(dtype=wp.vec3d),
     x_ref: wp.array(dtype=wp.vec3f),
-    half_skin: float,
+    soon: float,
+    late: float,
+    step: wp.array(dtype=wp.int32),
     sphere_x: wp.array(dtype=wp.vec3d),
     sphere_x32: wp.array(dtype=wp.vec3f),
     sphere_v: wp.array(dtype=wp.vec3f),
     rebuild: wp.array(dtype=wp.int32),
 ):
-    """x_s = X + R(q) p_local (m), v_s = V + w x (x_s - X) (m/s); raises ``rebuild`` when the sphere is
-    more than ``half_skin`` (m) from where the neighbour list was last built."""
+    """x_s = X + R(q) p_local (m), v_s = V + w x (x_s - X) (m/s).
+
+    A sphere farther than ``soon`` (m) from where the neighbour list was built raises ``rebuild`` (the
+    next segment of steps rebuilds it); farther than ``late`` (m) the list may miss a contact, so the
+    step stops with STALE_NEIGHBORS and the host rebuilds the list and redoes it."""
     s = wp.tid()
     if status[0] != OK:
         return
@@ -42,8 +47,11 @@ def spheres_from_bodies(
     sphere_x[s] = x
     x32 = wp.vec3f(x)
     sphere_x32[s] = x32
-    if wp.length(x32 - x_ref[s]) > half_skin:
+    moved = wp.length(x32 - x_ref[s])
+    if moved > soon:
         rebuild[0] = 1
+        if moved > late:
+            raise_status(status, STALE_NEIGHBORS, 0, step[0], s)
     sphere_v[s] = wp.vec3f(body_v[b] + wp.cross(body_w[b], arm))
 
 

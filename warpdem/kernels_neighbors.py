@@ -3,10 +3,14 @@
 Every sphere keeps, in its row of the list, the spheres of other bodies of its world whose
 surfaces were closer than ``skin`` (m) when the list was built, sorted by sphere index, and beside
 each its tangential displacement (m). The list is rebuilt (grid build, then one query per sphere)
-only when some sphere has moved more than 0.45 ``skin`` since the last build: until then no pair
-that was outside the list can have come into contact (0.05 ``skin`` is left for rounding). Rows are indexed by the sphere's position in
-the cell order of the build (``order[t]`` is the sphere), stored column-major (slot, row) so that
-the threads of a warp read neighbouring words. Two copies of the list alternate: a build reads
+when some sphere has moved more than a quarter of ``skin`` since the last build, at the start of
+the next segment of steps (the host launches steps in segments, each starting with a grid build,
+so that a captured graph holds no data-dependent allocation). No pair that was outside the list
+can come into contact before some sphere has moved half the skin; a step that finds a sphere
+beyond 0.45 ``skin`` stops before its contacts and the host rebuilds the list and redoes it
+(0.05 ``skin`` is left for rounding). Rows are indexed by the sphere's position in the cell order
+of the build (``order[t]`` is the sphere), stored column-major (slot, row) so that the threads of
+a warp read neighbouring words. Two copies of the list alternate: a build reads
 the current one (carrying each pair's displacement over) and writes the other; ``current[0]`` on
 the device says which is live, so a captured step never depends on a host-side swap.
 
@@ -45,6 +49,7 @@ def build_neighbors(
     status: wp.array(dtype=wp.int32),
     step: wp.array(dtype=wp.int32),
     current: wp.array(dtype=wp.int32),
+    rebuild: wp.array(dtype=wp.int32),
     skin: float,
     max_radius: float,
     sphere_x: wp.array(dtype=wp.vec3d),
@@ -62,10 +67,11 @@ def build_neighbors(
     x_ref: wp.array(dtype=wp.vec3f),
     needed: wp.array(dtype=wp.int32),
 ):
-    """Write the list of copy 1 - current[0] from the grid just built, carrying displacements over
-    from copy current[0]; a row with more neighbours than slots flags CONTACT_OVERFLOW."""
+    """If ``rebuild[0]`` is raised: write the list of copy 1 - current[0] from the grid just built,
+    carrying displacements over from copy current[0]; a row with more neighbours than slots flags
+    CONTACT_OVERFLOW."""
     t = wp.tid()
-    if status[0] != OK:
+    if status[0] != OK or rebuild[0] == 0:
         return
     i = wp.hash_grid_point_id(grid, t)
     old = current[0]
@@ -112,7 +118,7 @@ def finish_build(status: wp.array(dtype=wp.int32), current: wp.array(dtype=wp.in
                  rebuild: wp.array(dtype=wp.int32), builds: wp.array(dtype=wp.int32)):
     """Make the new copy live and clear the rebuild flag, unless the build failed (then the old copy
     stays live and the flag stays up, so the redone step builds again)."""
-    if status[0] == OK:
+    if status[0] == OK and rebuild[0] != 0:
         current[0] = 1 - current[0]
         rebuild[0] = 0
         builds[0] = builds[0] + 1

@@ -11,13 +11,15 @@ import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
-__all__ = ["CONTACT_OVERFLOW", "DEEP_OVERLAP", "NON_FINITE", "OK", "RUNAWAY_SPEED", "advance_clock", "raise_status"]
+__all__ = ["CONTACT_OVERFLOW", "DEEP_OVERLAP", "NON_FINITE", "OK", "RUNAWAY_SPEED", "STALE_NEIGHBORS", "advance_clock",
+           "raise_status"]
 
 OK = wp.constant(0)
 CONTACT_OVERFLOW = wp.constant(1)
 NON_FINITE = wp.constant(2)
 RUNAWAY_SPEED = wp.constant(3)
 DEEP_OVERLAP = wp.constant(4)
+STALE_NEIGHBORS = wp.constant(5)  # not a failure: the host rebuilds the neighbour list and redoes the step
 
 
 @wp.func

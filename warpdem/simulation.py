@@ -1,11 +1,12 @@
 """Simulation: runs a batch of worlds with one set of kernel launches per step.
 
-A step is: walls.update -> spheres.from_bodies -> [neighbour-list rebuild: grouped hash grid and
-one query per sphere, only when a sphere has moved more than 0.45 skin since the last one]
--> contact forces over the list -> bodies.integrate -> clock. The rebuild is a conditional node of
-the captured step (``wp.capture_if``), so nothing returns to the host inside a chunk of steps.
-Nothing is allocated inside the step loop; the host looks at the device status once per chunk,
-grows the neighbour list and redoes the failed step if a row was full, and raises
+A step is: walls.update -> spheres.from_bodies -> contact forces over the neighbour list ->
+bodies.integrate -> clock. Steps run in segments (a captured graph each): a segment starts with a
+grouped hash-grid build and, if some sphere has moved more than a quarter of the skin since the
+last one, a neighbour-list rebuild (one grid query per sphere), decided on the device. Nothing is
+allocated inside the step loop and nothing returns to the host inside a chunk of segments; the
+host looks at the device status once per chunk: it grows the neighbour list and redoes the step
+if a row was full, rebuilds the list and redoes the step if a sphere outran the skin, and raises
 :class:`~warpdem.SimulationError` naming the world and step otherwise.
 """
 
@@ -21,7 +22,7 @@ from .errors import ContactCapacityError, SimulationError
 from .kernels_bodies import integrate_bodies, spheres_from_bodies
 from .kernels_contact import placement_overlaps, sphere_contacts
 from .kernels_neighbors import build_neighbors, finish_build
-from .kernels_status import advance_clock
+from .kernels_status import STALE_NEIGHBORS, advance_clock
 from .kernels_walls import update_walls
 from .model import Model
 from .scene import Scene
@@ -36,7 +37,7 @@ _CAUSES = {
     4: "an overlap exceeded overlap_limit of a sphere radius: contacts too soft or bodies created overlapping",
 }
 _MAX_CAPACITY = 1024
-_GRAPH_STEPS = 10  # steps per captured graph
+_SEGMENT_STEPS = 10  # steps per segment (one grid build, at most one list rebuild, one captured graph)
 _BODY_BLOCK = 64  # threads summing one body's sphere forces (on CUDA; one on the CPU)
 _MAX_CELLS = {"cpu": 1 << 21, "cuda": 1 << 23}
 
@@ -57,8 +58,8 @@ class Simulation:
         rayleigh_fraction: fraction of the Rayleigh step, in (0, 1] (EDEM's "20 %" is 0.2).
         contact_capacity: initial neighbour-list slots per sphere (grows when full).
         skin: neighbour-list skin as a multiple of the smallest sphere radius (>= 0): pairs closer
-            than this are listed, and the list is rebuilt once a sphere has moved 0.45 of it. The
-            results do not depend on it (only the speed does).
+            than this are listed, and the list is rebuilt once a sphere has moved a quarter of it.
+            The results do not depend on it (only the speed does).
         cell_size_factor: broadphase cell size as a multiple of the smallest sphere radius (>= 1).
         max_speed: speed (m/s, of a body's centre or its farthest point) above which a run is
             declared exploding.
@@ -97,6 +98,8 @@ class Simulation:
         self.grid.reserve(self.model.num_spheres, with_groups=True)
         self.use_graphs = bool(use_graphs)
         self._graphs: dict[int, object] = {}
+        self._segment = _SEGMENT_STEPS  # halved when a sphere outruns the skin within a segment
+        self._clean_chunks = 0
 
     # -- public ------------------------------------------------------------------------------------------
     @property
@@ -243,52 +246,62 @@ class Simulation:
                       inputs=[s.step, wp.float64(self.dt), m.wall_origin0, m.wall_velocity0, s.wall_start, s.wall_stop],
                       outputs=[s.wall_origin, s.wall_velocity])
 
-    def _launch_spheres(self):
+    def _launch_spheres(self, rebuilding: bool = True):
+        """Sphere poses from the bodies; unless the list is rebuilt right after (``rebuilding``), a sphere
+        beyond 0.45 skin stops the step."""
         m, s = self.model, self.state_arrays
         nl = s.neighbors
+        late = math.inf if rebuilding else 0.45 * self.skin
         wp.launch(spheres_from_bodies, dim=m.num_spheres, device=self.device,
                   inputs=[s.status, s.body_x, s.body_q, s.body_v, s.body_w, m.sphere_body, m.sphere_local,
-                          nl.x_ref, float(0.45 * self.skin)],
+                          nl.x_ref, float(0.25 * self.skin), float(late), s.step],
                   outputs=[s.sphere_x, s.sphere_x32, s.sphere_v, nl.rebuild])
 
     def _launch_rebuild(self):
-        """Grid on the current spheres, then the other copy of the neighbour list from it."""
+        """Grid on the current spheres, then, if the device asks for it, the other copy of the
+        neighbour list from it."""
         m, s = self.model, self.state_arrays
         nl = s.neighbors
         self.grid.build(s.sphere_x32, self.cell_size, groups=s.sphere_group)
         wp.launch(build_neighbors, dim=m.num_spheres, inputs=[
-            self.grid.id, s.status, s.step, nl.current, float(self.skin), float(m.max_radius),
+            self.grid.id, s.status, s.step, nl.current, nl.rebuild, float(self.skin), float(m.max_radius),
             s.sphere_x, s.sphere_x32, m.sphere_radius, m.sphere_body, m.sphere_world, m.body_local, s.body_active,
         ], outputs=[nl.order, nl.row_of, nl.count, nl.nbr, nl.spring, nl.x_ref, s.needed])
         wp.launch(finish_build, dim=1, inputs=[s.status, nl.current], outputs=[nl.rebuild, nl.builds])
 
     def _run_steps(self, n: int) -> None:
-        """Launch ``n`` steps: whole graphs of ``_GRAPH_STEPS`` steps, then one-step graphs."""
-        if self.use_graphs:
-            for length in (_GRAPH_STEPS, 1):
-                while n >= length:
-                    graph = self._graphs.get(length)
-                    if graph is None:
-                        graph = self._graphs[length] = self._capture(length)
-                    wp.capture_launch(graph)
-                    n -= length
-        for _ in range(n):
-            self._launch_step()
+        """Launch ``n`` steps in segments of ``self._segment`` steps (a shorter one last), each a
+        replayed graph where graphs are on."""
+        while n > 0:
+            length = min(self._segment, n)
+            if self.use_graphs:
+                graph = self._graphs.get(length)
+                if graph is None:
+                    graph = self._graphs[length] = self._capture(length)
+                wp.capture_launch(graph)
+            else:
+                self._launch_segment(length)
+            n -= length
 
     def _capture(self, length: int):
-        """Record ``length`` steps as a graph. Everything a step reads lives in device arrays updated in
-        place (the live copy of the neighbour list included), so replays see the current values."""
+        """Record a segment of ``length`` steps as a graph. Everything a step reads lives in device arrays
+        updated in place (the live copy of the neighbour list included), so replays see the current values."""
         with wp.ScopedCapture(device=self.device, force_module_load=True) as capture:
-            for _ in range(length):
-                self._launch_step()
+            self._launch_segment(length)
         return capture.graph
 
-    def _launch_step(self):
+    def _launch_segment(self, length: int):
+        for k in range(length):
+            self._launch_step(first=k == 0)
+
+    def _launch_step(self, first: bool):
+        """One step; the first of a segment builds the grid and, if asked for, the neighbour list."""
         m, s = self.model, self.state_arrays
         nl = s.neighbors
         self._launch_walls()
-        self._launch_spheres()
-        wp.capture_if(nl.rebuild, on_true=self._launch_rebuild)
+        self._launch_spheres(rebuilding=first)
+        if first:
+            self._launch_rebuild()
         wp.launch(sphere_contacts, dim=m.num_spheres, inputs=[
             s.status, s.step, float(self.dt), float(self.overlap_limit), int(m.num_materials),
             s.sphere_x, s.sphere_v, m.sphere_radius, m.sphere_body, m.sphere_world, m.sphere_material,
@@ -311,8 +324,19 @@ class Simulation:
         self._steps = int(s.step.numpy()[0])
         status = s.status.numpy()
         if status[0] == 0:
+            self._clean_chunks += 1
+            if self._clean_chunks >= 20 and self._segment < _SEGMENT_STEPS:
+                self._segment = min(_SEGMENT_STEPS, 2 * self._segment)
+                self._clean_chunks = 0
             return
         code, world, step, body = (int(v) for v in status)
+        self._clean_chunks = 0
+        if code == STALE_NEIGHBORS:  # a sphere outran the skin within a segment: rebuild now, redo the step
+            self._segment = max(1, self._segment // 2)
+            s.status.zero_()
+            with wp.ScopedDevice(self.device):
+                self._launch_rebuild()
+            return
         if code == 1:  # a neighbour-list row was full: the live copy is intact, the step is redone
             needed = int(s.needed.numpy()[0])
             capacity = max(2 * self.contact_capacity, needed + 4)

@@ -65,13 +65,15 @@ def study_scene(params: dict[str, float] | None = None, gravity=(0.0, 0.0, -9.81
 
 
 def settling_bed_scene(stems: int, seed: int = 0, params: dict[str, float] | None = None,
-                       tube_radius: float = TUBE_INNER_RADIUS, tube_height: float = TUBE_HEIGHT) -> Scene:
-    """``stems`` study stems laid in layers inside the steel tube on the floor, free to settle."""
+                       tube_radius: float = TUBE_INNER_RADIUS, tube_height: float = TUBE_HEIGHT,
+                       gap: float = 3e-4) -> Scene:
+    """``stems`` study stems laid in layers inside the steel tube, ``gap`` (m) apart and above the floor,
+    free to settle."""
     scene = study_scene(params)
     scene.add_wall(Plane(point=(0, 0, 0), normal=(0, 0, 1)), material="steel")
     scene.add_wall(Cylinder(center=(0, 0, 0), radius=tube_radius, height=tube_height), material="steel")
     stem = hollow_stem()
-    pos, q = layered_rods(stems, tube_radius, 25e-3, 5.2e-3, z0=3e-4, seed=seed)
+    pos, q = layered_rods(stems, tube_radius, 25e-3, 5.2e-3, gap=gap, z0=gap, seed=seed)
     scene.add_particles(stem, "stem", positions=pos, orientations=q)
     return scene
 
