@@ -60,6 +60,26 @@ def test_batched_worlds_match_each_world_run_alone():
     assert moved > 1e-3
 
 
+def test_a_sphere_outrunning_the_skin_is_caught_and_the_step_redone():
+    """Fast balls, a skin of 0.02 R: within a segment a ball moves past 0.45 skin, the step stops
+    before its contacts, the host rebuilds the list and redoes it; the collisions come out as with a
+    skin that never runs out."""
+    runs = []
+    for skin in (0.02, 3.0):
+        scene = ball_scene(restitution=0.7, friction=0.4, rolling=0.02, gravity=(0, 0, -9.81))
+        ball = wd.MultiSphere([[0, 0, 0]], [2e-3])
+        scene.add_particles(ball, "glass", positions=[[-0.006, 0, 0.01], [0.006, 0, 0.0101], [0, 0.0005, 0.003]],
+                            velocities=[[1.5, 0, 0], [-1.5, 0, 0], [0, 0, 0.8]])
+        sim = wd.Simulation(scene, device=DEVICE, dt=2e-6, skin=skin)
+        sim.step(4000)
+        runs.append(sim)
+    assert runs[0].stale_rebuilds > 0 and runs[1].stale_rebuilds == 0
+    a, b = runs[0].state(), runs[1].state()
+    assert np.abs(a.velocities - [[1.5, 0, 0], [-1.5, 0, 0], [0, 0, 0.8]]).max() > 0.1  # they did collide
+    np.testing.assert_array_equal(a.centers_of_mass, b.centers_of_mass)
+    np.testing.assert_array_equal(a.angular_velocities, b.angular_velocities)
+
+
 def test_neighbor_list_skin_changes_the_speed_not_the_result():
     """Skin 0 rebuilds the list at every step that moves a sphere; a wide skin seldom does. Rows are
     sorted and idle pairs carry no displacement, so the runs agree to the last bit."""

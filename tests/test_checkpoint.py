@@ -19,7 +19,7 @@ def test_resumed_run_matches_an_uninterrupted_one(tmp_path):
     straight = wd.Simulation(_scenes(), device=DEVICE, contact_capacity=2)
     straight.step(1201)
     first = wd.Simulation(_scenes(), device=DEVICE, contact_capacity=2)
-    first.step(601)  # odd: the resumed run starts on the other history buffer
+    first.step(601)  # mid-segment: the resumed run rebuilds its neighbour list at another step
     path = first.save_checkpoint(tmp_path / "run.npz")
     resumed = wd.Simulation(_scenes(), device=DEVICE)
     resumed.load_checkpoint(path)

@@ -100,6 +100,8 @@ class Simulation:
         self._graphs: dict[int, object] = {}
         self._segment = _SEGMENT_STEPS  # halved when a sphere outruns the skin within a segment
         self._clean_chunks = 0
+        #: steps redone because a sphere outran the skin within a segment (a diagnostic)
+        self.stale_rebuilds = 0
 
     # -- public ------------------------------------------------------------------------------------------
     @property
@@ -333,6 +335,7 @@ class Simulation:
         self._clean_chunks = 0
         if code == STALE_NEIGHBORS:  # a sphere outran the skin within a segment: rebuild now, redo the step
             self._segment = max(1, self._segment // 2)
+            self.stale_rebuilds += 1
             s.status.zero_()
             with wp.ScopedDevice(self.device):
                 self._launch_rebuild()
