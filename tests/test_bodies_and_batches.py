@@ -80,6 +80,22 @@ def test_a_sphere_outrunning_the_skin_is_caught_and_the_step_redone():
     np.testing.assert_array_equal(a.angular_velocities, b.angular_velocities)
 
 
+def test_a_creep_below_float32_resolution_still_rebuilds_a_zero_skin_list():
+    """Far from the origin (x = 1 m, float32 step 6e-8 m) a ball creeps at 3e-5 m/s toward another
+    3e-9 m away: with skin 0 the list must still see the contact form, as with a wide skin."""
+    runs = []
+    for skin in (0.0, 0.5):
+        scene = ball_scene(restitution=0.7, friction=0.4, gravity=(0, 0, 0))
+        ball = wd.MultiSphere([[0, 0, 0]], [2e-3])
+        scene.add_particles(ball, "glass", positions=[[1.0, 0, 1.0], [1.004 + 3e-9, 0, 1.0]],
+                            velocities=[[3e-5, 0, 0], [0, 0, 0]])
+        sim = wd.Simulation(scene, device=DEVICE, dt=1e-6, skin=skin)
+        sim.step(2000)
+        runs.append(sim.state().velocities)
+    assert runs[1][1, 0] > 1e-5  # the second ball was pushed
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
 def test_neighbor_list_skin_changes_the_speed_not_the_result():
     """Skin 0 rebuilds the list at every step that moves a sphere; a wide skin seldom does. Rows are
     sorted and idle pairs carry no displacement, so the runs agree to the last bit."""

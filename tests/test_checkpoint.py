@@ -42,3 +42,14 @@ def test_checkpoint_of_another_model_is_refused(tmp_path):
     other.add_particles(rod(), "glass", positions=[[0, 0, 0.01]])
     with pytest.raises(ValueError, match="checkpoint .* is of another model"):
         wd.Simulation(other, device=DEVICE).load_checkpoint(path)
+
+
+def test_checkpoint_of_an_older_version_is_refused_clearly(tmp_path):
+    sim = wd.Simulation(_scenes(), device=DEVICE)
+    path = sim.save_checkpoint(tmp_path / "run.npz")
+    with np.load(path) as data:
+        old = {k: data[k] for k in data.files if k not in ("pair_i", "pair_j", "pair_spring", "capacity")}
+    old["h_partner"] = np.full((sim.model.num_spheres, 12), -1, dtype=np.int32)  # the old per-sphere slots
+    np.savez(tmp_path / "old.npz", **old)
+    with pytest.raises(ValueError, match="written by an older warpdem"):
+        wd.Simulation(_scenes(), device=DEVICE).load_checkpoint(tmp_path / "old.npz")

@@ -60,6 +60,9 @@ def load_checkpoint(sim, path) -> tuple[dict, dict]:
     ``extra`` and ``extra_arrays``."""
     with np.load(Path(path)) as data:
         meta = json.loads(bytes(data["meta"]).decode())
+        if "pair_i" not in data.files:
+            raise ValueError(f"checkpoint {path} was written by an older warpdem (per-sphere contact slots, before the "
+                             f"neighbour list); this version cannot resume it: rerun from the start")
         if meta["fingerprint"] != _fingerprint(sim):
             raise ValueError(f"checkpoint {path} is of another model: {meta['fingerprint']} != {_fingerprint(sim)}")
         if meta["dt"] != sim.dt:

@@ -24,9 +24,9 @@ def spheres_from_bodies(
     body_w: wp.array(dtype=wp.vec3d),
     sphere_body: wp.array(dtype=wp.int32),
     sphere_local: wp.array(dtype=wp.vec3d),
-    x_ref: wp.array(dtype=wp.vec3f),
-    soon: float,
-    late: float,
+    x_ref: wp.array(dtype=wp.vec3d),
+    soon: wp.float64,
+    late: wp.float64,
     step: wp.array(dtype=wp.int32),
     sphere_x: wp.array(dtype=wp.vec3d),
     sphere_x32: wp.array(dtype=wp.vec3f),
@@ -47,7 +47,7 @@ def spheres_from_bodies(
     sphere_x[s] = x
     x32 = wp.vec3f(x)
     sphere_x32[s] = x32
-    moved = wp.length(x32 - x_ref[s])
+    moved = wp.length(x - x_ref[s])  # in float64: a creep below float32 resolution still counts
     if moved > soon:
         rebuild[0] = 1
         if moved > late:
@@ -99,10 +99,12 @@ def integrate_bodies(
 
     Launched tiled, one block per body: the block's threads sum strided parts of the body's
     spheres and a tile reduction adds the parts (a fixed order, so runs repeat exactly; on the CPU
-    the block is one thread and the sum runs in sphere order). Thread 0 writes the body.
+    the block is one thread and the sum runs in sphere order). Thread 0 alone reads the status and
+    writes the body: the status may change during the launch, and every thread of a block must
+    reach the reduction.
     """
     b, lane = wp.tid()
-    if status[0] != OK or body_active[b] == 0:
+    if body_active[b] == 0:  # the same for the whole block, and fixed during the launch
         return
     part_f = wp.vec3d(0.0, 0.0, 0.0)
     part_t = wp.vec3d(0.0, 0.0, 0.0)
@@ -117,7 +119,7 @@ def integrate_bodies(
     force = wp.tile_sum(wp.tile(part_f, preserve_type=True))[0]
     torque = wp.tile_sum(wp.tile(part_t, preserve_type=True))[0]
     rolling = wp.tile_sum(wp.tile(part_r))[0]
-    if lane != 0:
+    if lane != 0 or status[0] != OK:
         return
     m = body_mass[b]
     v = body_v[b] + (force / m + world_gravity[body_world[b]]) * dt

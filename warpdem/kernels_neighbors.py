@@ -64,7 +64,7 @@ def build_neighbors(
     count: wp.array2d(dtype=wp.int32),
     nbr: wp.array3d(dtype=wp.int32),
     spring: wp.array3d(dtype=wp.vec3f),
-    x_ref: wp.array(dtype=wp.vec3f),
+    x_ref: wp.array(dtype=wp.vec3d),
     needed: wp.array(dtype=wp.int32),
 ):
     """If ``rebuild[0]`` is raised: write the list of copy 1 - current[0] from the grid just built,
@@ -79,7 +79,7 @@ def build_neighbors(
     capacity = nbr.shape[1]
     order[new, t] = i
     row_of[new, i] = t
-    x_ref[i] = sphere_x32[i]
+    x_ref[i] = sphere_x[i]
     b_i = sphere_body[i]
     if body_active[b_i] == 0:
         count[new, t] = 0

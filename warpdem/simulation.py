@@ -256,7 +256,7 @@ class Simulation:
         late = math.inf if rebuilding else 0.45 * self.skin
         wp.launch(spheres_from_bodies, dim=m.num_spheres, device=self.device,
                   inputs=[s.status, s.body_x, s.body_q, s.body_v, s.body_w, m.sphere_body, m.sphere_local,
-                          nl.x_ref, float(0.25 * self.skin), float(late), s.step],
+                          nl.x_ref, wp.float64(0.25 * self.skin), wp.float64(late), s.step],
                   outputs=[s.sphere_x, s.sphere_x32, s.sphere_v, nl.rebuild])
 
     def _launch_rebuild(self):

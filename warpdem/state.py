@@ -20,7 +20,7 @@ class NeighborList:
     ``order`` (i32, 2 x S): sphere of each row; ``row_of`` (i32, 2 x S): row of each sphere; ``count``
     (i32, 2 x S): entries per row; ``nbr`` (i32, 2 x K x S): partner spheres, sorted; ``spring``
     (vec3f, 2 x K x S): tangential displacement of each entry, m; ``current`` (i32, 1): the live copy;
-    ``rebuild`` (i32, 1): set when the list must be rebuilt before the next contacts; ``x_ref`` (vec3f,
+    ``rebuild`` (i32, 1): set when the list must be rebuilt before the next contacts; ``x_ref`` (vec3d,
     S): sphere positions at the last build, m; ``builds`` (i32, 1): builds so far; ``wall_spring``
     (vec3f, S x walls): tangential displacement of each (sphere, wall of its world) contact, m.
     """
@@ -35,7 +35,7 @@ class NeighborList:
         self.current = wp.zeros(1, dtype=wp.int32, device=device)
         self.rebuild = wp.ones(1, dtype=wp.int32, device=device)
         self.builds = wp.zeros(1, dtype=wp.int32, device=device)
-        self.x_ref = wp.zeros(num_spheres, dtype=wp.vec3f, device=device)
+        self.x_ref = wp.zeros(num_spheres, dtype=wp.vec3d, device=device)
         self.wall_spring = wp.zeros((num_spheres, num_walls), dtype=wp.vec3f, device=device)
 
     @property
