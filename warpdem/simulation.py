@@ -98,6 +98,7 @@ class Simulation:
         self.grid.reserve(self.model.num_spheres, with_groups=True)
         self.use_graphs = bool(use_graphs)
         self._graphs: dict[int, object] = {}
+        self._placement_grid = False
         self._segment = _SEGMENT_STEPS  # halved when a sphere outruns the skin within a segment
         self._clean_chunks = 0
         #: steps redone because a sphere outran the skin within a segment (a diagnostic)
@@ -222,15 +223,18 @@ class Simulation:
         """Create the factory bodies due now, placed against the current spheres and walls."""
         self._launch_walls()
         self._launch_spheres()
+        self._placement_grid = False  # built by the round's first pose test; the spheres do not move in a round
         self.spawner.create(self.time, self.state_arrays, self.device, retry=self.check_interval * self.dt,
                             grid_check=self._placement_hits)
 
     def _placement_hits(self, world: int, spheres: np.ndarray, radii: np.ndarray) -> np.ndarray:
-        """Which of the attempted poses (spheres (a, n, 3)) overlap an existing sphere of ``world`` (by the grid,
-        built here on the current spheres, with a margin of 5 % of the smallest radius)."""
+        """Which of the attempted poses (spheres (a, n, 3)) overlap an existing sphere of ``world`` (by the grid
+        on the current spheres, built once per creation round, with a margin of 5 % of the smallest radius)."""
         a, n = spheres.shape[:2]
         s = self.state_arrays
-        self.grid.build(s.sphere_x32, self.cell_size, groups=s.sphere_group)
+        if not self._placement_grid:
+            self.grid.build(s.sphere_x32, self.cell_size, groups=s.sphere_group)
+            self._placement_grid = True
         d = self.device
         hit = wp.zeros(a, dtype=wp.int32, device=d)
         wp.launch(placement_overlaps, dim=a * n, device=d, inputs=[

@@ -48,9 +48,9 @@ class NeighborList:
         count = self.count.numpy()[p]
         nbr = self.nbr.numpy()[p]
         spring = self.spring.numpy()[p]
-        rows, slots = np.nonzero(np.arange(nbr.shape[0])[:, None] < count[None, :])
-        i = self.order.numpy()[p][slots]
-        return i.astype(np.int32), nbr[rows, slots].astype(np.int32), spring[rows, slots]
+        slots, rows = np.nonzero(np.arange(nbr.shape[0])[:, None] < count[None, :])
+        i = self.order.numpy()[p][rows]
+        return i.astype(np.int32), nbr[slots, rows].astype(np.int32), spring[slots, rows]
 
     def assign_pairs(self, i: np.ndarray, j: np.ndarray, spring: np.ndarray) -> None:
         """Make (i, j, displacement) entries the live copy, one row per sphere in index order, sorted by
