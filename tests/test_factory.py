@@ -22,10 +22,8 @@ def _overlaps(state, walls):
     x, r, b = s.sphere_positions, s.sphere_radii, s.sphere_body
     d = np.linalg.norm(x[:, None] - x[None], axis=2) - (r[:, None] + r[None])
     d[b[:, None] == b[None]] = np.inf
-    from warpdem.walls import cylinder_distance, plane_distance
-    floor = plane_distance(x, s.wall_origins[0], (0, 0, 1)) - r
-    tube = cylinder_distance(x, s.wall_origins[1], (0, 0, 1), 0.02, 0.03, 2e-3) - r
-    return d.min(), min(floor.min(), tube.min())
+    gaps = [spec.geometry.distance(x, origin) - r for spec, origin in zip(walls, s.wall_origins)]
+    return d.min(), min(g.min() for g in gaps)
 
 
 def test_factory_creates_on_schedule_without_overlaps():

@@ -14,13 +14,10 @@ import json
 from pathlib import Path
 
 import numpy as np
-import warp as wp
 
-from .state import NeighborList
+from .state import RUN_ARRAYS
 
 __all__ = ["load_checkpoint", "save_checkpoint"]
-
-_BODY = ("body_x", "body_q", "body_v", "body_w", "body_active", "sphere_group", "wall_start", "wall_stop", "step")
 
 
 def _fingerprint(sim) -> dict:
@@ -30,21 +27,17 @@ def _fingerprint(sim) -> dict:
 
 
 def save_checkpoint(sim, path, extra: dict | None = None, extra_arrays: dict | None = None) -> Path:
-    """Write ``sim``'s state to ``path`` (.npz), atomically (a temporary file is renamed).
+    """Write ``sim``'s state (:meth:`Simulation.state_dict`) to ``path`` (.npz), atomically (a temporary
+    file is renamed).
 
     ``extra`` (JSON-able) and ``extra_arrays`` (numpy) are stored beside it for the caller (a scenario's
     own progress) and come back from :func:`load_checkpoint`.
     """
-    s = sim.state_arrays
-    nl = s.neighbors
-    arrays = {name: getattr(s, name).numpy() for name in _BODY}
-    pair_i, pair_j, spring = nl.pairs()
-    arrays.update({"pair_i": pair_i, "pair_j": pair_j, "pair_spring": spring, "wall_spring": nl.wall_spring.numpy(),
-                   "capacity": np.array(nl.capacity), "spawner_active": sim.spawner.active})
-    runs = [{"placed": r.report.placed, "times": r.report.times, "failed_attempts": r.report.failed_attempts,
-             "behind_since": r.report.behind_since, "next_try": r.next_try,
-             "rng": r.rng.bit_generator.state} for r in sim.spawner.runs]
-    meta = {"fingerprint": _fingerprint(sim), "steps": sim._steps, "dt": sim.dt, "runs": runs, "extra": extra or {}}
+    d = sim.state_dict()
+    arrays = dict(d["state"])
+    arrays["spawner_active"] = d["spawner"]["active"]
+    meta = {"fingerprint": _fingerprint(sim), "steps": d["steps"], "dt": d["dt"], "runs": d["spawner"]["runs"],
+            "extra": extra or {}}
     for k, v in (extra_arrays or {}).items():
         arrays[f"extra_{k}"] = np.asarray(v)
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
@@ -67,24 +60,9 @@ def load_checkpoint(sim, path) -> tuple[dict, dict]:
             raise ValueError(f"checkpoint {path} is of another model: {meta['fingerprint']} != {_fingerprint(sim)}")
         if meta["dt"] != sim.dt:
             raise ValueError(f"checkpoint {path} was run with dt {meta['dt']!r} s, this simulation has {sim.dt!r} s")
-        s = sim.state_arrays
-        for name in _BODY:
-            getattr(s, name).assign(data[name])
-        capacity = int(data["capacity"])
-        if capacity != s.neighbors.capacity:
-            s.neighbors = NeighborList(sim.model.num_spheres, capacity, sim.model.max_walls_per_world, sim.device)
-        sim._graphs.clear()
-        s.neighbors.assign_pairs(data["pair_i"], data["pair_j"], data["pair_spring"])
-        s.neighbors.wall_spring.assign(data["wall_spring"])
-        s.status.zero_()
-        s.needed.zero_()
-        sim._steps = int(meta["steps"])
-        sim.spawner.active[:] = data["spawner_active"]
-        for r, saved in zip(sim.spawner.runs, meta["runs"]):
-            r.report.placed, r.report.times = saved["placed"], list(saved["times"])
-            r.report.failed_attempts, r.report.behind_since = saved["failed_attempts"], saved["behind_since"]
-            r.next_try = saved["next_try"] if saved["next_try"] is not None else np.inf
-            r.rng.bit_generator.state = saved["rng"]
+        state = {name: data[name] for name in (*RUN_ARRAYS, "pair_i", "pair_j", "pair_spring", "wall_spring",
+                                               "capacity")}
+        sim.load_state_dict({"state": state, "spawner": {"active": data["spawner_active"], "runs": meta["runs"]},
+                             "steps": meta["steps"], "dt": meta["dt"]})
         extra_arrays = {k[len("extra_"):]: data[k] for k in data.files if k.startswith("extra_")}
-    wp.synchronize_device(sim.device)
     return meta["extra"], extra_arrays

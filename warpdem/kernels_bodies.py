@@ -6,13 +6,24 @@ velocities); the per-sphere forces come in float32 and are summed per body in fl
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+import numpy as np
 import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
 from .kernels_status import NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS, raise_status
 
-__all__ = ["integrate_bodies", "spheres_from_bodies"]
+if TYPE_CHECKING:
+    from .model import Model
+    from .state import State
+
+#: threads summing one body's sphere forces (on CUDA; one on the CPU)
+BODY_BLOCK = 64
+
+__all__ = ["BODY_BLOCK", "activate_bodies", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
+           "launch_spheres_from_bodies", "spheres_from_bodies"]
 
 
 @wp.kernel
@@ -173,3 +184,37 @@ def activate_bodies(
     body_active[b] = 1
     for s in range(body_sphere_start[b], body_sphere_start[b + 1]):
         sphere_group[s] = body_world[b]
+
+
+def launch_spheres_from_bodies(model: Model, state: State, soon: float, late: float) -> None:
+    """Sphere poses and velocities from the bodies; a sphere beyond ``soon`` (m) from the list's build
+    asks for a rebuild, beyond ``late`` (m) it stops the step (see :func:`spheres_from_bodies`)."""
+    m, s = model, state
+    nl = s.neighbors
+    wp.launch(spheres_from_bodies, dim=m.num_spheres, device=m.device,
+              inputs=[s.status, s.body_x, s.body_q, s.body_v, s.body_w, m.sphere_body, m.sphere_local,
+                      nl.x_ref, wp.float64(soon), wp.float64(late), s.step],
+              outputs=[s.sphere_x, s.sphere_x32, s.sphere_v, nl.rebuild])
+
+
+def launch_integrate_bodies(model: Model, state: State, dt: float, max_speed: float) -> None:
+    """One integration step of every body from its spheres' forces (a block of threads per body)."""
+    m, s = model, state
+    wp.launch_tiled(integrate_bodies, dim=[m.num_bodies], block_dim=BODY_BLOCK, device=m.device, inputs=[
+        s.status, s.step, wp.float64(dt), wp.float64(max_speed), m.body_sphere_start, m.body_world,
+        m.body_local, s.body_active, m.body_mass, m.body_inertia, m.body_extent, m.world_gravity,
+        s.sphere_force, s.sphere_torque, s.sphere_rolling,
+    ], outputs=[s.body_x, s.body_q, s.body_v, s.body_w])
+
+
+def launch_activate_bodies(model: Model, state: State, ids, coms, quats, velocities) -> None:
+    """Create reserved bodies ``ids`` at centres of mass ``coms`` (m) with internal orientations
+    ``quats`` (x, y, z, w) and velocities (m/s)."""
+    d = model.device
+    wp.launch(activate_bodies, dim=len(ids), device=d, inputs=[
+        wp.array(np.asarray(ids, dtype=np.int32), dtype=wp.int32, device=d),
+        wp.array(np.asarray(coms), dtype=wp.vec3d, device=d),
+        wp.array(np.asarray(quats), dtype=wp.quatd, device=d),
+        wp.array(np.asarray(velocities), dtype=wp.vec3d, device=d),
+        model.body_sphere_start, model.body_world,
+    ], outputs=[state.body_x, state.body_q, state.body_v, state.body_w, state.body_active, state.sphere_group])

@@ -11,15 +11,22 @@ Wall contacts keep one displacement per (sphere, wall of its world).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+import numpy as np
 import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
 from .contact_law import hertz_mindlin, rolling_moment
 from .kernels_status import DEEP_OVERLAP, OK, raise_status
-from .kernels_walls import wall_distance
+from .kernels_walls import WallShape, wall_distance
 
-__all__ = ["placement_overlaps", "sphere_contacts"]
+if TYPE_CHECKING:
+    from .model import Model
+    from .state import State
+
+__all__ = ["launch_placement_overlaps", "launch_sphere_contacts", "placement_overlaps", "sphere_contacts"]
 
 
 @wp.func
@@ -55,12 +62,8 @@ def sphere_contacts(
     pair_mu_r: wp.array(dtype=wp.float32),
     # walls
     world_wall_start: wp.array(dtype=wp.int32),
-    wall_kind: wp.array(dtype=wp.int32),
+    wall_shape: wp.array(dtype=WallShape),
     wall_origin: wp.array(dtype=wp.vec3d),
-    wall_axis: wp.array(dtype=wp.vec3d),
-    wall_radius: wp.array(dtype=wp.float64),
-    wall_height: wp.array(dtype=wp.float64),
-    wall_thickness: wp.array(dtype=wp.float64),
     wall_velocity: wp.array(dtype=wp.vec3f),
     wall_material: wp.array(dtype=wp.int32),
     # neighbour list (live copy current[0]) with the sphere displacements, and the wall displacements
@@ -133,8 +136,7 @@ def sphere_contacts(
     wall_first = world_wall_start[world]
     for wall in range(wall_first, world_wall_start[world + 1]):
         slot = wall - wall_first
-        n, gap = wall_distance(wall_kind[wall], x_i, wall_origin[wall], wall_axis[wall], wall_radius[wall],
-                                wall_height[wall], wall_thickness[wall])
+        n, gap = wall_distance(wall_shape[wall], x_i, wall_origin[wall])
         overlap = r_i - gap
         if overlap <= 0.0:
             wall_spring[i, slot] = wp.vec3f(0.0, 0.0, 0.0)
@@ -179,3 +181,33 @@ def placement_overlaps(
     for j in query:
         if wp.length(x - sphere_x[j]) < wp.float64(r + sphere_radius[j] + margin):
             hit[candidate_attempt[k]] = 1
+
+
+def launch_sphere_contacts(model: Model, state: State, dt: float, overlap_limit: float) -> None:
+    """Every sphere's contact force, torque and rolling moment of the step."""
+    m, s = model, state
+    nl = s.neighbors
+    wp.launch(sphere_contacts, dim=m.num_spheres, device=m.device, inputs=[
+        s.status, s.step, float(dt), float(overlap_limit), int(m.num_materials),
+        s.sphere_x, s.sphere_v, m.sphere_radius, m.sphere_body, m.sphere_world, m.sphere_material,
+        s.body_x, s.body_w, m.body_mass, m.body_local, s.body_active,
+        m.pair_e_star, m.pair_g_star, m.pair_beta, m.pair_mu_s, m.pair_mu_r,
+        m.world_wall_start, m.wall_shape, s.wall_origin, s.wall_velocity, m.wall_material,
+        nl.current, nl.order, nl.count, nl.nbr, nl.spring, nl.wall_spring,
+    ], outputs=[s.sphere_force, s.sphere_torque, s.sphere_rolling])
+
+
+def launch_placement_overlaps(model: Model, state: State, grid: wp.HashGrid, world: int, spheres: np.ndarray,
+                              radii: np.ndarray) -> np.ndarray:
+    """Which of the attempted poses (candidate spheres (a, n, 3), m; radii (n,), m) overlap an existing
+    sphere of ``world``, by ``grid`` built on the current spheres, with a margin of 5 % of the smallest
+    radius. Returns a (a,) bool array."""
+    a, n = spheres.shape[:2]
+    d = model.device
+    hit = wp.zeros(a, dtype=wp.int32, device=d)
+    wp.launch(placement_overlaps, dim=a * n, device=d, inputs=[
+        grid.id, state.sphere_x, model.sphere_radius, float(model.max_radius), float(0.05 * model.min_radius),
+        int(world), wp.array(spheres.reshape(-1, 3), dtype=wp.vec3d, device=d),
+        wp.array(np.tile(radii, a).astype(np.float32), dtype=wp.float32, device=d),
+        wp.array(np.repeat(np.arange(a, dtype=np.int32), n), dtype=wp.int32, device=d)], outputs=[hit])
+    return hit.numpy().astype(bool)

@@ -21,13 +21,19 @@ gives the same result bit for bit whatever its rebuild schedule (alone or batche
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
 from .kernels_status import CONTACT_OVERFLOW, OK, raise_status
 
-__all__ = ["build_neighbors", "finish_build"]
+if TYPE_CHECKING:
+    from .model import Model
+    from .state import State
+
+__all__ = ["build_neighbors", "finish_build", "launch_rebuild"]
 
 
 @wp.func
@@ -122,3 +128,16 @@ def finish_build(status: wp.array(dtype=wp.int32), current: wp.array(dtype=wp.in
         current[0] = 1 - current[0]
         rebuild[0] = 0
         builds[0] = builds[0] + 1
+
+
+def launch_rebuild(model: Model, state: State, grid: wp.HashGrid, cell_size: float, skin: float) -> None:
+    """The grid on the current spheres, then, if the device asks for it, the other copy of the
+    neighbour list from it (pairs closer than ``skin``, m)."""
+    m, s = model, state
+    nl = s.neighbors
+    grid.build(s.sphere_x32, cell_size, groups=s.sphere_group)
+    wp.launch(build_neighbors, dim=m.num_spheres, device=m.device, inputs=[
+        grid.id, s.status, s.step, nl.current, nl.rebuild, float(skin), float(m.max_radius),
+        s.sphere_x, s.sphere_x32, m.sphere_radius, m.sphere_body, m.sphere_world, m.body_local, s.body_active,
+    ], outputs=[nl.order, nl.row_of, nl.count, nl.nbr, nl.spring, nl.x_ref, s.needed])
+    wp.launch(finish_build, dim=1, device=m.device, inputs=[s.status, nl.current], outputs=[nl.rebuild, nl.builds])

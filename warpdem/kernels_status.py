@@ -7,12 +7,17 @@ and redo it, or report the failure with its world and step.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import warp as wp
+
+if TYPE_CHECKING:
+    from .state import State
 
 wp.set_module_options({"enable_backward": False})
 
 __all__ = ["CONTACT_OVERFLOW", "DEEP_OVERLAP", "NON_FINITE", "OK", "RUNAWAY_SPEED", "STALE_NEIGHBORS", "advance_clock",
-           "raise_status"]
+           "launch_advance_clock", "raise_status"]
 
 OK = wp.constant(0)
 CONTACT_OVERFLOW = wp.constant(1)
@@ -36,3 +41,8 @@ def advance_clock(status: wp.array(dtype=wp.int32), step: wp.array(dtype=wp.int3
     """Count a completed step unless the step failed."""
     if status[0] == OK:
         step[0] = step[0] + 1
+
+
+def launch_advance_clock(state: State) -> None:
+    """Count the step just launched, unless it failed."""
+    wp.launch(advance_clock, dim=1, device=state.step.device, inputs=[state.status, state.step])

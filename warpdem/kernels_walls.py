@@ -1,15 +1,63 @@
-"""Wall kinematics and the closest-point geometry of analytic walls (float64 positions)."""
+"""Wall kinematics and the closest-point geometry of analytic walls (float64 positions).
+
+Each wall is a :class:`WallShape` row of the model's wall table: its kind (the geometry class's
+``kind`` in :mod:`warpdem.walls`) and the row that class packs (``device_row``). One device
+distance function per geometry; :func:`wall_distance` dispatches on the kind.
+"""
 
 from __future__ import annotations
 
+import math
+from typing import TYPE_CHECKING
+
 import warp as wp
+
+from . import walls
+
+if TYPE_CHECKING:
+    from .model import Model
+    from .state import State
 
 wp.set_module_options({"enable_backward": False})
 
-__all__ = ["PLANE", "CYLINDER", "cylinder_distance", "plane_distance", "update_walls", "wall_distance"]
+__all__ = ["NEVER", "WallShape", "cylinder_distance", "device_time", "launch_update_walls", "plane_distance",
+           "update_walls", "wall_distance", "wall_table"]
 
-PLANE = wp.constant(0)
-CYLINDER = wp.constant(1)
+PLANE = wp.constant(walls.PLANE)
+CYLINDER = wp.constant(walls.CYLINDER)
+
+#: s: the device's "never" for a wall's start or stop time (inf - inf would make the displacement NaN)
+NEVER = 1e300
+
+
+def device_time(t: float) -> float:
+    """A wall's start or stop time (s) as the device stores it: ``inf`` becomes :data:`NEVER`."""
+    return t if math.isfinite(t) else NEVER
+
+
+@wp.struct
+class WallShape:
+    """A wall's geometry on the device: ``kind`` (a geometry's code), ``axis`` (unit vector: a plane's
+    normal, a tube's axis) and ``size`` (m: a tube's radius, height and thickness; unused by a plane)."""
+
+    kind: wp.int32
+    axis: wp.vec3d
+    size: wp.vec3d
+
+
+def wall_table(geometries, device) -> wp.array:
+    """The device wall table: one :class:`WallShape` per geometry, packed by its ``device_row``."""
+    rows = []
+    for g in geometries:
+        axis, size = g.device_row()
+        row = WallShape()
+        row.kind = g.kind
+        row.axis = wp.vec3d(*axis)
+        row.size = wp.vec3d(*size)
+        rows.append(row)
+    if not rows:
+        return wp.zeros(0, dtype=WallShape, device=device)
+    return wp.array(rows, dtype=WallShape, device=device)
 
 
 @wp.kernel
@@ -91,9 +139,16 @@ def cylinder_distance(x: wp.vec3d, base: wp.vec3d, axis: wp.vec3d, radius: wp.fl
 
 
 @wp.func
-def wall_distance(kind: wp.int32, x: wp.vec3d, origin: wp.vec3d, axis: wp.vec3d, radius: wp.float64,
-                  height: wp.float64, thickness: wp.float64):
-    """Normal and signed distance of x from a wall of the given kind."""
-    if kind == PLANE:
-        return plane_distance(x, origin, axis)
-    return cylinder_distance(x, origin, axis, radius, height, thickness)
+def wall_distance(shape: WallShape, x: wp.vec3d, origin: wp.vec3d):
+    """Unit normal from the wall towards x and the signed distance of x from the wall (m)."""
+    if shape.kind == PLANE:
+        return plane_distance(x, origin, shape.axis)
+    return cylinder_distance(x, origin, shape.axis, shape.size[0], shape.size[1], shape.size[2])
+
+
+def launch_update_walls(model: Model, state: State, dt: float) -> None:
+    """Every wall's pose and velocity at the state's step."""
+    if model.num_walls:
+        wp.launch(update_walls, dim=model.num_walls, device=model.device,
+                  inputs=[state.step, wp.float64(dt), model.wall_origin0, model.wall_velocity0, state.wall_start,
+                          state.wall_stop], outputs=[state.wall_origin, state.wall_velocity])

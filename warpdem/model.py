@@ -7,7 +7,6 @@ different coefficients and different particles share one set of kernel launches.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,8 +15,8 @@ import warp as wp
 from ._quat import quat_from_matrix, quat_multiply, quat_rotate
 from .materials import damping_ratio, effective_shear_modulus, effective_youngs_modulus
 from .scene import ParticleGroup, Scene
+from .kernels_walls import device_time, wall_table
 from .timestep import rayleigh_time_step
-from .walls import Cylinder, Plane
 
 __all__ = ["Model"]
 
@@ -74,7 +73,8 @@ class Model:
     body_local (i32), body_mass (f64, kg), body_inertia (vec3d, principal moments, kg m^2),
     body_extent (f64, m, farthest sphere surface from the centre of mass), world_gravity (vec3d, m/s^2),
     pair_e_star / pair_g_star (f32, Pa), pair_beta, pair_mu_s, pair_mu_r (f32) flattened
-    (world, material, material), and the wall arrays (``wall_*``, ``world_wall_start``).
+    (world, material, material), and the walls: ``wall_shape`` (one ``kernels_walls.WallShape`` row each), ``wall_origin0``,
+    ``wall_velocity0``, ``wall_start`` / ``wall_stop`` (s), ``wall_material``, ``world_wall_start`` (i32, W+1).
     """
 
     def __init__(self, scenes: list[Scene], device):
@@ -167,7 +167,8 @@ class Model:
         self.body_sphere_start = wp.array(body_sphere_start, dtype=wp.int32, device=d)
         self.body_world = wp.array(body_world, dtype=wp.int32, device=d)
         self.body_local = wp.array(cat(h.local), dtype=wp.int32, device=d)
-        self.body_mass = wp.array(cat(h.mass), dtype=wp.float64, device=d)
+        self.body_mass_host = cat(h.mass)
+        self.body_mass = wp.array(self.body_mass_host, dtype=wp.float64, device=d)
         self.body_inertia = wp.array(cat(h.inertia), dtype=wp.vec3d, device=d)
         self.body_extent_host = cat(h.extent)
         self.body_sphere_start_host = body_sphere_start
@@ -196,40 +197,27 @@ class Model:
 
     # -- walls -----------------------------------------------------------------------------------------
     def _build_walls(self, scenes):
-        rows = []
-        start = [0]
-        for wi, scene in enumerate(scenes):
-            mat_index = {name: k for k, name in enumerate(self.world_materials[wi])}
-            for spec in scene.walls:
-                g = spec.geometry
-                if isinstance(g, Plane):
-                    rows.append((0, g.point, g.normal, 0.0, 0.0, 0.0, spec, mat_index[spec.material]))
-                elif isinstance(g, Cylinder):
-                    rows.append((1, g.center, g.axis, g.radius, g.height, g.thickness, spec, mat_index[spec.material]))
-            start.append(len(rows))
-        self.wall_specs = [r[6] for r in rows]
-        self.num_walls = len(rows)
-        self.max_walls_per_world = max(1, max(b - a for a, b in zip(start[:-1], start[1:])))
+        self.wall_specs = [spec for scene in scenes for spec in scene.walls]
+        start = np.cumsum([0] + [len(scene.walls) for scene in scenes])
+        material = [self.world_materials[wi].index(spec.material) for wi, scene in enumerate(scenes)
+                    for spec in scene.walls]
+        self.num_walls = len(self.wall_specs)
+        self.max_walls_per_world = max(1, int(np.max(np.diff(start))))
+        self.world_wall_start_host = start
         d = self.device
 
         def arr(values, dtype, shape_tail=()):
-            a = np.array(values, dtype=np.float64 if dtype not in (wp.int32,) else np.int32)
-            if len(values) == 0:
-                a = a.reshape((0,) + shape_tail)
+            a = np.array(values, dtype=np.int32 if dtype == wp.int32 else np.float64).reshape((-1,) + shape_tail)
             return wp.array(a, dtype=dtype, device=d)
 
-        self.world_wall_start = wp.array(np.array(start, dtype=np.int32), dtype=wp.int32, device=d)
-        self.wall_kind = arr([r[0] for r in rows], wp.int32)
-        self.wall_origin0 = arr([r[1] for r in rows], wp.vec3d, (3,))
-        self.wall_axis = arr([r[2] for r in rows], wp.vec3d, (3,))
-        self.wall_radius = arr([r[3] for r in rows], wp.float64)
-        self.wall_height = arr([r[4] for r in rows], wp.float64)
-        self.wall_thickness = arr([r[5] for r in rows], wp.float64)
-        self.wall_velocity0 = arr([r[6].velocity for r in rows], wp.vec3d, (3,))
-        self.wall_start = arr([min(r[6].start_time, 1e300) for r in rows], wp.float64)
-        self.wall_stop = arr([r[6].stop_time if math.isfinite(r[6].stop_time) else 1e300 for r in rows], wp.float64)
-        self.wall_material = arr([r[7] for r in rows], wp.int32)
-        self.world_wall_start_host = np.array(start)
+        specs = self.wall_specs
+        self.world_wall_start = arr(start, wp.int32)
+        self.wall_shape = wall_table([spec.geometry for spec in specs], d)
+        self.wall_origin0 = arr([spec.geometry.origin for spec in specs], wp.vec3d, (3,))
+        self.wall_velocity0 = arr([spec.velocity for spec in specs], wp.vec3d, (3,))
+        self.wall_start = arr([device_time(spec.start_time) for spec in specs], wp.float64)
+        self.wall_stop = arr([device_time(spec.stop_time) for spec in specs], wp.float64)
+        self.wall_material = arr(material, wp.int32)
 
     @staticmethod
     def _rayleigh_steps(scene: Scene) -> float:

@@ -11,7 +11,7 @@ from ._checks import finite_array, real, real_in
 from .factory import Factory
 from .materials import Interaction, Material
 from .shapes import MultiSphere
-from .walls import Cylinder, Plane
+from .walls import WallGeometry
 
 __all__ = ["ParticleGroup", "Scene", "WallSpec"]
 
@@ -23,7 +23,7 @@ class WallSpec:
     The wall moves with ``velocity`` (m/s) from ``start_time`` to ``stop_time`` (s) and rests otherwise.
     """
 
-    geometry: Plane | Cylinder
+    geometry: WallGeometry
     material: str
     velocity: np.ndarray
     start_time: float
@@ -122,8 +122,8 @@ class Scene:
         """Add a plane or cylinder wall moving with ``velocity`` (m/s) between ``start_time`` and
         ``stop_time`` (s); ``start_time=math.inf`` keeps it at rest until
         :meth:`Simulation.set_wall_motion` starts it. Returns the wall's index in the scene."""
-        if not isinstance(geometry, (Plane, Cylinder)):
-            raise ValueError(f"wall geometry must be a warpdem.Plane or warpdem.Cylinder, got {type(geometry).__name__}")
+        if not isinstance(geometry, WallGeometry):
+            raise ValueError(f"wall geometry must be a warpdem wall geometry (Plane, Cylinder), got {type(geometry).__name__}")
         self._known(material)
         v = finite_array("velocity", velocity, (3,))[0]
         t0 = math.inf if start_time == math.inf else real_in("start_time", start_time, 0.0, math.inf,

@@ -19,26 +19,26 @@ import warp as wp
 
 from ._checks import real_in
 from .errors import ContactCapacityError, SimulationError
-from .kernels_bodies import integrate_bodies, spheres_from_bodies
-from .kernels_contact import placement_overlaps, sphere_contacts
-from .kernels_neighbors import build_neighbors, finish_build
-from .kernels_status import STALE_NEIGHBORS, advance_clock
-from .kernels_walls import update_walls
+from .kernels_bodies import launch_integrate_bodies, launch_spheres_from_bodies
+from .kernels_contact import launch_sphere_contacts
+from .kernels_neighbors import launch_rebuild
+from .kernels_status import (CONTACT_OVERFLOW, DEEP_OVERLAP, NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS,
+                             launch_advance_clock)
+from .kernels_walls import device_time, launch_update_walls
 from .model import Model
 from .scene import Scene
 from .spawner import Spawner
-from .state import State, WorldState, kinetic_energies, world_state
+from .state import State, WorldState, kinetic_energies, world_states
 
 __all__ = ["Simulation", "default_device"]
 
 _CAUSES = {
-    2: "the state became non-finite (NaN or inf): the time step is likely too large for the stiffness",
-    3: "a body exceeded max_speed: the run is exploding (time step too large or bodies created overlapping)",
-    4: "an overlap exceeded overlap_limit of a sphere radius: contacts too soft or bodies created overlapping",
+    NON_FINITE: "the state became non-finite (NaN or inf): the time step is likely too large for the stiffness",
+    RUNAWAY_SPEED: "a body exceeded max_speed: the run is exploding (time step too large or bodies created overlapping)",
+    DEEP_OVERLAP: "an overlap exceeded overlap_limit of a sphere radius: contacts too soft or bodies created overlapping",
 }
 _MAX_CAPACITY = 1024
 _SEGMENT_STEPS = 10  # steps per segment (one grid build, at most one list rebuild, one captured graph)
-_BODY_BLOCK = 64  # threads summing one body's sphere forces (on CUDA; one on the CPU)
 _MAX_CELLS = {"cpu": 1 << 21, "cuda": 1 << 23}
 
 
@@ -98,7 +98,6 @@ class Simulation:
         self.grid.reserve(self.model.num_spheres, with_groups=True)
         self.use_graphs = bool(use_graphs)
         self._graphs: dict[int, object] = {}
-        self._placement_grid = False
         self._segment = _SEGMENT_STEPS  # halved when a sphere outruns the skin within a segment
         self._clean_chunks = 0
         #: steps redone because a sphere outran the skin within a segment (a diagnostic)
@@ -148,10 +147,38 @@ class Simulation:
         """Numpy copy of world ``world``'s bodies and spheres."""
         if not (0 <= int(world) < self.num_worlds):
             raise ValueError(f"world must lie in [0, {self.num_worlds - 1}], got {world}")
-        with wp.ScopedDevice(self.device):
-            self._launch_walls()
-            self._launch_spheres()
-        return world_state(self.model, self.state_arrays, int(world))
+        return self.states([int(world)])[0]
+
+    def states(self, worlds=None) -> list[WorldState]:
+        """Numpy copies of worlds ``worlds`` (default all), from one copy of the batch to the host."""
+        worlds = range(self.num_worlds) if worlds is None else list(worlds)
+        self._update_spheres()
+        return world_states(self.model, self.state_arrays, worlds)
+
+    def wall_origins(self, world: int = 0) -> np.ndarray:
+        """Each wall of ``world``'s reference point now (m), (walls, 3), without copying the bodies."""
+        if not (0 <= int(world) < self.num_worlds):
+            raise ValueError(f"world must lie in [0, {self.num_worlds - 1}], got {world}")
+        m = self.model
+        return self.state_arrays.wall_origin.numpy()[m.world_wall_start_host[world]:m.world_wall_start_host[world + 1]]
+
+    def state_dict(self) -> dict:
+        """Everything a continuation of this run depends on, as host data: ``state`` (the changing device
+        arrays and the contact history, :meth:`State.state_dict`), ``spawner`` (the factories' progress),
+        ``steps`` and ``dt`` (s). :meth:`load_state_dict` on a simulation of the same scenes continues
+        from it bit for bit on the same device."""
+        return {"state": self.state_arrays.state_dict(), "spawner": self.spawner.state_dict(),
+                "steps": self._steps, "dt": self.dt}
+
+    def load_state_dict(self, d: dict) -> None:
+        """Restore what :meth:`state_dict` returned; ValueError if it was made with another time step."""
+        if d["dt"] != self.dt:
+            raise ValueError(f"the saved run has dt {d['dt']!r} s, this simulation has {self.dt!r} s")
+        self.state_arrays.load_state_dict(d["state"])
+        self._graphs.clear()  # the list arrays may be new
+        self._steps = int(d["steps"])
+        self.spawner.load_state_dict(d["spawner"])
+        wp.synchronize_device(self.device)
 
     def save_checkpoint(self, path, extra: dict | None = None, extra_arrays: dict | None = None):
         """Save the full state to ``path`` (.npz); :meth:`load_checkpoint` continues from it exactly."""
@@ -187,7 +214,7 @@ class Simulation:
             if value is not None:
                 v = real_in(name, value, 0.0, math.inf, low_open=False, high_open=False)
                 host = arr.numpy()
-                host[k] = min(v, 1e300)
+                host[k] = device_time(v)
                 arr.assign(host)
 
     def kinetic_energy(self) -> np.ndarray:
@@ -196,9 +223,9 @@ class Simulation:
 
     # -- internals -------------------------------------------------------------------------------------
     def _grid_dims(self):
-        """Hash-grid dimensions covering the initial spheres and the walls' extent with real cells,
-        at most ``_MAX_CELLS`` cells (beyond that, distant cells share buckets, which stays correct;
-        fewer on the CPU, where every build clears all cells serially)."""
+        """Hash-grid dimensions covering the initial spheres, the factories' regions and the walls' bounds
+        with real cells, at most ``_MAX_CELLS`` cells (beyond that, distant cells share buckets, which
+        stays correct; fewer on the CPU, where every build clears all cells serially)."""
         m = self.model
         x = m.initial_sphere_positions[m.initial_active[m.sphere_body_host] == 1]
         boxes = [f.region.bounds() for _, f, _, _ in m.factory_ranges]
@@ -207,73 +234,25 @@ class Simulation:
         if boxes:
             lo, hi = lo - m.max_extent, hi + m.max_extent
         for spec in m.wall_specs:
-            g = spec.geometry
-            if hasattr(g, "radius"):
-                reach = g.radius + g.thickness
-                c = np.asarray(g.center)
-                lo = np.minimum(lo, c - reach)
-                hi = np.maximum(hi, c + reach + np.asarray(g.axis) * g.height)
+            box = spec.geometry.bounds(spec.geometry.origin)
+            if box is not None:
+                lo, hi = np.minimum(lo, box[0]), np.maximum(hi, box[1])
         dims = np.ceil((hi - lo + 2.0 * m.max_radius) / self.cell_size).astype(np.int64) + 1
         cap = _MAX_CELLS["cuda" if self.device.is_cuda else "cpu"]
         if np.prod(dims) > cap:
             dims = np.maximum(1, np.floor(dims * (cap / np.prod(dims)) ** (1.0 / 3.0))).astype(np.int64)
         return tuple(int(d) for d in dims)
 
+    def _update_spheres(self) -> None:
+        """Walls and sphere poses at the current step (as a step would compute them first)."""
+        with wp.ScopedDevice(self.device):
+            launch_update_walls(self.model, self.state_arrays, self.dt)
+            launch_spheres_from_bodies(self.model, self.state_arrays, 0.25 * self.skin, math.inf)
+
     def _run_factories(self):
         """Create the factory bodies due now, placed against the current spheres and walls."""
-        self._launch_walls()
-        self._launch_spheres()
-        self._placement_grid = False  # built by the round's first pose test; the spheres do not move in a round
-        self.spawner.create(self.time, self.state_arrays, self.device, retry=self.check_interval * self.dt,
-                            grid_check=self._placement_hits)
-
-    def _placement_hits(self, world: int, spheres: np.ndarray, radii: np.ndarray) -> np.ndarray:
-        """Which of the attempted poses (spheres (a, n, 3)) overlap an existing sphere of ``world`` (by the grid
-        on the current spheres, built once per creation round, with a margin of 5 % of the smallest radius)."""
-        a, n = spheres.shape[:2]
-        s = self.state_arrays
-        if not self._placement_grid:
-            self.grid.build(s.sphere_x32, self.cell_size, groups=s.sphere_group)
-            self._placement_grid = True
-        d = self.device
-        hit = wp.zeros(a, dtype=wp.int32, device=d)
-        wp.launch(placement_overlaps, dim=a * n, device=d, inputs=[
-            self.grid.id, self.state_arrays.sphere_x, self.model.sphere_radius, float(self.model.max_radius),
-            float(0.05 * self.model.min_radius), int(world),
-            wp.array(spheres.reshape(-1, 3), dtype=wp.vec3d, device=d),
-            wp.array(np.tile(radii, a).astype(np.float32), dtype=wp.float32, device=d),
-            wp.array(np.repeat(np.arange(a, dtype=np.int32), n), dtype=wp.int32, device=d)], outputs=[hit])
-        return hit.numpy().astype(bool)
-
-    def _launch_walls(self):
-        m, s = self.model, self.state_arrays
-        if m.num_walls:
-            wp.launch(update_walls, dim=m.num_walls,
-                      inputs=[s.step, wp.float64(self.dt), m.wall_origin0, m.wall_velocity0, s.wall_start, s.wall_stop],
-                      outputs=[s.wall_origin, s.wall_velocity])
-
-    def _launch_spheres(self, rebuilding: bool = True):
-        """Sphere poses from the bodies; unless the list is rebuilt right after (``rebuilding``), a sphere
-        beyond 0.45 skin stops the step."""
-        m, s = self.model, self.state_arrays
-        nl = s.neighbors
-        late = math.inf if rebuilding else 0.45 * self.skin
-        wp.launch(spheres_from_bodies, dim=m.num_spheres, device=self.device,
-                  inputs=[s.status, s.body_x, s.body_q, s.body_v, s.body_w, m.sphere_body, m.sphere_local,
-                          nl.x_ref, wp.float64(0.25 * self.skin), wp.float64(late), s.step],
-                  outputs=[s.sphere_x, s.sphere_x32, s.sphere_v, nl.rebuild])
-
-    def _launch_rebuild(self):
-        """Grid on the current spheres, then, if the device asks for it, the other copy of the
-        neighbour list from it."""
-        m, s = self.model, self.state_arrays
-        nl = s.neighbors
-        self.grid.build(s.sphere_x32, self.cell_size, groups=s.sphere_group)
-        wp.launch(build_neighbors, dim=m.num_spheres, inputs=[
-            self.grid.id, s.status, s.step, nl.current, nl.rebuild, float(self.skin), float(m.max_radius),
-            s.sphere_x, s.sphere_x32, m.sphere_radius, m.sphere_body, m.sphere_world, m.body_local, s.body_active,
-        ], outputs=[nl.order, nl.row_of, nl.count, nl.nbr, nl.spring, nl.x_ref, s.needed])
-        wp.launch(finish_build, dim=1, inputs=[s.status, nl.current], outputs=[nl.rebuild, nl.builds])
+        self._update_spheres()
+        self.spawner.create(self.time, self.state_arrays, self.grid, self.cell_size, retry=self.check_interval * self.dt)
 
     def _run_steps(self, n: int) -> None:
         """Launch ``n`` steps in segments of ``self._segment`` steps (a shorter one last), each a
@@ -297,39 +276,26 @@ class Simulation:
         return capture.graph
 
     def _launch_segment(self, length: int):
-        for k in range(length):
-            self._launch_step(first=k == 0)
-
-    def _launch_step(self, first: bool):
-        """One step; the first of a segment builds the grid and, if asked for, the neighbour list."""
+        """``length`` steps. The first builds the grid and, if a sphere has moved a quarter of the skin,
+        the neighbour list; in the others a sphere beyond 0.45 skin stops the step (the host then
+        rebuilds the list and redoes it)."""
         m, s = self.model, self.state_arrays
-        nl = s.neighbors
-        self._launch_walls()
-        self._launch_spheres(rebuilding=first)
-        if first:
-            self._launch_rebuild()
-        wp.launch(sphere_contacts, dim=m.num_spheres, inputs=[
-            s.status, s.step, float(self.dt), float(self.overlap_limit), int(m.num_materials),
-            s.sphere_x, s.sphere_v, m.sphere_radius, m.sphere_body, m.sphere_world, m.sphere_material,
-            s.body_x, s.body_w, m.body_mass, m.body_local, s.body_active,
-            m.pair_e_star, m.pair_g_star, m.pair_beta, m.pair_mu_s, m.pair_mu_r,
-            m.world_wall_start, m.wall_kind, s.wall_origin, m.wall_axis, m.wall_radius, m.wall_height,
-            m.wall_thickness, s.wall_velocity, m.wall_material,
-            nl.current, nl.order, nl.count, nl.nbr, nl.spring, nl.wall_spring,
-        ], outputs=[s.sphere_force, s.sphere_torque, s.sphere_rolling])
-        wp.launch_tiled(integrate_bodies, dim=[m.num_bodies], block_dim=_BODY_BLOCK, inputs=[
-            s.status, s.step, wp.float64(self.dt), wp.float64(self.max_speed), m.body_sphere_start, m.body_world,
-            m.body_local, s.body_active, m.body_mass, m.body_inertia, m.body_extent, m.world_gravity,
-            s.sphere_force, s.sphere_torque, s.sphere_rolling,
-        ], outputs=[s.body_x, s.body_q, s.body_v, s.body_w])
-        wp.launch(advance_clock, dim=1, inputs=[s.status, s.step])
+        for k in range(length):
+            first = k == 0
+            launch_update_walls(m, s, self.dt)
+            launch_spheres_from_bodies(m, s, 0.25 * self.skin, math.inf if first else 0.45 * self.skin)
+            if first:
+                launch_rebuild(m, s, self.grid, self.cell_size, self.skin)
+            launch_sphere_contacts(m, s, self.dt, self.overlap_limit)
+            launch_integrate_bodies(m, s, self.dt, self.max_speed)
+            launch_advance_clock(s)
 
     def _settle(self, launched: int) -> None:
         """Read the device status after ``launched`` steps: account for them, or recover / raise."""
         s = self.state_arrays
         self._steps = int(s.step.numpy()[0])
         status = s.status.numpy()
-        if status[0] == 0:
+        if status[0] == OK:
             self._clean_chunks += 1
             if self._clean_chunks >= 20 and self._segment < _SEGMENT_STEPS:
                 self._segment = min(_SEGMENT_STEPS, 2 * self._segment)
@@ -342,9 +308,9 @@ class Simulation:
             self.stale_rebuilds += 1
             s.status.zero_()
             with wp.ScopedDevice(self.device):
-                self._launch_rebuild()
+                launch_rebuild(self.model, s, self.grid, self.cell_size, self.skin)
             return
-        if code == 1:  # a neighbour-list row was full: the live copy is intact, the step is redone
+        if code == CONTACT_OVERFLOW:  # a neighbour-list row was full: the live copy is intact, the step is redone
             needed = int(s.needed.numpy()[0])
             capacity = max(2 * self.contact_capacity, needed + 4)
             if capacity > _MAX_CAPACITY:

@@ -2,9 +2,9 @@
 
 Factory bodies are reserved in the model, parked far away and inactive (out of the broadphase
 and the integration) until they are created. Creation happens between chunks of steps: poses
-drawn from the factory's generator are tested against the existing spheres on the device (the
-last step's grid), against the walls and the bodies created in the same round on the host; the
-first free pose is activated on the device.
+drawn from the factory's generator are tested against the existing spheres on the device (a grid
+built on the current spheres once per creation round), against the walls and the bodies created
+in the same round on the host; the first free pose is activated on the device.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ import warp as wp
 
 from ._quat import quat_multiply, quat_rotate
 from .factory import Factory, FactoryReport, random_quaternions
-from .kernels_bodies import activate_bodies
-from .walls import Cylinder, Plane, cylinder_distance, plane_distance
+from .kernels_bodies import launch_activate_bodies
+from .kernels_contact import launch_placement_overlaps
 
 __all__ = ["Spawner"]
 
@@ -56,17 +56,42 @@ class Spawner:
         times = [r.next_try for r in self.runs if not r.report.done]
         return min(times) if times else None
 
-    def create(self, time: float, state, device, retry: float, grid_check) -> int:
+    def state_dict(self) -> dict:
+        """Everything of the factories that changes during a run: which bodies exist (``active``) and
+        each run's report and random-generator state (``runs``, JSON-able)."""
+        runs = [{"placed": r.report.placed, "times": list(r.report.times), "failed_attempts": r.report.failed_attempts,
+                 "behind_since": r.report.behind_since, "next_try": None if np.isinf(r.next_try) else r.next_try,
+                 "rng": r.rng.bit_generator.state} for r in self.runs]
+        return {"active": self.active.copy(), "runs": runs}
+
+    def load_state_dict(self, d: dict) -> None:
+        """Restore what :meth:`state_dict` returned (of a spawner of the same model)."""
+        self.active[:] = d["active"]
+        for r, saved in zip(self.runs, d["runs"]):
+            r.report.placed, r.report.times = saved["placed"], list(saved["times"])
+            r.report.failed_attempts, r.report.behind_since = saved["failed_attempts"], saved["behind_since"]
+            r.next_try = saved["next_try"] if saved["next_try"] is not None else np.inf
+            r.rng.bit_generator.state = saved["rng"]
+
+    def create(self, time: float, state, grid: wp.HashGrid, cell_size: float, retry: float) -> int:
         """Create the bodies due at ``time`` that fit, for the runs whose next try has come; a run that
-        could not place a due body tries again ``retry`` s later. ``grid_check(world, spheres (a, n, 3),
-        radii (n,))`` flags the attempted poses that touch existing spheres (the device's broadphase).
-        Returns how many were created."""
+        could not place a due body tries again ``retry`` s later. Poses are tested against the existing
+        spheres by ``grid`` (built here on the current spheres, cells of ``cell_size`` m, once per round:
+        the spheres do not move within it). Returns how many were created."""
         eps = 1e-12 + 1e-9 * abs(time)
         due = [r for r in self.runs
                if not r.report.done and r.next_try <= time + eps and r.report.placed < r.factory.due(time + eps)]
         if not due:
             return 0
         m = self.model
+        built = []
+
+        def grid_check(world, spheres, radii):
+            if not built:
+                grid.build(state.sphere_x32, cell_size, groups=state.sphere_group)
+                built.append(True)
+            return launch_placement_overlaps(m, state, grid, world, spheres, radii)
+
         walls = state.wall_origin.numpy()
         extent = m.body_extent_host
         ids, coms, quats, vels = [], [], [], []
@@ -96,13 +121,7 @@ class Spawner:
             if r.next_try is None:
                 r.next_try = r.factory.due_time(r.report.placed) if not r.report.done else np.inf
         if ids:
-            wp.launch(activate_bodies, dim=len(ids), device=device, inputs=[
-                wp.array(np.array(ids, dtype=np.int32), dtype=wp.int32, device=device),
-                wp.array(np.array(coms), dtype=wp.vec3d, device=device),
-                wp.array(np.array(quats), dtype=wp.quatd, device=device),
-                wp.array(np.array(vels), dtype=wp.vec3d, device=device),
-                m.body_sphere_start, m.body_world,
-            ], outputs=[state.body_x, state.body_q, state.body_v, state.body_w, state.body_active, state.sphere_group])
+            launch_activate_bodies(m, state, ids, coms, quats, vels)
         return len(ids)
 
     @staticmethod
@@ -156,14 +175,4 @@ class _Neighbourhood:
 
 
 def _clear_of_walls(spheres, radii, specs, origins) -> bool:
-    for spec, origin in zip(specs, origins):
-        g = spec.geometry
-        if isinstance(g, Plane):
-            d = plane_distance(spheres, origin, g.normal)
-        elif isinstance(g, Cylinder):
-            d = cylinder_distance(spheres, origin, g.axis, g.radius, g.height, g.thickness)
-        else:  # pragma: no cover - Scene.add_wall admits only these
-            raise TypeError(type(g))
-        if np.any(d < radii):
-            return False
-    return True
+    return all(not np.any(spec.geometry.distance(spheres, origin) < radii) for spec, origin in zip(specs, origins))

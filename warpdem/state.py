@@ -10,7 +10,10 @@ import warp as wp
 from ._quat import quat_inverse, quat_multiply, quat_rotate
 from .model import Model
 
-__all__ = ["NeighborList", "State", "WorldState"]
+__all__ = ["RUN_ARRAYS", "NeighborList", "State", "WorldState", "kinetic_energies", "world_states"]
+
+#: the State arrays that a run's continuation depends on, beside the contact history
+RUN_ARRAYS = ("body_x", "body_q", "body_v", "body_w", "body_active", "sphere_group", "wall_start", "wall_stop", "step")
 
 
 class NeighborList:
@@ -119,6 +122,32 @@ class State:
         """Give the neighbour list ``capacity`` slots per row, keeping its live entries."""
         self.neighbors = self.neighbors.resized(capacity)
 
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """Host copies of everything that changes during a run and determines what follows: the body
+        arrays (:data:`RUN_ARRAYS`), the contact history (each listed pair ``pair_i``, ``pair_j`` with its
+        displacement ``pair_spring``, m; ``wall_spring``, m) and the list's ``capacity``. Positions and
+        velocities of the spheres are not in it: they follow from the bodies."""
+        nl = self.neighbors
+        d = {name: getattr(self, name).numpy() for name in RUN_ARRAYS}
+        d["pair_i"], d["pair_j"], d["pair_spring"] = nl.pairs()
+        d["wall_spring"] = nl.wall_spring.numpy()
+        d["capacity"] = np.array(nl.capacity)
+        return d
+
+    def load_state_dict(self, d: dict) -> None:
+        """Restore what :meth:`state_dict` returned (of a state of the same model); a list rebuild is
+        pending afterwards, which does not change the results."""
+        for name in RUN_ARRAYS:
+            getattr(self, name).assign(d[name])
+        nl = self.neighbors
+        capacity = int(d["capacity"])
+        if capacity != nl.capacity:
+            self.neighbors = nl = NeighborList(nl.nbr.shape[2], capacity, nl.wall_spring.shape[1], nl.nbr.device)
+        nl.assign_pairs(d["pair_i"], d["pair_j"], d["pair_spring"])
+        nl.wall_spring.assign(d["wall_spring"])
+        self.status.zero_()
+        self.needed.zero_()
+
 
 @dataclass(frozen=True)
 class WorldState:
@@ -128,7 +157,7 @@ class WorldState:
     velocities (n, 3): of the centre of mass, m/s; angular_velocities (n, 3), rad/s;
     centers_of_mass (n, 3), m; sphere_positions (s, 3), m; sphere_radii (s,), m;
     sphere_body (s,): index of each sphere's body within the world; wall_origins (w, 3): each wall's
-    reference point (a plane's point, a cylinder's bottom centre) now, m; active (n,): whether each
+    reference point (a plane's point, a cylinder's bottom centre) now, m; masses (n,): kg; active (n,): whether each
     body exists (a factory's bodies are reserved from the start and exist once created; the others
     are parked far away). :meth:`existing` keeps only the bodies that exist.
     """
@@ -142,6 +171,7 @@ class WorldState:
     sphere_radii: np.ndarray
     sphere_body: np.ndarray
     wall_origins: np.ndarray
+    masses: np.ndarray
     active: np.ndarray
 
     def existing(self) -> "WorldState":
@@ -154,31 +184,37 @@ class WorldState:
             angular_velocities=self.angular_velocities[keep], centers_of_mass=self.centers_of_mass[keep],
             sphere_positions=self.sphere_positions[spheres], sphere_radii=self.sphere_radii[spheres],
             sphere_body=renumber[self.sphere_body[spheres]], wall_origins=self.wall_origins,
-            active=np.ones(len(keep), dtype=bool))
+            masses=self.masses[keep], active=np.ones(len(keep), dtype=bool))
 
 
-def world_state(model: Model, state: State, world: int) -> WorldState:
-    """Copy world ``world`` to the host, converting internal principal frames to template frames."""
-    b0, b1 = model.world_body_start[world], model.world_body_start[world + 1]
-    s0, s1 = model.world_sphere_start[world], model.world_sphere_start[world + 1]
-    w0, w1 = model.world_wall_start_host[world], model.world_wall_start_host[world + 1]
-    com = state.body_x.numpy()[b0:b1]
-    q_int = state.body_q.numpy()[b0:b1]
-    q = quat_multiply(q_int, quat_inverse(model.body_q_principal[b0:b1]))
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    positions = com - quat_rotate(q, model.body_com_local[b0:b1])
-    return WorldState(
-        positions=positions,
-        orientations=q,
-        velocities=state.body_v.numpy()[b0:b1].copy(),
-        angular_velocities=state.body_w.numpy()[b0:b1].copy(),
-        centers_of_mass=com.copy(),
-        sphere_positions=state.sphere_x.numpy()[s0:s1].copy(),
-        sphere_radii=model.sphere_radius_host[s0:s1].copy(),
-        sphere_body=(model.sphere_body_host[s0:s1] - b0).astype(np.int64),
-        wall_origins=state.wall_origin.numpy()[w0:w1].copy(),
-        active=state.body_active.numpy()[b0:b1].astype(bool),
-    )
+def world_states(model: Model, state: State, worlds) -> list[WorldState]:
+    """Copy the batch to the host once and split out worlds ``worlds``, converting internal principal
+    frames to template frames."""
+    com_all, q_all = state.body_x.numpy(), state.body_q.numpy()
+    v_all, w_all = state.body_v.numpy(), state.body_w.numpy()
+    x_all, walls, active = state.sphere_x.numpy(), state.wall_origin.numpy(), state.body_active.numpy()
+    out = []
+    for world in worlds:
+        b0, b1 = model.world_body_start[world], model.world_body_start[world + 1]
+        s0, s1 = model.world_sphere_start[world], model.world_sphere_start[world + 1]
+        w0, w1 = model.world_wall_start_host[world], model.world_wall_start_host[world + 1]
+        com = com_all[b0:b1]
+        q = quat_multiply(q_all[b0:b1], quat_inverse(model.body_q_principal[b0:b1]))
+        q = q / np.linalg.norm(q, axis=1, keepdims=True)
+        out.append(WorldState(
+            positions=com - quat_rotate(q, model.body_com_local[b0:b1]),
+            orientations=q,
+            velocities=v_all[b0:b1].copy(),
+            angular_velocities=w_all[b0:b1].copy(),
+            centers_of_mass=com.copy(),
+            sphere_positions=x_all[s0:s1].copy(),
+            sphere_radii=model.sphere_radius_host[s0:s1].copy(),
+            sphere_body=(model.sphere_body_host[s0:s1] - b0).astype(np.int64),
+            wall_origins=walls[w0:w1].copy(),
+            masses=model.body_mass_host[b0:b1].copy(),
+            active=active[b0:b1].astype(bool),
+        ))
+    return out
 
 
 def kinetic_energies(model: Model, state: State) -> np.ndarray:
@@ -186,7 +222,7 @@ def kinetic_energies(model: Model, state: State) -> np.ndarray:
     v = state.body_v.numpy()
     w = state.body_w.numpy()
     q = state.body_q.numpy()
-    m = model.body_mass.numpy()
+    m = model.body_mass_host
     inertia = model.body_inertia.numpy()
     w_body = quat_rotate(quat_inverse(q), w)
     e = 0.5 * m * np.sum(v * v, axis=1) + 0.5 * np.sum(inertia * w_body * w_body, axis=1)

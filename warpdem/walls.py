@@ -1,19 +1,33 @@
 """Analytic walls: an infinite plane and a finite open cylinder (a steel tube).
 
 Walls are value objects; their motion (a prescribed constant velocity between a start and a
-stop time) and material are given when they are added to a :class:`~warpdem.Scene`.
+stop time) and material are given when they are added to a :class:`~warpdem.Scene`. Each geometry
+class carries everything the engine knows of it:
+
+- ``kind``: its code in the device wall table (``kernels_walls.wall_distance`` dispatches on it);
+- ``origin``: its reference point (m), the point that moves with the wall;
+- ``bounds(origin)``: the box it occupies (m), which the broadphase grid must cover (None: unbounded);
+- ``distance(points, origin)``: the host twin of its device distance function (m);
+- ``device_row()``: its (axis, size) row of the device wall table.
+
+Adding a geometry is one class here and one device function in ``kernels_walls``.
 """
 
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from ._checks import finite_array, real_in
 
-__all__ = ["Cylinder", "Plane"]
+__all__ = ["CYLINDER", "Cylinder", "PLANE", "Plane", "WallGeometry"]
+
+PLANE = 0  #: device code of a :class:`Plane`
+CYLINDER = 1  #: device code of a :class:`Cylinder`
 
 
 def _unit(name: str, v) -> np.ndarray:
@@ -24,20 +38,60 @@ def _unit(name: str, v) -> np.ndarray:
     return a / n
 
 
+class WallGeometry(ABC):
+    """What every wall geometry provides (see the module docstring)."""
+
+    kind: ClassVar[int]
+
+    @property
+    @abstractmethod
+    def origin(self) -> np.ndarray:
+        """The reference point that moves with the wall, m."""
+
+    @abstractmethod
+    def bounds(self, origin) -> tuple[np.ndarray, np.ndarray] | None:
+        """The (low, high) corners of the box the wall occupies with its reference point at ``origin``
+        (m), or None for an unbounded wall."""
+
+    @abstractmethod
+    def distance(self, points: np.ndarray, origin) -> np.ndarray:
+        """Signed distance (m) of points (n, 3) from the wall with its reference point at ``origin``,
+        negative inside the wall or behind it."""
+
+    @abstractmethod
+    def device_row(self) -> tuple[tuple, tuple]:
+        """(axis, size): the unit axis (3,) and three sizes (m) of the device wall table's row."""
+
+
 @dataclass(frozen=True)
-class Plane:
+class Plane(WallGeometry):
     """An infinite plane through ``point`` (m); bodies are kept on the side ``normal`` points to."""
 
     point: tuple = (0.0, 0.0, 0.0)
     normal: tuple = (0.0, 0.0, 1.0)
+    kind: ClassVar[int] = PLANE
 
     def __post_init__(self):
         object.__setattr__(self, "point", tuple(finite_array("point", self.point, (3,))[0]))
         object.__setattr__(self, "normal", tuple(_unit("normal", self.normal)))
 
+    @property
+    def origin(self) -> np.ndarray:
+        return np.asarray(self.point)
+
+    def bounds(self, origin) -> None:
+        return None
+
+    def distance(self, points: np.ndarray, origin) -> np.ndarray:
+        """Signed distance (m), positive on the side ``normal`` points to."""
+        return (np.asarray(points) - np.asarray(origin)) @ np.asarray(self.normal)
+
+    def device_row(self) -> tuple[tuple, tuple]:
+        return self.normal, (0.0, 0.0, 0.0)
+
 
 @dataclass(frozen=True)
-class Cylinder:
+class Cylinder(WallGeometry):
     """A finite open tube: inside and outside faces and the two annular rims.
 
     ``center`` is the centre of the bottom rim (m), ``axis`` points from the bottom to the top rim,
@@ -52,6 +106,7 @@ class Cylinder:
     height: float = 0.18
     thickness: float = 2e-3
     axis: tuple = (0.0, 0.0, 1.0)
+    kind: ClassVar[int] = CYLINDER
 
     def __post_init__(self):
         object.__setattr__(self, "center", tuple(finite_array("center", self.center, (3,))[0]))
@@ -59,21 +114,28 @@ class Cylinder:
         for name in ("radius", "height", "thickness"):
             object.__setattr__(self, name, real_in(name, getattr(self, name), 0.0, math.inf, low_open=True, high_open=True))
 
+    @property
+    def origin(self) -> np.ndarray:
+        return np.asarray(self.center)
 
-def plane_distance(points: np.ndarray, point, normal) -> np.ndarray:
-    """Signed distance (m) of points (n, 3) from a plane, positive on the side ``normal`` points to."""
-    return (np.asarray(points) - np.asarray(point)) @ np.asarray(normal)
+    def bounds(self, origin) -> tuple[np.ndarray, np.ndarray]:
+        """A box holding the tube: the outer radius around the bottom centre, and the top centre."""
+        reach = self.radius + self.thickness
+        c = np.asarray(origin)
+        return c - reach, c + reach + np.asarray(self.axis) * self.height
 
+    def distance(self, points: np.ndarray, origin) -> np.ndarray:
+        """Distance (m), negative inside the wall material (host twin of ``kernels_walls.cylinder_distance``)."""
+        rel = np.asarray(points) - np.asarray(origin)
+        a = np.asarray(self.axis)
+        z = rel @ a
+        rho = np.linalg.norm(rel - z[:, None] * a, axis=1)
+        r_in, r_out = self.radius, self.radius + self.thickness
+        d_rho = rho - np.clip(rho, r_in, r_out)
+        d_z = z - np.clip(z, 0.0, self.height)
+        outside = np.hypot(d_rho, d_z)
+        depth = np.minimum.reduce([rho - r_in, r_out - rho, z, self.height - z])
+        return np.where(outside > 0.0, outside, -depth)
 
-def cylinder_distance(points: np.ndarray, center, axis, radius: float, height: float, thickness: float) -> np.ndarray:
-    """Distance (m) of points (n, 3) from a tube wall, negative inside the wall material (host twin of
-    ``kernels_walls.cylinder_distance``)."""
-    rel = np.asarray(points) - np.asarray(center)
-    a = np.asarray(axis)
-    z = rel @ a
-    rho = np.linalg.norm(rel - z[:, None] * a, axis=1)
-    d_rho = rho - np.clip(rho, radius, radius + thickness)
-    d_z = z - np.clip(z, 0.0, height)
-    outside = np.hypot(d_rho, d_z)
-    depth = np.minimum.reduce([rho - radius, radius + thickness - rho, z, height - z])
-    return np.where(outside > 0.0, outside, -depth)
+    def device_row(self) -> tuple[tuple, tuple]:
+        return self.axis, (self.radius, self.height, self.thickness)
