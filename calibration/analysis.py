@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import itertools
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -23,6 +24,8 @@ from scipy import optimize
 from scipy import stats
 from statsmodels.stats.anova import anova_lm
 from statsmodels.stats.outliers_influence import OLSInfluence
+
+from warpdem.study import ParameterSpace
 
 __all__ = ["RSMResult", "main_effects_anova", "pure_error_warning", "response_surface"]
 
@@ -127,19 +130,17 @@ class RSMResult:
     Statistics are computed lazily: ``coefficients`` (coded and natural), ``anova``, ``lack_of_fit``,
     ``rsquared``, ``rsquared_adj``, ``predicted_rsquared``, ``residual_se``; methods ``predict``,
     ``reduce``, ``canonical``, ``ridge``, ``solve`` and ``summary``. ``fit`` is the statsmodels result
-    in coded units.
+    in coded units; ``space`` the factors' :class:`~warpdem.study.ParameterSpace`, which codes them.
     """
 
-    def __init__(self, data: pd.DataFrame, factors: dict, response: str, terms: _Terms):
-        self.factors = dict(factors)
-        self.names = list(self.factors)
+    def __init__(self, data: pd.DataFrame, factors: Mapping, response: str, terms: _Terms):
+        self.space = ParameterSpace(factors)
+        self.factors = dict(self.space.ranges)
+        self.names = list(self.space.names)
         self.response = response
         self.terms = terms
         self.data = data.reset_index(drop=True)
-        lo = np.array([v[0] for v in self.factors.values()])
-        hi = np.array([v[1] for v in self.factors.values()])
-        self._mid, self._half = 0.5 * (lo + hi), 0.5 * (hi - lo)
-        self.coded = (self.data[self.names].to_numpy(dtype=np.float64) - self._mid) / self._half
+        self.coded = self.space.to_coded(self.data[self.names].to_numpy(dtype=np.float64))
         self.y = self.data[response].to_numpy(dtype=np.float64)
         frame = pd.DataFrame(self.coded, columns=[f"x{i}" for i in range(len(self.names))])
         frame["y"] = self.y
@@ -219,8 +220,7 @@ class RSMResult:
 
     # -- use -------------------------------------------------------------------------------------
     def _coded_frame(self, natural) -> pd.DataFrame:
-        nat = pd.DataFrame(natural)
-        x = (nat[self.names].to_numpy(dtype=np.float64) - self._mid) / self._half
+        x = self.space.to_coded(pd.DataFrame(natural)[self.names].to_numpy(dtype=np.float64))
         return pd.DataFrame(x, columns=[f"x{i}" for i in range(len(self.names))])
 
     def predict(self, natural) -> np.ndarray:
@@ -228,7 +228,8 @@ class RSMResult:
         return np.asarray(self.fit.predict(self._coded_frame(natural)))
 
     def to_natural(self, coded) -> np.ndarray:
-        return self._mid + np.asarray(coded, dtype=np.float64) * self._half
+        """Coded levels (factors along the last axis) -> natural values."""
+        return self.space.to_natural(coded)
 
     def reduce(self, alpha: float = 0.05) -> "RSMResult":
         """Drop terms with p > alpha one at a time (largest p first), keeping hierarchy: a linear term
@@ -357,7 +358,7 @@ def response_surface(data: pd.DataFrame, factors, response: str, order: int = 2)
     """
     if order not in (1, 2):
         raise ValueError(f"order must be 1 or 2, got {order}")
-    if not isinstance(factors, dict):
+    if not isinstance(factors, Mapping):
         factors = {n: (-1.0, 1.0) for n in factors}
     missing = [n for n in list(factors) + [response] if n not in data.columns]
     if missing:

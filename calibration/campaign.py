@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from warpdem.study import STUDY_SPACE
+
 from .designs import to_natural
 
 __all__ = ["Campaign"]
@@ -98,7 +100,7 @@ class Campaign:
         versions = json.dumps(_versions())
         for start in range(0, len(todo), self.batch_size):
             batch = todo[start:start + self.batch_size]
-            env = self._env(tuple(sorted(names, key=_order)), len(batch))
+            env = self._env(STUDY_SPACE.subset(names, where="the design's factors").names, len(batch))
             cols = list(env.param_names)
             actions = np.array([[natural.iloc[i][c] for c in cols] for i, _ in batch], dtype=np.float64)
             seeds = [int(seed) + r * len(design) + i for i, r in batch]
@@ -106,7 +108,7 @@ class Campaign:
             t0 = time.perf_counter()
             obs, _, _, _, info = env.step(actions)
             for k, (i, r) in enumerate(batch):
-                params = {p: float(info[p][k]) for p in _all_names()}
+                params = {p: float(info[p][k]) for p in STUDY_SPACE.names}
                 result = {"angle": float(obs[k, 0]), "spread": float(info["spread"][k]),
                           "sector_angles": [None if not np.isfinite(a) else float(a) for a in info["sector_angles"][k]],
                           "pile_height": float(info["pile_height"][k]), "pile_radius": float(info["pile_radius"][k]),
@@ -138,12 +140,3 @@ class Campaign:
         df = pd.read_sql_query(query, self.db, params=(name,) if name else ())
         df.to_csv(path, index=False)
         return Path(path)
-
-
-def _all_names():
-    from warpdem.study import PARAMETER_RANGES
-    return list(PARAMETER_RANGES)
-
-
-def _order(name: str) -> int:
-    return _all_names().index(name)

@@ -10,9 +10,13 @@ paths are written here.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 import pandas as pd
 from pydoe import bbdesign, ccdesign, pbdesign
+
+from warpdem.study import ParameterSpace
 
 __all__ = ["box_behnken", "central_composite", "decode", "encode", "plackett_burman", "steepest_ascent",
            "to_natural"]
@@ -22,16 +26,10 @@ def _factors(factors, k: int, prefix: str = "X") -> dict[str, tuple[float, float
     """Factor names and (low, high) natural ranges; default X1..Xk on (-1, 1)."""
     if factors is None:
         return {f"{prefix}{i + 1}": (-1.0, 1.0) for i in range(k)}
-    if isinstance(factors, dict):
-        out = {str(n): (float(lo), float(hi)) for n, (lo, hi) in factors.items()}
-    else:
-        out = {str(n): (-1.0, 1.0) for n in factors}
-    if len(out) != k:
-        raise ValueError(f"factors must name {k} factors, got {len(out)}")
-    for n, (lo, hi) in out.items():
-        if not hi > lo:
-            raise ValueError(f"factor {n!r}: high must be > low, got ({lo:g}, {hi:g})")
-    return out
+    space = ParameterSpace(factors if isinstance(factors, Mapping) else {n: (-1.0, 1.0) for n in factors})
+    if len(space.names) != k:
+        raise ValueError(f"factors must name {k} factors, got {len(space.names)}")
+    return dict(space.ranges)
 
 
 def _frame(coded: np.ndarray, factors: dict, point_type, seed) -> pd.DataFrame:
@@ -44,19 +42,19 @@ def _frame(coded: np.ndarray, factors: dict, point_type, seed) -> pd.DataFrame:
     return df
 
 
-def encode(natural: pd.DataFrame | dict, factors: dict) -> pd.DataFrame:
-    """Natural values -> coded levels for the factor columns named in ``factors``."""
+def encode(natural: pd.DataFrame | dict, factors: Mapping) -> pd.DataFrame:
+    """Natural values -> coded levels for the factor columns named in ``factors`` (name -> (low, high))."""
+    space = ParameterSpace(factors)
     df = pd.DataFrame(natural).copy()
-    for n, (lo, hi) in factors.items():
-        df[n] = (df[n] - 0.5 * (lo + hi)) / (0.5 * (hi - lo))
+    df[list(space.names)] = space.to_coded(df[list(space.names)].to_numpy(dtype=np.float64))
     return df
 
 
-def decode(coded: pd.DataFrame | dict, factors: dict) -> pd.DataFrame:
-    """Coded levels -> natural values for the factor columns named in ``factors``."""
+def decode(coded: pd.DataFrame | dict, factors: Mapping) -> pd.DataFrame:
+    """Coded levels -> natural values for the factor columns named in ``factors``, exact at -1, 0, +1."""
+    space = ParameterSpace(factors)
     df = pd.DataFrame(coded).copy()
-    for n, (lo, hi) in factors.items():
-        df[n] = lo * (1.0 - df[n]) / 2.0 + hi * (1.0 + df[n]) / 2.0  # exact at -1, 0 and +1
+    df[list(space.names)] = space.to_natural(df[list(space.names)].to_numpy(dtype=np.float64))
     return df
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from warpdem.study import PARAMETER_RANGES
+from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
 
 from . import designs, plots
 from .analysis import main_effects_anova, response_surface
@@ -31,7 +31,7 @@ class StudyOptions:
 
     preset: str = "quick"
     device: str | None = None
-    target: float = 30.82
+    target: float = MEASURED_ANGLE
     seed: int = 0
     alpha: float = 0.05
     steps: int = 6
@@ -43,7 +43,7 @@ class StudyOptions:
 
 
 def _choose_factors(anova: pd.DataFrame, opts: StudyOptions) -> list[str]:
-    effects = anova.loc[list(PARAMETER_RANGES)]
+    effects = anova.loc[list(STUDY_SPACE.names)]
     significant = list(effects.index[effects["p"] < opts.alpha])
     if len(significant) < opts.min_factors:
         extra = [n for n in effects["effect"].abs().sort_values(ascending=False).index if n not in significant]
@@ -51,7 +51,7 @@ def _choose_factors(anova: pd.DataFrame, opts: StudyOptions) -> list[str]:
         opts.notes.append(f"{len(significant)} factor(s) significant at p < {opts.alpha}; added the largest "
                           f"remaining |effect| ({', '.join(added)}) to have {opts.min_factors} for the Box-Behnken design")
         significant += added
-    return sorted(significant, key=list(PARAMETER_RANGES).index)
+    return list(STUDY_SPACE.subset(significant).names)
 
 
 def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
@@ -62,16 +62,16 @@ def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
     camp = Campaign(out / "campaign.sqlite", preset=opts.preset, device=opts.device, batch_size=opts.batch_size)
     try:
         # 1. screening
-        pb = designs.plackett_burman(8, n_runs=12, center_points=1, seed=opts.seed, factors=PARAMETER_RANGES)
+        pb = designs.plackett_burman(8, n_runs=12, center_points=1, seed=opts.seed, factors=STUDY_SPACE.ranges)
         print("Plackett-Burman screening (13 runs)", flush=True)
         pb_runs = camp.run(pb, "plackett_burman", seed=opts.seed)
         y_pb = pb_runs.sort_values("row")["angle"].to_numpy()
-        screening = main_effects_anova(pb, y_pb, factors=list(PARAMETER_RANGES))
+        screening = main_effects_anova(pb, y_pb, factors=list(STUDY_SPACE.names))
         chosen = _choose_factors(screening, opts)
         plots.pareto_plot(screening, out / "pareto.png")
         # 2. steepest ascent (the study's equal-step path)
         effects = {n: float(screening.loc[n, "effect"]) for n in chosen}
-        path = designs.steepest_ascent(effects, PARAMETER_RANGES, steps=opts.steps, method="equal")
+        path = designs.steepest_ascent(effects, STUDY_SPACE.ranges, steps=opts.steps, method="equal")
         print(f"steepest ascent over {', '.join(chosen)} ({opts.steps} steps)", flush=True)
         sa_runs = camp.run(path, "steepest_ascent", seed=opts.seed + 10_000).sort_values("row")
         sa_nat = designs.to_natural(path)
@@ -86,7 +86,8 @@ def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
             if best in (0, opts.steps - 1):
                 half = abs(sa_nat[n].iloc[1] - sa_nat[n].iloc[0])
                 centre = sa_nat[n].iloc[best]
-                a, b = max(PARAMETER_RANGES[n][0], centre - half), min(PARAMETER_RANGES[n][1], centre + half)
+                lo, hi = STUDY_SPACE.ranges[n]
+                a, b = max(lo, centre - half), min(hi, centre + half)
                 opts.notes.append(f"the best steepest-ascent step is at the end of the path: {n} ranges "
                                   f"[{a:.4g}, {b:.4g}] around it, inside the study's range")
             ranges[n] = (float(a), float(b))
@@ -106,14 +107,11 @@ def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
             model = full
             solution = model.solve(opts.target)
         ridge = model.ridge(np.linspace(0.0, 1.0, 11), descent=model.predict(
-            pd.DataFrame([{n: 0.5 * sum(ranges[n]) for n in chosen}]))[0] > opts.target)
+            pd.DataFrame([model.space.resolve()]))[0] > opts.target)
         plots.contour_plot(model, out / "contours.png", at=solution["natural"], target=opts.target)
         plots.ridge_plot(ridge, chosen, out / "ridge.png", target=opts.target)
         # 5. verification
-        verify = pd.DataFrame([{n: 0.0 for n in chosen}] * opts.verification_runs)
-        for n in chosen:
-            lo, hi = ranges[n]
-            verify[n] = (solution["natural"][n] - 0.5 * (lo + hi)) / (0.5 * (hi - lo))
+        verify = pd.DataFrame([solution["coded"]] * opts.verification_runs, columns=chosen)
         verify.attrs["factors"] = ranges
         print(f"verification ({opts.verification_runs} runs)", flush=True)
         ver = camp.run(verify, "verification", seed=opts.seed + 30_000)

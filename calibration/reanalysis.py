@@ -1,8 +1,9 @@
 """Re-analysis of the reference study's published tables with this package's tools.
 
-:func:`reanalyse` recomputes Table 4 from Table 3, the full and reduced quadratic models of
-Table 6 (Table 7, Eq. 8 and 9 and their statistics) and the setting for 30.82 deg, and reports
-where the published numbers agree with the study's own data and where they do not.
+:func:`reanalyse` recomputes Table 4 from Table 3, Table 5's path from Table 4's effects, the full and
+reduced quadratic models of Table 6 (Table 7, Eq. 8 and 9 and their statistics) and the setting for
+the measured angle (:data:`warpdem.study.MEASURED_ANGLE`), and reports where the published numbers
+agree with the study's own data and where they do not.
 """
 
 from __future__ import annotations
@@ -10,6 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
+
+from . import designs
 from . import study_tables as st
 from .analysis import main_effects_anova, response_surface
 
@@ -28,6 +32,7 @@ def reanalyse() -> dict:
     """All comparisons as nested dicts and DataFrames (see :func:`report_markdown`)."""
     t3 = st.table3()
     pb = main_effects_anova(t3, t3["angle"], factors=list(t3.attrs["factors"]))
+    table5 = _table5({n: float(pb.loc[n, "effect"]) for n in st.BBD_NAMES.values()})
     pb.index = _LABELS + list(pb.index[8:])
     table4 = pd.DataFrame({
         "sum_sq_ours": pb.loc[_LABELS, "sum_sq"], "sum_sq_published": [st.TABLE4[k][0] for k in _LABELS],
@@ -46,14 +51,15 @@ def reanalyse() -> dict:
     lof = full.lack_of_fit
     a, b, c = (st.CLAIMED_OPTIMUM[k] for k in "ABC")
     claimed = pd.DataFrame([{"A": a, "B": b, "C": c}])
-    solution_full = full.solve(st.TARGET_ANGLE)
-    solution_reduced = reduced.solve(st.TARGET_ANGLE)
+    solution_full = full.solve(MEASURED_ANGLE)
+    solution_reduced = reduced.solve(MEASURED_ANGLE)
     return {
         "table4": table4,
         "table4_model": {"ours": pb.attrs["model"], "published": {"sum_sq": st.TABLE4["model"][0],
                                                                    "p": st.TABLE4["model"][1]}},
         "table4_residual": {"sum_sq": float(pb.loc["residual", "sum_sq"]), "df": int(pb.loc["residual", "df"])},
         "curvature": pb.loc["curvature"].to_dict(),
+        "table5": table5,
         "table7": table7,
         "table7_stats": {
             "ours": {"model": full.anova.loc["model", "sum_sq"], "residual": full.anova.loc["residual", "sum_sq"],
@@ -77,6 +83,24 @@ def reanalyse() -> dict:
         "solution_full": solution_full, "solution_reduced": solution_reduced,
         "models": {"full": full, "reduced": reduced},
     }
+
+
+def _table5(effects: dict[str, float]) -> dict:
+    """Table 5 against the study's equal-step path from ``effects`` (A, B, C by coefficient name): the
+    levels, each step's rise and relative error, the step nearest the measured angle and whether its
+    neighbours are the Box-Behnken ranges (steps numbered from 1, as printed)."""
+    path = designs.to_natural(designs.steepest_ascent(effects, STUDY_SPACE.ranges, steps=len(st.TABLE5)))
+    levels = st.TABLE5[:, :3]
+    angle = st.TABLE5[:, 3]
+    table = pd.DataFrame(levels, columns=list(st.BBD_NAMES), index=pd.RangeIndex(1, len(angle) + 1, name="step"))
+    table["angle"] = angle
+    table["rise"] = np.r_[np.nan, np.diff(angle)]
+    table["relative_error"] = np.abs(angle - MEASURED_ANGLE) / MEASURED_ANGLE
+    best = int(np.argmin(table["relative_error"].to_numpy()))
+    spans = 0 < best < len(angle) - 1 and all(
+        np.allclose(st.BBD_FACTORS[k], (levels[best - 1, j], levels[best + 1, j])) for j, k in enumerate(st.BBD_NAMES))
+    return {"table": table, "path_agrees": bool(np.allclose(path[list(effects)].to_numpy(), levels)),
+            "best_step": best + 1, "bbd_spans_neighbours": bool(spans)}
 
 
 def _agree(ours, published, tol) -> str:
@@ -104,6 +128,17 @@ def report_markdown(r: dict) -> str:
             f"Curvature: the centre run (38.29 deg) lies {-cur['effect']:.2f} deg above the factorial mean; "
             f"F {cur['F']:.2f}, p {cur['p']:.4f}: the study did not test it, and a first-order screening "
             "model leaves this curvature unexplained.", ""]
+    t5 = r["table5"]
+    out += ["## Table 5, the steepest-ascent path", "",
+            "The study's equal-step path, every factor from its low to its high level in the direction of "
+            f"its Table 4 effect, {'agrees' if t5['path_agrees'] else 'differs'} with Table 5's levels.", "",
+            "| step | A | B | C | angle (deg) | rise (deg) | relative error |", "|---|---|---|---|---|---|---|"]
+    for step, row in t5["table"].iterrows():
+        rise = "" if np.isnan(row.rise) else f"{row.rise:+.2f}"
+        out.append(f"| {step} | {row.A:g} | {row.B:g} | {row.C:g} | {row.angle:.2f} | {rise} | "
+                   f"{row.relative_error:.1%} |")
+    out += ["", f"Step {t5['best_step']} is nearest the measured {MEASURED_ANGLE} deg; its neighbours on the path "
+            f"{'are' if t5['bbd_spans_neighbours'] else 'are not'} the Box-Behnken design's low and high levels.", ""]
     out += ["## Table 7 and Eq. (8) from Table 6 (full quadratic model)", "",
             "| term | SS ours | SS published | p ours | p published | |", "|---|---|---|---|---|---|"]
     for k, row in r["table7"].iterrows():
@@ -137,9 +172,9 @@ def report_markdown(r: dict) -> str:
             f"at {c['predicted_by_our_full_model']:.2f} deg by the full model fitted to Table 6, "
             f"{c['predicted_by_our_reduced_model']:.2f} deg by the reduced one, {c['predicted_by_eq8']:.2f} deg by the "
             f"published Eq. (8) and {c['predicted_by_eq9']:.2f} deg by Eq. (9); the study's three verification runs "
-            f"averaged {c['verification_mean']:.2f} deg against the target {st.TARGET_ANGLE}.",
+            f"averaged {c['verification_mean']:.2f} deg against the measured {MEASURED_ANGLE} deg.",
             "",
-            "The setting closest to the design centre that predicts 30.82 deg:", "",
+            f"The setting closest to the design centre that predicts {MEASURED_ANGLE} deg:", "",
             "| model | A | B | C | 95 % prediction interval (deg) |", "|---|---|---|---|---|",
             f"| full | {sf['natural']['A']:.3f} | {sf['natural']['B']:.4f} | {sf['natural']['C']:.3f} | "
             f"{sf['prediction_interval'][0]:.2f} - {sf['prediction_interval'][1]:.2f} |",

@@ -1,7 +1,8 @@
-"""The reference study's published tables and equations, as data (its Tables 3, 5, 6 and Eq. 8-9).
+"""The reference study's published tables and equations, as data (its Tables 3-7 and Eq. 8-9).
 
-Factor levels are coded as printed; natural ranges as the study gives them. These feed
-``scripts/reanalyse_study_tables.py`` and its tests; nothing here is used to make a result.
+Factor levels are coded as printed; natural ranges as the study gives them (:data:`STUDY_SPACE` for
+Table 3's eight coefficients). These feed :mod:`calibration.reanalysis`
+(``scripts/reanalyse_study_tables.py``) and its tests; nothing here is used to make a result.
 """
 
 from __future__ import annotations
@@ -9,12 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from warpdem.study import PARAMETER_RANGES
+from warpdem.study import STUDY_OPTIMUM, STUDY_SPACE, ParameterSpace
 
-__all__ = ["BBD_FACTORS", "EQ8", "EQ9", "TABLE3", "TABLE4", "TABLE6", "TABLE7", "TARGET_ANGLE", "CLAIMED_OPTIMUM",
-           "VERIFICATION_ANGLES", "table3", "table6"]
-
-TARGET_ANGLE = 30.82
+__all__ = ["BBD_FACTORS", "BBD_NAMES", "CLAIMED_OPTIMUM", "EQ8", "EQ9", "EQ9_STATS", "TABLE3", "TABLE4", "TABLE5",
+           "TABLE6", "TABLE7", "VERIFICATION_ANGLES", "table3", "table6"]
 
 #: Table 3, Plackett-Burman design (X1..X11, X9-X11 dummies) and angle of repose (deg); row 13 the centre
 TABLE3 = np.array([
@@ -42,7 +41,9 @@ TABLE4 = {"X1": (2.08, 0.238), "X2": (9.21, 0.0535), "X3": (0.12, 0.7491), "X4":
 TABLE5 = np.array([[0.2, 0.05, 0.2, 29.16], [0.28, 0.07, 0.24, 31.66], [0.36, 0.09, 0.28, 34.95],
                    [0.44, 0.11, 0.32, 36.15], [0.52, 0.13, 0.36, 41.63], [0.6, 0.15, 0.4, 52.27]])
 
-#: the Box-Behnken factors A, B, C (stem-stem static, stem-stem rolling, stem-steel rolling friction)
+#: the coefficients the study calls A, B, C in Tables 5-7 (its X4, X5, X8)
+BBD_NAMES = {"A": "stem_stem_static_friction", "B": "stem_stem_rolling_friction", "C": "stem_steel_rolling_friction"}
+#: the Box-Behnken factors A, B, C and their ranges
 BBD_FACTORS = {"A": (0.2, 0.36), "B": (0.05, 0.09), "C": (0.2, 0.28)}
 
 #: Table 6, Box-Behnken design in coded units and angle (deg)
@@ -63,32 +64,30 @@ TABLE7 = {"terms": {"A": (15.596, 1e-4), "B": (33.252, 1e-4), "C": (2.785, 0.006
 #: Eq. (8), the full quadratic model in natural units: intercept, A, B, C, AB, AC, BC, A^2, B^2, C^2
 EQ8 = {"intercept": -72.145, "A": 209.92, "B": 841.31, "C": 316.43, "A:B": -718.75, "A:C": -471.1, "B:C": -1084.4,
        "A^2": -51.95, "B^2": -1993.75, "C^2": -196.88}
-#: Eq. (9), the reduced model
+#: Eq. (9), the reduced model, and the fit statistics the text gives for it
 EQ9 = {"intercept": -58.649, "A": 180.83, "B": 866.31, "C": 226.94, "A:B": -718.75, "A:C": -471.1, "B:C": -1146.88,
        "B^2": -2056.25}
 EQ9_STATS = {"rsquared": 0.9754, "rsquared_adj": 0.9539, "residual_se": 0.4767}
 
-#: the claimed optimum for 30.82 deg (A, B, C) and the three verification angles
-CLAIMED_OPTIMUM = {"A": 0.27, "B": 0.07, "C": 0.26}
+#: the claimed optimum for the measured angle (:data:`warpdem.study.STUDY_OPTIMUM` as A, B, C)
+CLAIMED_OPTIMUM = {k: STUDY_OPTIMUM[n] for k, n in BBD_NAMES.items()}
+#: the three verification simulations at the optimum, deg (their mean is ``SIMULATED_OPTIMUM_ANGLE``)
 VERIFICATION_ANGLES = [30.26, 31.04, 30.68]
 
 
 def table3() -> pd.DataFrame:
     """Table 3 as a design DataFrame (coded), factors named by the study's parameters, with the angle."""
-    names = list(PARAMETER_RANGES)
-    df = pd.DataFrame(TABLE3[:, :8], columns=names)
+    df = pd.DataFrame(TABLE3[:, :8], columns=list(STUDY_SPACE.names))
     for k in range(3):
         df[f"dummy_{k + 1}"] = TABLE3[:, 8 + k]
     df["angle"] = TABLE3[:, 11]
-    df.attrs["factors"] = dict(PARAMETER_RANGES)
+    df.attrs["factors"] = dict(STUDY_SPACE.ranges)
     df.attrs["dummies"] = ["dummy_1", "dummy_2", "dummy_3"]
     return df
 
 
 def table6() -> pd.DataFrame:
     """Table 6 in natural units (A, B, C) with the angle."""
-    df = pd.DataFrame(TABLE6[:, :3], columns=list(BBD_FACTORS))
-    for n, (lo, hi) in BBD_FACTORS.items():
-        df[n] = 0.5 * (lo + hi) + df[n] * 0.5 * (hi - lo)
+    df = pd.DataFrame(ParameterSpace(BBD_FACTORS).to_natural(TABLE6[:, :3]), columns=list(BBD_FACTORS))
     df["angle"] = TABLE6[:, 3]
     return df

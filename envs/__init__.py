@@ -7,9 +7,9 @@ that runs the N parameter sets as N worlds of one simulation.
 
 import gymnasium as gym
 
-from .cylinder_lift import PARAMETER_NAMES, CylinderLiftEnv, CylinderLiftVectorEnv, ParameterSpace
+from .cylinder_lift import PARAMETER_NAMES, CylinderLiftEnv, CylinderLiftVectorEnv
 
-__all__ = ["ENV_ID", "PARAMETER_NAMES", "CylinderLiftEnv", "CylinderLiftVectorEnv", "ParameterSpace"]
+__all__ = ["ENV_ID", "PARAMETER_NAMES", "CylinderLiftEnv", "CylinderLiftVectorEnv"]
 
 ENV_ID = "warpdem/CylinderLift-v0"
 

@@ -17,92 +17,12 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from warpdem.scenarios import cylinder_lift_batch
-from warpdem.study import PARAMETER_RANGES
+from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
 
-__all__ = ["PARAMETER_NAMES", "CylinderLiftEnv", "CylinderLiftVectorEnv", "ParameterSpace", "WallTime"]
+__all__ = ["PARAMETER_NAMES", "CylinderLiftEnv", "CylinderLiftVectorEnv"]
 
-#: Table 2's order, X1..X8
-PARAMETER_NAMES = tuple(PARAMETER_RANGES)
-
-
-class WallTime(float):
-    """Elapsed wall time in s: a float that compares equal to any other ``WallTime``.
-
-    Wall time is no part of a test's result, so two runs with the same seed and action have equal
-    ``info`` dicts (which Gymnasium's determinism check asserts) while the time is still reported.
-    """
-
-    def __eq__(self, other):
-        return isinstance(other, WallTime)
-
-    def __ne__(self, other):
-        return not self.__eq__(other)
-
-    __hash__ = float.__hash__
-
-
-class ParameterSpace:
-    """Which coefficients an action holds, their bounds, the fixed others, and coded <-> physical.
-
-    Coded levels are x = (X - X0) / dX with X0 the middle and dX the half-width of the study's range
-    (-1 at the low end, +1 at the high end).
-    """
-
-    def __init__(self, params=None, fixed=None):
-        names = list(PARAMETER_NAMES) if params is None else list(params)
-        for n in names:
-            if n not in PARAMETER_RANGES:
-                raise ValueError(f"unknown parameter {n!r} in params; known: {', '.join(PARAMETER_NAMES)}")
-        if len(set(names)) != len(names) or not names:
-            raise ValueError(f"params must name each coefficient at most once and at least one, got {names}")
-        self.names = tuple(sorted(names, key=PARAMETER_NAMES.index))
-        self.low = np.array([PARAMETER_RANGES[n][0] for n in self.names], dtype=np.float64)
-        self.high = np.array([PARAMETER_RANGES[n][1] for n in self.names], dtype=np.float64)
-        self.fixed = {n: 0.5 * (lo + hi) for n, (lo, hi) in PARAMETER_RANGES.items() if n not in self.names}
-        for n, v in (fixed or {}).items():
-            if n in self.names:
-                raise ValueError(f"fixed[{n!r}]: {n} is an action coefficient (in params), it cannot also be fixed")
-            if n not in PARAMETER_RANGES:
-                raise ValueError(f"unknown parameter {n!r} in fixed; known: {', '.join(PARAMETER_NAMES)}")
-            lo, hi = PARAMETER_RANGES[n]
-            v = float(v)
-            if not (math.isfinite(v) and lo <= v <= hi):
-                raise ValueError(f"fixed[{n!r}] must lie in [{lo:g}, {hi:g}], got {v!r}")
-            self.fixed[n] = v
-
-    def box(self) -> spaces.Box:
-        return spaces.Box(self.low, self.high, dtype=np.float64)
-
-    def to_coded(self, physical) -> np.ndarray:
-        x = np.asarray(physical, dtype=np.float64)
-        return (x - 0.5 * (self.low + self.high)) / (0.5 * (self.high - self.low))
-
-    def to_physical(self, coded) -> np.ndarray:
-        x = np.asarray(coded, dtype=np.float64)
-        return self.low * (1.0 - x) / 2.0 + self.high * (1.0 + x) / 2.0  # exact at -1, 0 and +1
-
-    def check(self, actions: np.ndarray, rows: int) -> np.ndarray:
-        """Actions as a (rows, k) float64 array; ValueError naming the coefficient and its range."""
-        a = np.asarray(actions, dtype=np.float64)
-        k = len(self.names)
-        if a.shape == (k,) and rows == 1:
-            a = a[None, :]
-        if a.shape != (rows, k):
-            raise ValueError(f"action must have shape {(k,) if rows == 1 else (rows, k)} for coefficients "
-                             f"{', '.join(self.names)}, got {a.shape}")
-        for i in range(rows):
-            for j, n in enumerate(self.names):
-                v = a[i, j]
-                if not math.isfinite(v):
-                    raise ValueError(f"action[{i}] {n} must be finite, got {v!r}")
-                if not (self.low[j] <= v <= self.high[j]):
-                    raise ValueError(f"action[{i}] {n} must lie in [{self.low[j]:g}, {self.high[j]:g}], got {v:g}")
-        return a
-
-    def full(self, row: np.ndarray) -> dict[str, float]:
-        d = dict(self.fixed)
-        d.update({n: float(v) for n, v in zip(self.names, row)})
-        return {n: d[n] for n in PARAMETER_NAMES}
+#: Table 2's order, X1..X8 (the names of :data:`warpdem.study.STUDY_SPACE`)
+PARAMETER_NAMES = STUDY_SPACE.names
 
 
 class CylinderLiftVectorEnv(VectorEnv):
@@ -114,37 +34,54 @@ class CylinderLiftVectorEnv(VectorEnv):
     ``info`` holds arrays: ``angle``, ``spread``, ``sector_angles`` (N, sectors; NaN where a sector was
     left out), ``excluded_sectors`` (N dicts {sector: reason}), ``pile_height``,
     ``pile_radius``, ``simulated_time``, ``seed``, one array per coefficient, and ``wall_time`` (s,
-    of the whole batch, a :class:`WallTime`).
+    of the whole batch, a float). ``last_wall_time`` holds that time too (None before the first step).
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.DISABLED}
 
     def __init__(self, num_envs: int = 1, preset: str = "quick", device=None, params=None, fixed=None,
-                 target_angle: float = 30.82, log=None, render_mode=None):
+                 target_angle: float = MEASURED_ANGLE, log=None, render_mode=None):
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if not (isinstance(target_angle, (int, float)) and 0.0 <= target_angle <= 90.0):
             raise ValueError(f"target_angle must lie in [0, 90] degrees, got {target_angle!r}")
-        from warpdem.scenarios import PRESETS
-        if preset not in PRESETS:
-            raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {preset!r}")
+        self._check_preset(preset)
         self.num_envs = int(num_envs)
         self.preset, self.device, self.log, self.render_mode = preset, device, log, render_mode
         self.target_angle = float(target_angle)
-        self.space = ParameterSpace(params, fixed)
+        self.space = STUDY_SPACE if params is None else STUDY_SPACE.subset(params, where="params")
+        for n in fixed or {}:
+            if n in self.space.names:
+                raise ValueError(f"fixed[{n!r}]: {n} is an action coefficient (in params), it cannot also be fixed")
+        self._defaults = STUDY_SPACE.resolve(fixed, where="fixed")  # all eight; a step sets the action's
         self.param_names = self.space.names
-        self.single_action_space = self.space.box()
+        self.single_action_space = spaces.Box(self.space.low, self.space.high, dtype=np.float64)
         self.single_observation_space = spaces.Box(0.0, 90.0, (1,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._seeds: list[int] | None = None
+        self.last_wall_time: float | None = None
 
     # coded <-> physical
     def to_coded(self, physical) -> np.ndarray:
         return self.space.to_coded(physical)
 
     def to_physical(self, coded) -> np.ndarray:
-        return self.space.to_physical(coded)
+        return self.space.to_natural(coded)
+
+    def _check(self, actions) -> np.ndarray:
+        """Actions as a (num_envs, k) float64 array; ValueError naming the coefficient and its range."""
+        a = np.asarray(actions, dtype=np.float64)
+        k, rows = len(self.param_names), self.num_envs
+        if a.shape == (k,) and rows == 1:
+            a = a[None, :]
+        if a.shape != (rows, k):
+            raise ValueError(f"action must have shape {(k,) if rows == 1 else (rows, k)} for coefficients "
+                             f"{', '.join(self.param_names)}, got {a.shape}")
+        for i, row in enumerate(a):
+            for n, v in zip(self.param_names, row):
+                self.space.check(n, v, label=f"action[{i}] {n}")
+        return a
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=None if isinstance(seed, (list, tuple, np.ndarray)) else seed)
@@ -161,16 +98,16 @@ class CylinderLiftVectorEnv(VectorEnv):
     def step(self, actions):
         if self._seeds is None:
             raise RuntimeError("call reset() before step(): autoreset is disabled and each step is a whole test")
-        a = self.space.check(actions, self.num_envs)
-        params = [self.space.full(row) for row in a]
+        a = self._check(actions)
+        params = [{**self._defaults, **dict(zip(self.param_names, row.tolist()))} for row in a]
         seeds, self._seeds = self._seeds, None
-        results = cylinder_lift_batch(params, preset=self.preset, seeds=seeds, device=self.device, log=self.log,
-                                      progress=False)
+        results = self._run(params, seeds)
         angles = np.array([r.angle for r in results], dtype=np.float64)
         if not np.all(np.isfinite(angles)):
             bad = [i for i, r in enumerate(results) if not math.isfinite(r.angle)]
             raise RuntimeError(f"no pile angle could be measured for env(s) {bad}: {results[bad[0]].excluded_sectors}")
         obs = angles.astype(np.float32).reshape(-1, 1)
+        self.last_wall_time = results[0].wall_time
         reward = -np.abs(angles - self.target_angle)
         info: dict[str, Any] = {
             "angle": angles.copy(),
@@ -179,7 +116,7 @@ class CylinderLiftVectorEnv(VectorEnv):
             "pile_height": np.array([r.pile_height for r in results]),
             "pile_radius": np.array([r.pile_radius for r in results]),
             "simulated_time": np.array([r.simulated_time for r in results]),
-            "wall_time": WallTime(results[0].wall_time),
+            "wall_time": results[0].wall_time,
             "seed": np.array(seeds),
             "excluded_sectors": np.array([{int(k): v for k, v in r.excluded_sectors.items()} for r in results],
                                          dtype=object),
@@ -189,16 +126,29 @@ class CylinderLiftVectorEnv(VectorEnv):
         return obs, reward, np.ones(self.num_envs, dtype=bool), np.zeros(self.num_envs, dtype=bool), info
 
 
+    @staticmethod
+    def _check_preset(preset) -> None:
+        from warpdem.scenarios import PRESETS
+        if preset not in PRESETS:
+            raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {preset!r}")
+
+    def _run(self, params: list[dict], seeds: list[int]) -> list:
+        """One whole test per parameter set (all eight coefficients) and seed, as worlds of one simulation:
+        the :class:`~warpdem.scenarios.cylinder_lift.PileResult` of each."""
+        return cylinder_lift_batch(params, preset=self.preset, seeds=seeds, device=self.device, log=self.log,
+                                   progress=False)
+
+
 class CylinderLiftEnv(gym.Env):
     """The cylinder-lifting angle-of-repose test as a one-step Gymnasium environment.
 
     ## Action
-    A ``Box`` in physical units with the bounds of the study's Table 1/2, in Table 2's order X1..X8
-    (or only the coefficients named in ``params``, in that order):
+    A ``Box`` in physical units with the bounds of the study's Table 1/2 (:data:`warpdem.study.STUDY_SPACE`),
+    in Table 2's order X1..X8 (or only the coefficients named in ``params``, in that order):
 
     | index | name | unit | low | high |
     |---|---|---|---|---|
-    | X1 | stem_poisson | - | 0.2 | 0.49 (the study's 0.5 is the incompressible limit the engine refuses) |
+    | X1 | stem_poisson | - | 0.2 | 0.5 |
     | X2 | stem_shear_modulus | Pa | 50e6 | 90e6 |
     | X3 | stem_stem_restitution | - | 0.1 | 0.6 |
     | X4 | stem_stem_static_friction | - | 0.2 | 0.6 |
@@ -217,13 +167,16 @@ class CylinderLiftEnv(gym.Env):
     ``-|angle - target_angle|``. One step is a whole test: ``terminated=True``; the next step needs a
     ``reset``. ``info``: ``angle``, ``sector_angles`` ({sector: degrees} for the measured sectors),
     ``excluded_sectors`` ({sector: reason}), ``spread``, ``pile_height``, ``pile_radius``,
-    ``params`` (all eight, physical), ``seed``, ``simulated_time``, ``wall_time`` (a :class:`WallTime`:
-    it compares equal to any other, being no part of the result), ``preset``.
+    ``params`` (all eight, physical), ``seed``, ``simulated_time``, ``preset``. The elapsed wall time of
+    the last step (s) is ``last_wall_time`` (``env.unwrapped.last_wall_time`` through wrappers), not in
+    ``info``: it is no part of the result, and two steps with the same seed and action have equal
+    ``info`` dicts, as Gymnasium's determinism check asserts.
 
     ## Arguments
     ``preset`` ("paper", "quick", "tiny"), ``device`` (default CUDA if present), ``params`` (names of
     the action's coefficients), ``fixed`` (values of the others; default the middle of their range),
-    ``target_angle`` (degrees, default the study's 30.82), ``log`` (a rerun .rrd path or "spawn").
+    ``target_angle`` (degrees, default the study's measured angle :data:`warpdem.study.MEASURED_ANGLE`),
+    ``log`` (a rerun .rrd path or "spawn").
 
     ## Seeding
     ``reset(seed=s)`` makes the particle generation use seed s; without a seed one is drawn from
@@ -235,8 +188,8 @@ class CylinderLiftEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, preset: str = "quick", device=None, params=None, fixed=None, target_angle: float = 30.82,
-                 log=None, render_mode=None):
+    def __init__(self, preset: str = "quick", device=None, params=None, fixed=None,
+                 target_angle: float = MEASURED_ANGLE, log=None, render_mode=None):
         self._vec = CylinderLiftVectorEnv(1, preset=preset, device=device, params=params, fixed=fixed,
                                           target_angle=target_angle, log=log)
         self.render_mode = render_mode
@@ -247,6 +200,11 @@ class CylinderLiftEnv(gym.Env):
     @property
     def target_angle(self) -> float:
         return self._vec.target_angle
+
+    @property
+    def last_wall_time(self) -> float | None:
+        """Elapsed wall time of the last step, s (None before the first)."""
+        return self._vec.last_wall_time
 
     def to_coded(self, physical) -> np.ndarray:
         return self._vec.to_coded(physical)
@@ -269,7 +227,7 @@ class CylinderLiftEnv(gym.Env):
             "excluded_sectors": dict(info["excluded_sectors"][0]),
             "spread": float(info["spread"][0]), "pile_height": float(info["pile_height"][0]),
             "pile_radius": float(info["pile_radius"][0]), "seed": int(info["seed"][0]),
-            "simulated_time": float(info["simulated_time"][0]), "wall_time": info["wall_time"],
+            "simulated_time": float(info["simulated_time"][0]),
             "params": {n: float(info[n][0]) for n in PARAMETER_NAMES}, "preset": self._vec.preset,
         }
         return obs[0].copy(), float(reward[0]), True, False, single

@@ -9,6 +9,10 @@ example_dem's ``apply_forces`` and ``integrate`` kernels exactly as its ``Exampl
 128^3 hash grid rebuilt once per frame of 64 substeps, the substeps captured as a graph where the
 device supports it) on a jittered lattice of single spheres. It is a simpler law (linear springs,
 no history, single spheres), so the ratio says what the richer model costs on this device.
+
+Tiny mode (a smoke run of every stage, about a second on a CPU; its numbers measure nothing useful):
+
+    python scripts/bench.py --device cpu --stems 3 --steps 3 --warmup 1 --baseline-frames 1
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from __future__ import annotations
 import argparse
 import math
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -99,7 +104,7 @@ def run_example_dem(device, count: int, frames: int):
     return count * substeps * frames / elapsed, graph is not None
 
 
-def main(argv=None):
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--device", default=None, help="Warp device (default: cuda if present, else cpu)")
     ap.add_argument("--worlds", type=int, default=1, help="independent worlds in the batch")
@@ -144,7 +149,8 @@ def main(argv=None):
     print(f"baseline: warp.examples.core.example_dem kernels, {spheres} spheres, {frames} frame(s) x 64 substeps, "
           f"graph capture {'on' if graphed else 'off'}")
     print(f"sphere-steps/s: {ours:.4g}  baseline: {base:.4g}  ratio: {ours / base:.3g}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

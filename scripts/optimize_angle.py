@@ -2,7 +2,7 @@
 
     python scripts/optimize_angle.py [--preset quick] [--target 30.82]
         [--params stem_stem_static_friction stem_stem_rolling_friction stem_steel_rolling_friction]
-        [--popsize 4] [--generations 4] [--seed 0] [--device cpu|cuda] [--out evaluations.csv]
+        [--popsize 4] [--generations 4] [--seed 0] [--device cpu|cuda] [--out evaluations.csv] [--stand-in]
 
 SciPy's differential evolution over the chosen coefficients (the others at the middle of their
 ranges), minimising (angle - target)^2. It is vectorised: each generation is one step of the
@@ -10,6 +10,20 @@ native vector env, i.e. the whole population runs as worlds of one simulation. E
 simulated with the same particle seed (common random numbers), so differences between candidates
 come from the coefficients rather than from the packing. Prints a progress line per generation
 and a table of the best evaluations; writes every evaluation to a CSV file.
+
+``--stand-in``: a dry run of the optimiser on calibration.standin's known-response stand-in
+(a made-up angle plus seeded noise of SD 0.1 deg) instead of simulations; ``--preset`` and
+``--device`` are then ignored and nothing it writes is a result.
+
+Tiny modes on a CPU: one generation of the smallest population (5 worlds) on the tiny preset,
+about 17 s of simulation,
+
+    python scripts/optimize_angle.py --preset tiny --params stem_stem_static_friction --popsize 1 \
+        --generations 0 --device cpu --out evaluations.csv
+
+and a dry run of six generations, a couple of seconds:
+
+    python scripts/optimize_angle.py --stand-in --popsize 2 --generations 5 --out evaluations.csv
 """
 
 from __future__ import annotations
@@ -24,6 +38,9 @@ import numpy as np
 from scipy.optimize import differential_evolution
 
 import envs
+from calibration.standin import StandInVectorEnv
+from warpdem.scenarios import PRESETS
+from warpdem.study import MEASURED_ANGLE
 
 SIGNIFICANT = ["stem_stem_static_friction", "stem_stem_rolling_friction", "stem_steel_rolling_friction"]
 
@@ -41,9 +58,12 @@ class BatchedObjective:
     def __call__(self, x: np.ndarray) -> np.ndarray:  # x: (k, population) in physical units
         population = x.T
         if self.env is None or self.env.num_envs != len(population):
-            self.env = gym.make_vec(envs.ENV_ID, num_envs=len(population), preset=self.args.preset,
-                                    device=self.args.device, params=self.args.params,
-                                    target_angle=self.args.target)
+            if self.args.stand_in:
+                self.env = StandInVectorEnv(len(population), params=self.args.params, target_angle=self.args.target)
+            else:
+                self.env = gym.make_vec(envs.ENV_ID, num_envs=len(population), preset=self.args.preset,
+                                        device=self.args.device, params=self.args.params,
+                                        target_angle=self.args.target)
         self.env.reset(seed=[self.args.seed] * len(population))
         obs, reward, _, _, info = self.env.step(population)
         angles = obs[:, 0].astype(np.float64)
@@ -61,23 +81,32 @@ class BatchedObjective:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--preset", default="quick", choices=["paper", "quick", "tiny"])
-    ap.add_argument("--target", type=float, default=30.82, help="target angle of repose, degrees")
+    ap.add_argument("--preset", default="quick", choices=list(PRESETS))
+    ap.add_argument("--target", type=float, default=MEASURED_ANGLE, help="target angle of repose, degrees")
     ap.add_argument("--params", nargs="+", default=SIGNIFICANT, help="coefficients to optimise")
     ap.add_argument("--popsize", type=int, default=4, help="population per coefficient (scipy's popsize)")
     ap.add_argument("--generations", type=int, default=4, help="generations after the initial one")
     ap.add_argument("--seed", type=int, default=0, help="particle seed of every run, and the optimiser's seed")
     ap.add_argument("--device", default=None)
     ap.add_argument("--out", default="evaluations.csv")
+    ap.add_argument("--stand-in", action="store_true",
+                    help="dry run on the known-response stand-in (calibration.standin) instead of simulations")
     args = ap.parse_args(argv)
     import warp as wp
     wp.config.log_level = wp.LOG_WARNING
 
-    probe = envs.CylinderLiftEnv(preset=args.preset, device=args.device, params=args.params)
+    if args.stand_in:
+        probe = StandInVectorEnv(1, params=args.params, target_angle=args.target)
+        space = probe.single_action_space
+        where = "calibration.standin's known response (DRY RUN: no simulation, nothing here is a result)"
+    else:
+        probe = envs.CylinderLiftEnv(preset=args.preset, device=args.device, params=args.params)
+        space = probe.action_space
+        where = f"the {args.preset} preset"
     args.params = list(probe.param_names)
-    bounds = list(zip(probe.action_space.low, probe.action_space.high))
+    bounds = list(zip(space.low, space.high))
     objective = BatchedObjective(args)
-    print(f"optimising {', '.join(args.params)} for {args.target} deg on the {args.preset} preset", flush=True)
+    print(f"optimising {', '.join(args.params)} for {args.target} deg on {where}", flush=True)
     result = differential_evolution(objective, bounds, vectorized=True, updating="deferred", popsize=args.popsize,
                                     maxiter=args.generations, seed=args.seed, polish=False, tol=0.0)
     rows = sorted(objective.rows, key=lambda r: abs(r["error"]))
@@ -89,7 +118,8 @@ def main(argv=None) -> int:
         print(f"{k + 1:>4}  {r['generation']:>3}  " + "  ".join(f"{r[n]:>27.4g}" for n in names)
               + f"  {r['angle']:>7.2f}  {r['error']:>+7.2f}")
     print("\nbest: " + ", ".join(f"{n}={v:.4g}" for n, v in zip(names, result.x))
-          + f" -> angle error {np.sqrt(result.fun):.3f} deg after {len(objective.rows)} simulated tests")
+          + f" -> angle error {np.sqrt(result.fun):.3f} deg after {len(objective.rows)} "
+          + ("stand-in evaluations (dry run)" if args.stand_in else "simulated tests"))
     with open(args.out, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=["generation", *names, "angle", "error"])
         w.writeheader()

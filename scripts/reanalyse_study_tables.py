@@ -1,7 +1,10 @@
-"""Re-analyse the reference study's published tables: Table 4 from Table 3, Table 7 / Eq. (8) / Eq. (9)
-from Table 6, and the setting for 30.82 deg; say where the published numbers agree with the data.
+"""Re-analyse the reference study's published tables: Table 4 from Table 3, Table 5's path from Table 4,
+Table 7 / Eq. (8) / Eq. (9) from Table 6, and the setting for the measured angle; say where the published
+numbers agree with the data.
 
     python scripts/reanalyse_study_tables.py [--out report.md]
+
+No simulation: it takes about a second on a CPU, so this is also its tiny mode.
 """
 
 from __future__ import annotations

@@ -4,40 +4,83 @@ the parameters for the target angle -> verification runs -> a report in one fold
 
     python scripts/reproduce_study.py --preset quick|paper|tiny [--out study_out] [--device cuda]
         [--target 30.82] [--seed 0] [--batch-size 16] [--steps 6] [--bbd-center-points 4] [--verify 3]
+        [--stand-in]
 
 The output folder holds report.md, pareto.png, contours.png, ridge.png, verification.png,
 summary.json, runs.csv and campaign.sqlite; rerunning with the same folder skips finished runs.
+
+``--stand-in``: a dry run of the whole pipeline on the known-response stand-in
+(calibration.standin: a made-up angle of three coefficients plus seeded noise of SD 0.1 deg)
+instead of simulations, in seconds. ``--preset`` and ``--device`` are then ignored; the runs are
+stored under the preset "stand-in", report.md opens with a DRY RUN banner, and a folder holding
+stand-in runs is refused for a real campaign (and the reverse). Nothing it writes is a result.
+
+Tiny modes on a CPU: the tiny preset, a real campaign of 38 simulations (about 16 minutes),
+
+    python scripts/reproduce_study.py --preset tiny --device cpu --batch-size 8 --out study_tiny
+
+and the dry run, a few seconds:
+
+    python scripts/reproduce_study.py --stand-in --batch-size 8 --out study_dry_run
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
+from pathlib import Path
 
+from calibration import standin
 from calibration.pipeline import StudyOptions, reproduce_study
+from warpdem.scenarios import PRESETS
+from warpdem.study import MEASURED_ANGLE
+
+DRY_RUN_BANNER = ("> **DRY RUN on the known-response stand-in (calibration.standin), not simulations:** every "
+                  "angle below is a made-up function of the coefficients plus noise of SD {sd} deg. "
+                  "Nothing in this folder is a result.")
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--preset", default="quick", choices=["paper", "quick", "tiny"])
+    ap.add_argument("--preset", default="quick", choices=list(PRESETS))
     ap.add_argument("--out", default="study_out")
     ap.add_argument("--device", default=None)
-    ap.add_argument("--target", type=float, default=30.82)
+    ap.add_argument("--target", type=float, default=MEASURED_ANGLE)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--batch-size", type=int, default=16, help="worlds per simulation")
     ap.add_argument("--steps", type=int, default=6, help="steepest-ascent steps")
     ap.add_argument("--bbd-center-points", type=int, default=4)
     ap.add_argument("--verify", type=int, default=3, help="verification runs")
+    ap.add_argument("--stand-in", action="store_true",
+                    help="dry run of the whole pipeline on the known-response stand-in instead of simulations")
     args = ap.parse_args(argv)
     import warp as wp
     wp.config.log_level = wp.LOG_WARNING
-    opts = StudyOptions(preset=args.preset, device=args.device, target=args.target, seed=args.seed,
+    out = Path(args.out)
+    try:
+        standin.check_store(out / "campaign.sqlite", stand_in=args.stand_in)
+    except ValueError as e:
+        print(f"reproduce_study.py: {e}", file=sys.stderr)
+        return 2
+    opts = StudyOptions(preset=standin.LABEL if args.stand_in else args.preset,
+                        device=None if args.stand_in else args.device, target=args.target, seed=args.seed,
                         batch_size=args.batch_size, steps=args.steps, bbd_center_points=args.bbd_center_points,
                         verification_runs=args.verify)
-    summary = reproduce_study(args.out, opts)
+    if args.stand_in:
+        opts.notes.append(f"DRY RUN: every run is calibration.standin's known response plus seeded noise of SD "
+                          f"{standin.NOISE_SD} deg, not a simulation")
+    with standin.campaigns_use_stand_in() if args.stand_in else contextlib.nullcontext():
+        summary = reproduce_study(out, opts)
+    if args.stand_in:  # the banner under the report's title; its "went through the env" is then untrue
+        report = out / "report.md"
+        title, _, rest = report.read_text().partition("\n")
+        rest = rest.replace("Every run went through the `warpdem/CylinderLift-v0` vector env",
+                            "Every run went through the stand-in, not the `warpdem/CylinderLift-v0` vector env")
+        report.write_text(f"{title}\n\n{DRY_RUN_BANNER.format(sd=standin.NOISE_SD)}\n{rest}")
     print(json.dumps(summary, indent=2))
-    print(f"report written to {args.out}/report.md")
+    print(f"report written to {out}/report.md")
     return 0
 
 

@@ -7,6 +7,10 @@ Each row runs the bench's settling bed (scripts/bench.py) in its own Simulation:
 stems per world for the batch rows, one world for the stem rows. Prints a markdown table of
 spheres, sphere-steps/s, ms per step, wall seconds per simulated second (of the whole batch),
 neighbour-list builds in the timed steps and the device memory the run holds, per sphere.
+
+Tiny mode (three rows of a few stems, a few seconds on a CPU; its numbers measure nothing useful):
+
+    python scripts/scaling.py --device cpu --worlds 1,2 --world-stems 2 --stems 3 --steps 3 --warmup 1 --json rows.json
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ from __future__ import annotations
 import argparse
 import gc
 import json
+import sys
 
 import warp as wp
 
@@ -25,7 +30,7 @@ def _ints(text: str) -> list[int]:
     return [int(v) for v in text.split(",") if v]
 
 
-def main(argv=None):
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--device", default=None)
     ap.add_argument("--worlds", default="1,2,4,8,16,32,64")
@@ -59,7 +64,8 @@ def main(argv=None):
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"device": device.name, "warp": wp.config.version, "rows": rows}, f, indent=2)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -10,8 +10,8 @@ from helpers import DEVICE, GLASS, ball_scene
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    (dict(poisson=0.5, shear_modulus=1e7, density=1000), r"poisson must lie in \(-1, 0.5\)"),
-    (dict(poisson=-1.0, shear_modulus=1e7, density=1000), r"poisson must lie in \(-1, 0.5\)"),
+    (dict(poisson=0.5 + 1e-9, shear_modulus=1e7, density=1000), r"poisson must lie in \(-1, 0.5\]"),
+    (dict(poisson=-1.0, shear_modulus=1e7, density=1000), r"poisson must lie in \(-1, 0.5\]"),
     (dict(poisson=0.3, shear_modulus=0.0, density=1000), r"shear_modulus must lie in \(0, inf\)"),
     (dict(poisson=0.3, shear_modulus=1e7, density=-1), r"density must lie in \(0, inf\)"),
     (dict(poisson=float("nan"), shear_modulus=1e7, density=1000), "poisson must be finite"),
@@ -31,6 +31,18 @@ def test_material_ranges(kwargs, match):
 def test_interaction_ranges(kwargs, match):
     with pytest.raises(ValueError, match=match):
         wd.Interaction(**kwargs)
+
+
+def test_incompressible_poisson_ratio_is_accepted_with_finite_moduli_and_time_step():
+    soft = wd.Material(poisson=0.5, shear_modulus=70e6, density=758.0)  # the study's upper stem value
+    assert soft.youngs_modulus == pytest.approx(3.0 * 70e6)  # E = 2 G (1 + v)
+    e_star = wd.materials.effective_youngs_modulus(soft, soft)
+    g_star = wd.materials.effective_shear_modulus(soft, soft)
+    assert e_star == pytest.approx(3.0 * 70e6 / (2 * 0.75))  # 1/E* = 2 (1 - v^2) / E
+    assert g_star == pytest.approx(70e6 / (2 * 1.5))  # 1/G* = 2 (2 - v) / G
+    t_r = wd.rayleigh_time_step(soft, 1e-3)
+    assert t_r == pytest.approx(math.pi * 1e-3 * math.sqrt(758.0 / 70e6) / (0.1631 * 0.5 + 0.8766))
+    assert all(math.isfinite(v) and v > 0 for v in (e_star, g_star, t_r))
 
 
 def test_values_are_immutable():

@@ -42,12 +42,14 @@ def test_campaign_commits_each_run_and_resumes_a_killed_campaign(tmp_path, monke
     with pytest.raises(KeyboardInterrupt):
         camp.run(_design(), "path", seed=5)
     camp.close()
-    rows = sqlite3.connect(store).execute("SELECT row, replicate, seed, preset, params, versions FROM runs").fetchall()
+    rows = sqlite3.connect(store).execute("SELECT row, replicate, seed, preset, params, versions, result "
+                                          "FROM runs").fetchall()
     assert len(rows) == 1  # the first run was committed before the second batch died
-    row, rep, seed, preset, params, versions = rows[0]
+    row, rep, seed, preset, params, versions, result = rows[0]
     assert (row, rep, seed, preset) == (0, 0, 5, "tiny")
     assert json.loads(params)["stem_stem_static_friction"] == pytest.approx(0.3)
     assert {"warpdem", "warp", "gymnasium", "statsmodels"} <= set(json.loads(versions))
+    assert json.loads(result)["wall_time"] > 0  # the vector env's info["wall_time"], s
 
     again = Campaign(store, preset="tiny", device=DEVICE, batch_size=1, progress=False)
     done_before = again.done("path")

@@ -1,5 +1,7 @@
 """A run saved and resumed continues exactly, factories and contact history included."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -40,7 +42,7 @@ def test_checkpoint_of_another_model_is_refused(tmp_path):
     path = sim.save_checkpoint(tmp_path / "run.npz")
     other = ball_scene()
     other.add_particles(rod(), "glass", positions=[[0, 0, 0.01]])
-    with pytest.raises(ValueError, match="checkpoint .* is of another model"):
+    with pytest.raises(ValueError, match="checkpoint .* is of another run"):
         wd.Simulation(other, device=DEVICE).load_checkpoint(path)
 
 
@@ -50,6 +52,9 @@ def test_checkpoint_of_an_older_version_is_refused_clearly(tmp_path):
     with np.load(path) as data:
         old = {k: data[k] for k in data.files if k not in ("pair_i", "pair_j", "pair_spring", "capacity")}
     old["h_partner"] = np.full((sim.model.num_spheres, 12), -1, dtype=np.int32)  # the old per-sphere slots
+    meta = json.loads(bytes(old["meta"]).decode())
+    del meta["format"], meta["identity"], meta["checksum"]  # format 1 had none of these
+    old["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     np.savez(tmp_path / "old.npz", **old)
     with pytest.raises(ValueError, match="written by an older warpdem"):
         wd.Simulation(_scenes(), device=DEVICE).load_checkpoint(tmp_path / "old.npz")

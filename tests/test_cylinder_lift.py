@@ -36,7 +36,7 @@ def test_tiny_run_gives_a_plausible_pile(tiny_run):
     assert r.phases[1]["reason"] == "tube clear"
     assert 0.0 < r.pile_height < 0.04 and r.pile_radius > r.pile_height
     assert r.params["stem_stem_static_friction"] == 0.5
-    assert r.params["stem_poisson"] == pytest.approx(0.345)  # the middle of 0.2-0.49
+    assert r.params["stem_poisson"] == pytest.approx(0.35)  # the middle of 0.2-0.5
     assert r.preset == "tiny" and r.seed == 1 and r.device.split(":")[0] == DEVICE.split(":")[0]
     assert "test scale" in r.scaled and "placed 40 of 40" in r.factory
     assert r.simulated_time > 0.2 and r.wall_time > 0.0

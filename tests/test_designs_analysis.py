@@ -8,20 +8,65 @@ import pytest
 from calibration import designs, study_tables
 from calibration.analysis import main_effects_anova, response_surface
 from calibration.reanalysis import reanalyse, report_markdown
-from warpdem.study import PARAMETER_RANGES
+from warpdem.study import MEASURED_ANGLE, SIMULATED_OPTIMUM_ANGLE, STUDY_OPTIMUM, STUDY_SPACE, ParameterSpace
+
+RANGES = STUDY_SPACE.ranges
+
+
+def test_study_space_is_table_2_with_one_coding_and_checks():
+    assert STUDY_SPACE.names[0] == "stem_poisson" and STUDY_SPACE.names[-1] == "stem_steel_rolling_friction"
+    assert RANGES["stem_poisson"] == (0.2, 0.5) and RANGES["stem_shear_modulus"] == (50e6, 90e6)
+    assert STUDY_SPACE.middle[0] == pytest.approx(0.35) and STUDY_SPACE.half_width[1] == 20e6
+    coded = np.array([[-1.0] * 8, [0.0] * 8, [1.0] * 8])
+    nat = STUDY_SPACE.to_natural(coded)
+    np.testing.assert_array_equal(nat[0], STUDY_SPACE.low)  # exact at -1, 0 and +1
+    np.testing.assert_array_equal(nat[2], STUDY_SPACE.high)
+    np.testing.assert_allclose(nat[1], STUDY_SPACE.middle, rtol=1e-15)
+    np.testing.assert_allclose(STUDY_SPACE.to_coded(nat), coded, atol=1e-12)
+    full = STUDY_SPACE.resolve({"stem_poisson": 0.5})
+    assert list(full) == list(STUDY_SPACE.names) and full["stem_poisson"] == 0.5
+    assert full["stem_stem_static_friction"] == pytest.approx(0.4)
+    with pytest.raises(ValueError, match=r"stem_poisson must lie in \[0.2, 0.5\], got 0.6"):
+        STUDY_SPACE.resolve({"stem_poisson": 0.6})
+    with pytest.raises(ValueError, match=r"fixed\['stem_poisson'\] must be finite"):
+        STUDY_SPACE.resolve({"stem_poisson": float("nan")}, where="fixed")
+    with pytest.raises(ValueError, match="unknown parameter 'poisson' in params; known: stem_poisson, "):
+        STUDY_SPACE.subset(["poisson"], where="params")
+    sub = STUDY_SPACE.subset(["stem_steel_rolling_friction", "stem_stem_static_friction"])
+    assert sub.names == ("stem_stem_static_friction", "stem_steel_rolling_friction")  # Table 2's order
+    with pytest.raises(ValueError, match="at most once"):
+        STUDY_SPACE.subset(["stem_poisson", "stem_poisson"])
+    with pytest.raises(ValueError, match="values along the last axis"):
+        sub.to_coded([0.3, 0.3, 0.3])
+    with pytest.raises(ValueError, match=r"the range of 'a' must have high > low, got \(1, 1\)"):
+        ParameterSpace({"a": (1.0, 1.0)})
+    with pytest.raises(AttributeError):
+        STUDY_SPACE.low = None
+    with pytest.raises(ValueError):
+        STUDY_SPACE.low[0] = 0.0
+    with pytest.raises(TypeError):
+        RANGES["stem_poisson"] = (0.2, 0.49)
+
+
+def test_study_constants_agree_with_the_published_tables():
+    assert MEASURED_ANGLE == 30.82 and SIMULATED_OPTIMUM_ANGLE == 30.66  # as printed
+    assert np.mean(study_tables.VERIFICATION_ANGLES) == pytest.approx(SIMULATED_OPTIMUM_ANGLE, abs=5e-3)
+    assert study_tables.CLAIMED_OPTIMUM == {"A": 0.27, "B": 0.07, "C": 0.26}
+    for letter, name in study_tables.BBD_NAMES.items():
+        assert STUDY_OPTIMUM[name] == study_tables.CLAIMED_OPTIMUM[letter]
 
 
 def test_plackett_burman_is_orthogonal_with_dummies_centre_and_seeded_order():
-    d = designs.plackett_burman(8, n_runs=12, center_points=1, seed=3, factors=PARAMETER_RANGES)
-    x = d[list(PARAMETER_RANGES) + d.attrs["dummies"]].to_numpy()
+    d = designs.plackett_burman(8, n_runs=12, center_points=1, seed=3, factors=RANGES)
+    x = d[list(RANGES) + d.attrs["dummies"]].to_numpy()
     assert x.shape == (13, 11) and d.attrs["dummies"] == ["dummy_1", "dummy_2", "dummy_3"]
     np.testing.assert_array_equal(x[:12].T @ x[:12], 12 * np.eye(11))  # orthogonal +-1 columns
     np.testing.assert_array_equal(x[12], 0)
     assert sorted(d["run_order"]) == list(range(1, 14))
-    assert list(d["run_order"]) == list(designs.plackett_burman(8, seed=3, factors=PARAMETER_RANGES)["run_order"])
+    assert list(d["run_order"]) == list(designs.plackett_burman(8, seed=3, factors=RANGES)["run_order"])
     nat = designs.to_natural(d)
     assert nat["stem_shear_modulus"].max() == 90e6 and nat["stem_shear_modulus"].min() == 50e6
-    assert nat.loc[12, "stem_poisson"] == pytest.approx(0.345)
+    assert nat.loc[12, "stem_poisson"] == pytest.approx(0.35)
     with pytest.raises(ValueError, match="cannot hold"):
         designs.plackett_burman(12, n_runs=12)
 
@@ -39,10 +84,10 @@ def test_box_behnken_and_central_composite():
 
 def test_steepest_ascent_paths():
     effects = {"stem_stem_static_friction": 4.23, "stem_stem_rolling_friction": 2.86, "stem_steel_rolling_friction": 2.23}
-    equal = designs.to_natural(designs.steepest_ascent(effects, PARAMETER_RANGES, steps=6, method="equal"))
+    equal = designs.to_natural(designs.steepest_ascent(effects, RANGES, steps=6, method="equal"))
     np.testing.assert_allclose(equal["stem_stem_static_friction"], [0.2, 0.28, 0.36, 0.44, 0.52, 0.6])  # Table 5
     np.testing.assert_allclose(equal["stem_steel_rolling_friction"], [0.2, 0.24, 0.28, 0.32, 0.36, 0.4])
-    text = designs.steepest_ascent(effects, PARAMETER_RANGES, steps=4, step=0.5, method="textbook")
+    text = designs.steepest_ascent(effects, RANGES, steps=4, step=0.5, method="textbook")
     coded = text[list(effects)].to_numpy()
     np.testing.assert_allclose(coded[1], 0.5 * np.array(list(effects.values())) / 4.23)  # along b, largest moves 0.5
     assert np.allclose(np.cross(coded[3], list(effects.values())), 0)
@@ -51,7 +96,7 @@ def test_steepest_ascent_paths():
 def test_main_effects_anova_reproduces_table_4():
     t3 = study_tables.table3()
     res = main_effects_anova(t3, t3["angle"])
-    for k, name in enumerate(PARAMETER_RANGES):
+    for k, name in enumerate(RANGES):
         ss, p = study_tables.TABLE4[f"X{k + 1}"]
         assert res.loc[name, "sum_sq"] == pytest.approx(ss, abs=0.006)
         assert res.loc[name, "p"] == pytest.approx(p, abs=6e-4)
@@ -136,5 +181,10 @@ def test_reanalysis_report_says_where_the_study_agrees_with_its_data():
     assert (r["table7"].loc["A", "sum_sq_ours"]) == pytest.approx(15.596, abs=1e-3)
     assert abs(r["table7"].loc["B", "sum_sq_ours"] - 33.252) > 0.5  # Table 7 does not follow from Table 6
     assert r["claimed_optimum"]["predicted_by_eq9"] > 31.5  # the claimed optimum does not give 30.82 by Eq. (9)
+    t5 = r["table5"]  # Table 5 is the equal-step path from Table 4's effects; step 2 centres Table 6
+    assert t5["path_agrees"] and t5["best_step"] == 2 and t5["bbd_spans_neighbours"]
+    np.testing.assert_allclose(t5["table"]["rise"].iloc[1:], np.diff(study_tables.TABLE5[:, 3]))
+    assert t5["table"]["relative_error"].iloc[1] == pytest.approx((31.66 - 30.82) / 30.82)
     text = report_markdown(r)
     assert "| X4 | 53.721 | 53.72 | 0.0050 | 0.0050 |" in text and "differs" in text and "agrees" in text
+    assert "| 2 | 0.28 | 0.07 | 0.24 | 31.66 | +2.50 | 2.7% |" in text and "Step 2 is nearest" in text

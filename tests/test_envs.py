@@ -8,6 +8,7 @@ from gymnasium.utils.env_checker import check_env
 import envs
 from envs import CylinderLiftEnv, CylinderLiftVectorEnv, PARAMETER_NAMES
 from helpers import DEVICE
+from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
 
 ACTION = np.array([0.3, 0.5])  # stem_stem_static_friction, stem_stem_rolling_friction (X4, X5)
 PARAMS = ["stem_stem_rolling_friction", "stem_stem_static_friction"]  # any order: the action is in Table 2's
@@ -22,7 +23,7 @@ def test_registration_and_spaces():
     assert isinstance(env.unwrapped, CylinderLiftEnv)
     assert env.unwrapped.param_names == PARAMETER_NAMES
     np.testing.assert_allclose(env.action_space.low, [0.2, 50e6, 0.1, 0.2, 0.05, 0.4, 0.3, 0.2])
-    np.testing.assert_allclose(env.action_space.high, [0.49, 90e6, 0.6, 0.6, 0.15, 0.8, 0.6, 0.4])
+    np.testing.assert_allclose(env.action_space.high, [0.5, 90e6, 0.6, 0.6, 0.15, 0.8, 0.6, 0.4])
     assert env.observation_space == gym.spaces.Box(0.0, 90.0, (1,), np.float32)
     sub = _make(params=PARAMS, fixed={"stem_steel_rolling_friction": 0.26})
     assert sub.unwrapped.param_names == ("stem_stem_static_friction", "stem_stem_rolling_friction")
@@ -45,8 +46,12 @@ def test_bad_actions_and_arguments_are_refused():
         env.step(np.array([0.3, 0.1, 0.2]))
     with pytest.raises(ValueError, match="unknown parameter 'friction' in params"):
         _make(params=["friction"])
-    with pytest.raises(ValueError, match=r"fixed\['stem_poisson'\] must lie in \[0.2, 0.49\]"):
+    with pytest.raises(ValueError, match=r"fixed\['stem_poisson'\] must lie in \[0.2, 0.5\]"):
         _make(params=PARAMS, fixed={"stem_poisson": 0.7})
+    with pytest.raises(ValueError, match="unknown parameter 'friction' in fixed"):
+        _make(params=PARAMS, fixed={"friction": 0.3})
+    with pytest.raises(ValueError, match=r"fixed\['stem_stem_static_friction'\]: .* is an action coefficient"):
+        _make(params=PARAMS, fixed={"stem_stem_static_friction": 0.3})
     vec = CylinderLiftVectorEnv(2, preset="tiny", device=DEVICE)
     with pytest.raises(RuntimeError, match="call reset"):
         vec.step(vec.action_space.sample())
@@ -71,10 +76,11 @@ def test_step_is_a_whole_test(runs):
     phys, singles, _ = runs
     obs, reward, terminated, truncated, info = singles[0]
     assert obs.shape == (1,) and obs.dtype == np.float32 and 0 < obs[0] < 90
-    assert reward == pytest.approx(-abs(info["angle"] - 30.82))
+    assert reward == pytest.approx(-abs(info["angle"] - 30.82))  # the study's measured angle, the default target
     assert terminated is True and truncated is False
     assert info["params"]["stem_stem_static_friction"] == pytest.approx(phys[0])
-    assert info["params"]["stem_poisson"] == pytest.approx(0.345)
+    assert info["params"]["stem_poisson"] == pytest.approx(0.35)  # the middle of the study's 0.2-0.5
+    assert "wall_time" not in info  # no part of the result: two equal runs have equal info dicts
     assert info["seed"] == 7 and info["simulated_time"] > 0
     assert len(info["sector_angles"]) + len(info["excluded_sectors"]) == 4 and len(info["sector_angles"]) >= 3
 
@@ -85,6 +91,7 @@ def test_vector_env_runs_the_batch_as_worlds_matching_single_envs(runs):
     np.testing.assert_array_equal(info["seed"], [7, 8])
     np.testing.assert_allclose(obs[:, 0], [s[0][0] for s in singles], atol=0.05)
     assert obs[0, 0] != obs[1, 0]  # different seeds, different piles
+    assert isinstance(info["wall_time"], float) and info["wall_time"] > 0
 
 
 def test_same_seed_and_action_give_the_same_angle(runs):
@@ -93,9 +100,17 @@ def test_same_seed_and_action_give_the_same_angle(runs):
     env.reset(seed=7)
     again = env.step(phys)
     assert again[0][0] == singles[0][0][0]
+    assert env.unwrapped.last_wall_time > 0
 
 
 def test_gymnasium_environment_checks():
     env = CylinderLiftEnv(preset="tiny", device=DEVICE, params=["stem_stem_static_friction"])
     with pytest.warns(UserWarning, match="normalized"):  # physical units, as documented
         check_env(env, skip_render_check=True)
+
+
+def test_action_table_in_the_docstring_is_the_study_space():
+    assert CylinderLiftEnv(preset="tiny", device=DEVICE).target_angle == MEASURED_ANGLE
+    rows = [line.split("|")[1:-1] for line in CylinderLiftEnv.__doc__.splitlines() if line.strip().startswith("| X")]
+    assert [r[1].strip() for r in rows] == list(STUDY_SPACE.names)
+    np.testing.assert_allclose([[float(r[3]), float(r[4])] for r in rows], np.c_[STUDY_SPACE.low, STUDY_SPACE.high])

@@ -1,5 +1,6 @@
 """The study pipeline's logic (screening -> path -> Box-Behnken -> models -> solve -> verification ->
-report) on a stand-in vector env with a known response, so that every decision can be checked.
+report) on calibration.standin's stand-in vector env with a known response, so that every decision
+can be checked.
 
 The real env is exercised by tests/test_campaign.py and tests/test_envs.py; a whole campaign on the
 tiny preset takes about 16 minutes on the CPU, too long for the suite.
@@ -11,67 +12,24 @@ import numpy as np
 import pytest
 
 from calibration import pipeline
-from calibration.campaign import Campaign
-from warpdem.study import PARAMETER_RANGES
-
-
-def true_angle(p):
-    """A response like the study's: static and both rolling frictions matter, with curvature."""
-    return (12.0 + 30.0 * p["stem_stem_static_friction"] + 90.0 * p["stem_stem_rolling_friction"]
-            + 20.0 * p["stem_steel_rolling_friction"] - 300.0 * (p["stem_stem_rolling_friction"] - 0.1) ** 2)
-
-
-class StandInVectorEnv:
-    """The vector env's interface with ``true_angle`` plus seeded noise of 0.1 deg."""
-
-    def __init__(self, names, n, fixed):
-        self.param_names, self.num_envs, self.fixed = tuple(names), n, fixed
-        self.steps = 0
-
-    def reset(self, seed):
-        self.seeds = list(seed)
-        return np.zeros((self.num_envs, 1), np.float32), {}
-
-    def step(self, actions):
-        self.steps += 1
-        info = {n: np.zeros(self.num_envs) for n in PARAMETER_RANGES}
-        angles = []
-        for i, row in enumerate(np.asarray(actions)):
-            p = {n: 0.5 * sum(r) for n, r in PARAMETER_RANGES.items()}
-            p.update(self.fixed)
-            p.update(dict(zip(self.param_names, row)))
-            for n in PARAMETER_RANGES:
-                info[n][i] = p[n]
-            angles.append(true_angle(p) + np.random.default_rng(self.seeds[i]).normal(0, 0.1))
-        a = np.array(angles)
-        info.update({"spread": np.zeros(self.num_envs), "sector_angles": np.zeros((self.num_envs, 4)),
-                     "pile_height": np.ones(self.num_envs), "pile_radius": np.ones(self.num_envs),
-                     "simulated_time": np.ones(self.num_envs), "wall_time": 0.0})
-        return a.astype(np.float32).reshape(-1, 1), -np.abs(a - 30.82), np.ones(self.num_envs, bool), \
-            np.zeros(self.num_envs, bool), info
+from calibration.standin import SIGNIFICANT, campaigns_use_stand_in, known_response
 
 
 @pytest.fixture
-def stand_in(monkeypatch):
-    made = []
-
-    def env(self, names, n):
-        e = StandInVectorEnv(names, n, {k: v for k, v in self.fixed.items() if k not in names})
-        made.append(e)
-        return e
-
-    monkeypatch.setattr(Campaign, "_env", env)
-    return made
+def stand_in():
+    """Every Campaign runs on calibration.standin's known response (noise SD 0.1 deg); the envs made."""
+    with campaigns_use_stand_in() as made:
+        yield made
 
 
 def test_study_pipeline_finds_the_factors_and_the_setting(tmp_path, stand_in):
     opts = pipeline.StudyOptions(preset="tiny", device="cpu", batch_size=8)
     summary = pipeline.reproduce_study(tmp_path, opts)
     assert summary["chosen_factors"] == ["stem_stem_static_friction", "stem_stem_rolling_friction",
-                                         "stem_steel_rolling_friction"]
-    p = {n: 0.5 * sum(r) for n, r in PARAMETER_RANGES.items()}
-    p.update(summary["solution"])
-    assert true_angle(p) == pytest.approx(30.82, abs=0.3)  # the model's setting really gives the target
+                                         "stem_steel_rolling_friction"] == list(SIGNIFICANT)
+    # the model's setting really gives the target
+    assert known_response(summary["solution"]) == pytest.approx(30.82, abs=0.3)
+    # three verification runs of noise SD 0.1 deg: their mean is within 0.5 deg (8.7 SD of the mean)
     assert abs(summary["verification_mean"] - 30.82) < 0.5 and summary["relative_error"] < 0.02
     lo, hi = summary["prediction_interval"]
     assert lo < 30.82 < hi
@@ -87,3 +45,44 @@ def test_study_pipeline_finds_the_factors_and_the_setting(tmp_path, stand_in):
     before = len(stand_in)
     pipeline.reproduce_study(tmp_path, opts)
     assert len(stand_in) == before
+
+
+def test_the_stand_in_is_its_stated_response_and_noise():
+    from calibration.campaign import Campaign
+    from calibration.standin import NOISE_SD, StandInVectorEnv
+
+    env = StandInVectorEnv(400, params=["stem_stem_static_friction"], fixed={"stem_poisson": 0.3})
+    env.reset(seed=7)
+    obs, reward, terminated, _, info = env.step(np.full((400, 1), 0.4))
+    noise = obs[:, 0] - known_response({"stem_stem_static_friction": 0.4})
+    assert np.std(noise) == pytest.approx(NOISE_SD, rel=0.15) and abs(np.mean(noise)) < 4 * NOISE_SD / np.sqrt(400)
+    assert noise[0] == pytest.approx(np.random.default_rng(7).normal(0, NOISE_SD), abs=1e-5)  # seed s + i
+    assert list(info["seed"]) == list(range(7, 407)) and terminated.all()
+    assert np.all(info["stem_poisson"] == 0.3) and np.all(info["stem_stem_static_friction"] == 0.4)
+    assert reward == pytest.approx(-np.abs(info["angle"] - 30.82))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"stem_stem_static_friction must lie in \[0.2, 0.6\]"):
+        env.step(np.full((400, 1), 0.7))  # the real env's range check
+    original = Campaign._env
+    with campaigns_use_stand_in():
+        assert Campaign._env is not original
+    assert Campaign._env is original
+
+
+def test_a_store_never_mixes_stand_in_and_simulated_runs(tmp_path):
+    import sqlite3
+
+    from calibration.standin import LABEL, check_store
+
+    check_store(tmp_path / "missing.sqlite", stand_in=True)  # a new store takes either
+    for preset, ok_for_stand_in in ((LABEL, True), ("tiny", False)):
+        path = tmp_path / f"{preset}.sqlite"
+        db = sqlite3.connect(path)
+        db.execute("CREATE TABLE runs (preset TEXT)")
+        db.execute("INSERT INTO runs VALUES (?)", (preset,))
+        db.commit()
+        db.close()
+        good, bad = (True, False) if ok_for_stand_in else (False, True)
+        check_store(path, stand_in=good)
+        with pytest.raises(ValueError, match="stand-in" if ok_for_stand_in else "simulated runs"):
+            check_store(path, stand_in=bad)

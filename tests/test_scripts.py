@@ -1,48 +1,237 @@
-"""Every script's tiny mode, run on the CPU."""
+"""Every script's tiny mode, run on the CPU, with checks on what it prints and writes.
+
+Each script has ``main(argv) -> int``; the tests import it from scripts/ (which holds bench.py, that
+profile_step.py and scaling.py import) and call it. Each script's docstring documents its tiny mode;
+``test_every_script_runs_as_a_script`` runs each one's ``__main__`` with ``--help``.
+"""
 
 import csv
+import importlib
+import json
+import math
+import re
 import runpy
+import sqlite3
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
+import warp as wp
 
+from calibration import study_tables
+from calibration.standin import LABEL, NOISE_SD, SIGNIFICANT, known_response
 from helpers import DEVICE
+from warpdem.scenarios import PRESETS
+from warpdem.shapes import hollow_stem
+from warpdem.study import MEASURED_ANGLE
 
 SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
+NAMES = ["bench", "optimize_angle", "profile_step", "reanalyse_study_tables", "reproduce_study", "scaling"]
+SPHERES_PER_STEM = hollow_stem().sphere_count  # the bench's bed: study stems of 308 spheres
 
 
-def _run(script, *args):
-    argv = sys.argv
-    sys.argv = [str(SCRIPTS / script), *args]
-    try:
-        with pytest.raises(SystemExit) as done:
-            runpy.run_path(str(SCRIPTS / script), run_name="__main__")
-        return done.value.code
-    finally:
-        sys.argv = argv
+@pytest.fixture
+def script(monkeypatch):
+    """``script(name)``: the module scripts/<name>.py, importable the way ``python scripts/<name>.py`` runs it."""
+    monkeypatch.syspath_prepend(str(SCRIPTS))
+    return importlib.import_module
 
 
-def test_optimize_angle_tiny(tmp_path, capsys):
-    pytest.importorskip("scipy")
+def _number(text):
+    return float(text.replace(",", ""))
+
+
+def test_every_script_is_tested_and_documents_a_tiny_mode(script):
+    assert sorted(p.stem for p in SCRIPTS.glob("*.py")) == NAMES
+    for name in NAMES:
+        assert "tiny mode" in script(name).__doc__.lower(), name
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_every_script_runs_as_a_script(name, script, monkeypatch, capsys):
+    monkeypatch.setattr(sys, "argv", [str(SCRIPTS / f"{name}.py"), "--help"])
+    with pytest.raises(SystemExit) as done:
+        runpy.run_path(str(SCRIPTS / f"{name}.py"), run_name="__main__")
+    assert done.value.code == 0
+    text = capsys.readouterr().out
+    assert text.startswith("usage: ") and "--help" in text
+    if name in ("optimize_angle", "reproduce_study"):  # the preset list is warpdem.scenarios.PRESETS
+        assert "--preset {" + ",".join(PRESETS) + "}" in text and "--stand-in" in text
+
+
+def test_the_cli_takes_its_presets_from_the_scenarios(capsys):
+    from warpdem import cli
+
+    with pytest.raises(SystemExit) as done:
+        cli.main(["pile", "--preset", "no-such-preset"])
+    assert done.value.code == 2
+    assert "choose from " + ", ".join(repr(p) for p in PRESETS) in capsys.readouterr().err
+
+
+def test_bench_tiny(script, capsys):
+    code = script("bench").main(["--device", DEVICE, "--stems", "3", "--steps", "3", "--warmup", "1",
+                                 "--baseline-frames", "1"])
+    assert code == 0
+    out = capsys.readouterr().out
+    m = re.search(r"warpdem: 1 world\(s\) x 3 stems = 3 bodies, (\d+) spheres; dt (\S+) s; 3 steps in \S+ s "
+                  r"\(([\d.]+) ms/step", out)
+    assert m, out
+    spheres, dt, ms = int(m[1]), float(m[2]), float(m[3])
+    assert spheres == 3 * SPHERES_PER_STEM and 0 < dt < 1e-4 and ms > 0
+    assert f"baseline: warp.examples.core.example_dem kernels, {spheres} spheres, 1 frame(s) x 64 substeps" in out
+    listed, touching = map(float, re.search(r"contacts: ([\d.]+) listed neighbours and ([\d.]+) touching", out).groups())
+    assert 0 <= touching <= listed
+    last = out.strip().splitlines()[-1]
+    m = re.fullmatch(r"sphere-steps/s: (\S+)  baseline: (\S+)  ratio: (\S+)", last)
+    assert m, last
+    ours, base, ratio = map(float, m.groups())
+    assert all(math.isfinite(v) and v > 0 for v in (ours, base, ratio))
+    assert ratio == pytest.approx(ours / base, rel=6e-3)  # printed to 4, 4 and 3 digits
+    # the throughput is spheres x steps / time: the printed ms/step (3 decimals) brackets it
+    assert spheres / ((ms + 5e-4) * 1e-3) * (1 - 6e-4) <= ours <= spheres / ((ms - 5e-4) * 1e-3) * (1 + 6e-4)
+
+
+def test_scaling_tiny(script, tmp_path, capsys):
+    out = tmp_path / "rows.json"
+    code = script("scaling").main(["--device", DEVICE, "--worlds", "1,2", "--world-stems", "2", "--stems", "3",
+                                   "--steps", "3", "--warmup", "1", "--json", str(out)])
+    assert code == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert [(r["worlds"], r["stems"]) for r in rows] == [(1, 2), (2, 2), (1, 3)]
+    for r in rows:
+        assert r["spheres"] == r["worlds"] * r["stems"] * SPHERES_PER_STEM and r["steps"] == 3
+        assert math.isfinite(r["seconds"]) and r["seconds"] > 0
+        assert r["sphere_steps_per_s"] == pytest.approx(r["spheres"] * 3 / r["seconds"])
+        assert r["ms_per_step"] == pytest.approx(r["seconds"] / 3 * 1e3) and r["wall_per_sim_s"] > 0
+        assert isinstance(r["builds"], int) and r["builds"] >= 0
+        if DEVICE == "cpu":
+            assert r["bytes_per_sphere"] is None
+    table = [line.split("|")[1:-1] for line in capsys.readouterr().out.splitlines()
+             if re.match(r"\| \d", line)]
+    assert len(table) == len(rows)
+    for cells, r in zip(table, rows):
+        assert [int(_number(c)) for c in cells[:3]] == [r["worlds"], r["stems"], r["spheres"]]
+        assert _number(cells[3]) == pytest.approx(r["sphere_steps_per_s"], rel=5e-3)
+
+
+def test_profile_step_tiny(script, capsys):
+    mod = script("profile_step")
+    launch = wp.launch
+    code = mod.main(["--device", DEVICE, "--stems", "2", "--steps", "3", "--warmup", "1"])
+    assert code == 0 and wp.launch is launch  # the CPU timer put Warp's launch back
+    lines = capsys.readouterr().out.strip().splitlines()
+    if DEVICE == "cpu":
+        assert "timing: perf_counter around each launch" in lines[0]
+    head = next(i for i, line in enumerate(lines) if line.startswith("activity"))
+    rows = {}
+    for line in lines[head + 1:-1]:
+        m = re.fullmatch(r"(.{58}) +(\d+) +([\d.]+) +([\d.]+) +([\d.]+)%", line)
+        assert m, line
+        rows[m[1].strip()] = (int(m[2]), float(m[3]), float(m[4]), float(m[5]))
+
+    def row(kernel):
+        return next(v for k, v in rows.items() if k.endswith(kernel))
+
+    for kernel in ("update_walls", "spheres_from_bodies", "sphere_contacts", "integrate_bodies", "advance_clock"):
+        assert row(kernel)[0] == 3, kernel  # once per step
+    assert 1 <= row("build_neighbors")[0] == row("finish_build")[0] <= 3  # once per segment
+    for count, ms, us, share in rows.values():
+        assert ms >= 0 and us == pytest.approx(ms / 3 * 1e3, abs=0.2) and 0 <= share <= 100
+    assert sum(r[3] for r in rows.values()) == pytest.approx(100.0, abs=0.05 * len(rows) + 0.01)
+    per_step = float(re.match(r"device time per step ([\d.]+) us", lines[-1])[1])
+    assert per_step > 0 and per_step == pytest.approx(sum(r[1] for r in rows.values()) / 3 * 1e3,
+                                                      abs=0.5e-3 * len(rows) / 3 * 1e3 + 0.01)
+
+
+def test_reanalyse_study_tables_reproduces_table4(script, tmp_path, capsys):
+    out = tmp_path / "report.md"
+    assert script("reanalyse_study_tables").main(["--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert out.read_text() == text
+    table4 = {m[1]: m.groups()[1:] for m in re.finditer(
+        r"^\| (X\d) \| ([\d.]+) \| ([\d.]+) \| ([\d.]+) \| ([\d.]+) \| ([+-][\d.]+) \| (\w+) \|$", text, re.MULTILINE)}
+    assert sorted(table4) == [f"X{k}" for k in range(1, 9)]
+    for k, (ss, ss_pub, p, p_pub, effect, verdict) in table4.items():
+        assert float(ss) == pytest.approx(study_tables.TABLE4[k][0], abs=0.006), k
+        assert float(p) == pytest.approx(study_tables.TABLE4[k][1], abs=6e-4), k
+        assert (float(ss_pub), float(p_pub), verdict) == (study_tables.TABLE4[k][0], study_tables.TABLE4[k][1],
+                                                          "agrees"), k
+    assert float(table4["X4"][2]) == pytest.approx(0.005, abs=1e-4)  # the static friction: the strongest effect
+    assert max(table4, key=lambda k: abs(float(table4[k][4]))) == "X4"
+    model = re.search(r"Model: SS ([\d.]+) \(published ([\d.]+)\), F [\d.]+, p ([\d.]+)", text)
+    assert float(model[1]) == pytest.approx(study_tables.TABLE4["model"][0], abs=0.006)
+    assert float(model[3]) == pytest.approx(study_tables.TABLE4["model"][1], abs=6e-4)
+    reduced = [k for k in study_tables.EQ9 if k != "intercept"]
+    assert f"leaves {', '.join(reduced)}, the same terms as Eq. (9)" in text
+
+
+def test_optimize_angle_tiny(script, tmp_path, capsys):
+    """The real env: one generation of scipy's smallest population (5 worlds) on the tiny preset (~17 s)."""
     out = tmp_path / "ev.csv"
-    code = _run("optimize_angle.py", "--preset", "tiny", "--params", "stem_stem_static_friction", "--popsize", "1",
-                "--generations", "0", "--device", DEVICE, "--out", str(out))
+    code = script("optimize_angle").main(["--preset", "tiny", "--params", "stem_stem_static_friction",
+                                          "--popsize", "1", "--generations", "0", "--device", DEVICE,
+                                          "--out", str(out)])
     assert code == 0
     text = capsys.readouterr().out
-    assert "best evaluations:" in text and "simulated tests" in text
     rows = list(csv.DictReader(out.open()))
-    assert len(rows) == 5  # scipy's smallest population: one vector-env step of 5 worlds
-    assert all(0.2 <= float(r["stem_stem_static_friction"]) <= 0.6 and 0 < float(r["angle"]) < 90 for r in rows)
+    assert len(rows) == 5  # one vector-env step of 5 worlds
+    for r in rows:
+        assert 0.2 <= float(r["stem_stem_static_friction"]) <= 0.6 and 0 < float(r["angle"]) < 90
+        assert float(r["error"]) == pytest.approx(float(r["angle"]) - MEASURED_ANGLE)
+    best = min(rows, key=lambda r: abs(float(r["error"])))
+    m = re.search(r"best: stem_stem_static_friction=(\S+) -> angle error ([\d.]+) deg after 5 simulated tests", text)
+    assert m, text
+    assert float(m[1]) == pytest.approx(float(best["stem_stem_static_friction"]), rel=1e-3)
+    assert float(m[2]) == pytest.approx(abs(float(best["error"])), abs=6e-4)
 
 
-def test_bench_tiny(capsys):
-    sys_argv = ["--device", DEVICE, "--stems", "3", "--steps", "3", "--warmup", "1", "--baseline-frames", "1"]
-    argv = sys.argv
-    sys.argv = [str(SCRIPTS / "bench.py"), *sys_argv]
-    try:
-        runpy.run_path(str(SCRIPTS / "bench.py"), run_name="__main__")
-    finally:
-        sys.argv = argv
-    last = capsys.readouterr().out.strip().splitlines()[-1]
-    assert last.startswith("sphere-steps/s: ") and "  baseline: " in last and "  ratio: " in last
+def test_optimize_angle_stand_in(script, tmp_path, capsys):
+    """A dry run on the known response converges, and every evaluation is that response plus seed 0's noise."""
+    out = tmp_path / "ev.csv"
+    code = script("optimize_angle").main(["--stand-in", "--popsize", "4", "--generations", "10", "--out", str(out)])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "DRY RUN" in text
+    best_so_far = [float(v) for v in re.findall(r"best \|error\| so far ([\d.]+) deg", text)]
+    assert len(best_so_far) == 11 and best_so_far == sorted(best_so_far, reverse=True)
+    rows = list(csv.DictReader(out.open()))
+    assert len(rows) == 12 * 11  # popsize 4 x 3 coefficients, initial generation + 10
+    noise = np.random.default_rng(0).normal(0.0, NOISE_SD)  # every candidate runs on seed 0
+    for r in rows:
+        p = {n: float(r[n]) for n in SIGNIFICANT}
+        assert float(r["angle"]) == pytest.approx(known_response(p) + noise, abs=1e-5)
+    assert best_so_far[-1] < 0.2 < best_so_far[0]
+    m = re.search(r"-> angle error ([\d.]+) deg after 132 stand-in evaluations \(dry run\)", text)
+    assert m and float(m[1]) == pytest.approx(best_so_far[-1], abs=1e-3)
+
+
+def test_reproduce_study_stand_in(script, tmp_path, capsys):
+    """The whole pipeline on the stand-in: the right factors, a setting that gives the target, a labelled store."""
+    main = script("reproduce_study").main
+    assert main(["--stand-in", "--batch-size", "8", "--out", str(tmp_path)]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["preset"] == LABEL and summary["target"] == MEASURED_ANGLE
+    assert summary["chosen_factors"] == list(SIGNIFICANT)
+    truth = known_response(summary["solution"])
+    assert truth == pytest.approx(MEASURED_ANGLE, abs=0.3)  # the model's setting really gives the target
+    for a in summary["verification_angles"]:  # runs at the setting: the response plus noise of SD 0.1 deg
+        assert abs(a - truth) < 4 * NOISE_SD
+    assert abs(summary["verification_mean"] - MEASURED_ANGLE) < 0.5
+    assert any("DRY RUN" in n for n in summary["notes"])
+    report = (tmp_path / "report.md").read_text().splitlines()
+    assert report[0].startswith("# Calibration campaign") and report[2].startswith("> **DRY RUN")
+    assert f"Chosen for the next stages: {', '.join(SIGNIFICANT)}." in "\n".join(report)
+    with (tmp_path / "runs.csv").open() as fh:
+        runs = list(csv.DictReader(fh))
+    assert len(runs) == 13 + 6 + 16 + 3 and {r["preset"] for r in runs} == {LABEL}
+    for r in runs:  # every stored angle is the stand-in's response to the stored parameters and seed
+        expected = known_response(json.loads(r["params"])) + np.random.default_rng(int(r["seed"])).normal(0, NOISE_SD)
+        assert float(r["angle"]) == pytest.approx(expected, abs=1e-5)
+    capsys.readouterr()
+    # a real campaign refuses the folder of a dry run, before it simulates anything
+    assert main(["--preset", "tiny", "--device", DEVICE, "--out", str(tmp_path)]) == 2
+    assert "holds stand-in runs" in capsys.readouterr().err
+    db = sqlite3.connect(tmp_path / "campaign.sqlite")
+    assert db.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == len(runs)
+    db.close()

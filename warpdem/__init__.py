@@ -1,7 +1,7 @@
 """warpdem: multi-sphere Hertz-Mindlin DEM on NVIDIA Warp, batched worlds, CPU and CUDA."""
 
 from . import measure, scenarios
-from .errors import ContactCapacityError, SimulationError, WarpDemError
+from .errors import CheckpointError, ContactCapacityError, SimulationError, WarpDemError
 from .factory import Box, Disc, Factory, FactoryReport
 from .materials import Interaction, Material
 from .scene import Scene
@@ -15,6 +15,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Box",
+    "CheckpointError",
     "Disc",
     "Factory",
     "FactoryReport",

@@ -1,29 +1,45 @@
 """Checkpoints: a run's full state in one ``.npz`` file, so that a run continues exactly.
 
-Saved: every changing device array (bodies, activity and grid groups, wall timing, step counter),
-the contact history (each listed pair with its tangential displacement, and the wall
-displacements), the step count, the time step, the factory
-reports and each factory's random-generator state, and a fingerprint of the model (worlds, bodies,
-spheres, walls) that a resuming simulation must match. A resumed run gives the same result, bit
-for bit on the same device, as one that never stopped.
+Saved: :meth:`Simulation.state_dict` (every changing device array, the contact history, the step
+count, the time step, the factories' reports and random-generator states), the run's identity
+(:func:`warpdem.identity.scene_identity` of every world: materials, interactions, gravity, walls,
+particles, factories with their seeds), the format version and a SHA-256 checksum of the arrays. A
+checkpoint is resumed only by a simulation of the same run: anything else is refused with a
+:class:`~warpdem.CheckpointError` that names the first difference, as is a file that is not a
+checkpoint, is truncated or altered, or holds an array of the wrong shape, type or range. A resumed
+run gives the same result, bit for bit on the same device, as one that never stopped.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import math
+import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
 
-from .state import RUN_ARRAYS
+from .errors import CheckpointError
+from .identity import first_difference
+from .state import MAX_CAPACITY, RUN_ARRAYS
 
-__all__ = ["load_checkpoint", "save_checkpoint"]
+__all__ = ["FORMAT_VERSION", "load_checkpoint", "read_checkpoint", "save_checkpoint"]
+
+#: version of the checkpoint format (1: before the run identity, the checksum and the validation)
+FORMAT_VERSION = 2
+_MAX_STEPS = 2**31 - 1  # the device step counter is int32
+_HISTORY = ("pair_i", "pair_j", "pair_spring", "wall_spring", "capacity")
 
 
-def _fingerprint(sim) -> dict:
-    m = sim.model
-    return {"worlds": m.num_worlds, "bodies": m.num_bodies, "spheres": m.num_spheres, "walls": m.num_walls,
-            "materials": m.num_materials}
+def _checksum(arrays: dict) -> str:
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}:{a.dtype.str}:{a.shape};".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
 
 
 def save_checkpoint(sim, path, extra: dict | None = None, extra_arrays: dict | None = None) -> Path:
@@ -36,10 +52,10 @@ def save_checkpoint(sim, path, extra: dict | None = None, extra_arrays: dict | N
     d = sim.state_dict()
     arrays = dict(d["state"])
     arrays["spawner_active"] = d["spawner"]["active"]
-    meta = {"fingerprint": _fingerprint(sim), "steps": d["steps"], "dt": d["dt"], "runs": d["spawner"]["runs"],
-            "extra": extra or {}}
     for k, v in (extra_arrays or {}).items():
         arrays[f"extra_{k}"] = np.asarray(v)
+    meta = {"format": FORMAT_VERSION, "identity": sim.model.identity, "steps": d["steps"], "dt": d["dt"],
+            "runs": d["spawner"]["runs"], "extra": extra or {}, "checksum": _checksum(arrays)}
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp.npz")
@@ -48,21 +64,109 @@ def save_checkpoint(sim, path, extra: dict | None = None, extra_arrays: dict | N
     return path
 
 
+def read_checkpoint(path) -> tuple[dict, dict]:
+    """The ``meta`` dict and the arrays of a checkpoint file, its checksum verified; CheckpointError for a
+    file that is not a warpdem checkpoint of this format, or is truncated or altered."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError, zlib.error) as e:
+        raise CheckpointError(f"checkpoint {path} cannot be read as a warpdem checkpoint "
+                              f"(not an .npz file, truncated or damaged: {type(e).__name__}: {e})") from None
+    if "meta" not in arrays:
+        raise CheckpointError(f"checkpoint {path} is not a warpdem checkpoint (an .npz without its meta record)")
+    try:
+        meta = json.loads(bytes(arrays.pop("meta")).decode())
+    except (UnicodeDecodeError, json.JSONDecodeError, ValueError, TypeError) as e:
+        raise CheckpointError(f"checkpoint {path}: its meta record is damaged ({e})") from None
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"checkpoint {path}: its meta record is not a mapping")
+    version = meta.get("format", 1)
+    if version != FORMAT_VERSION:
+        raise CheckpointError(f"checkpoint {path} was written by an older warpdem (checkpoint format {version!r}, this "
+                              f"version reads format {FORMAT_VERSION}); it cannot be resumed: rerun from the start")
+    if meta.get("checksum") != _checksum(arrays):
+        raise CheckpointError(f"checkpoint {path} is damaged: its arrays do not match the checksum it was saved with")
+    return meta, arrays
+
+
 def load_checkpoint(sim, path) -> tuple[dict, dict]:
     """Restore ``sim`` (built from the same scenes) to the state saved in ``path``; returns the caller's
-    ``extra`` and ``extra_arrays``."""
-    with np.load(Path(path)) as data:
-        meta = json.loads(bytes(data["meta"]).decode())
-        if "pair_i" not in data.files:
-            raise ValueError(f"checkpoint {path} was written by an older warpdem (per-sphere contact slots, before the "
-                             f"neighbour list); this version cannot resume it: rerun from the start")
-        if meta["fingerprint"] != _fingerprint(sim):
-            raise ValueError(f"checkpoint {path} is of another model: {meta['fingerprint']} != {_fingerprint(sim)}")
-        if meta["dt"] != sim.dt:
-            raise ValueError(f"checkpoint {path} was run with dt {meta['dt']!r} s, this simulation has {sim.dt!r} s")
-        state = {name: data[name] for name in (*RUN_ARRAYS, "pair_i", "pair_j", "pair_spring", "wall_spring",
-                                               "capacity")}
-        sim.load_state_dict({"state": state, "spawner": {"active": data["spawner_active"], "runs": meta["runs"]},
-                             "steps": meta["steps"], "dt": meta["dt"]})
-        extra_arrays = {k[len("extra_"):]: data[k] for k in data.files if k.startswith("extra_")}
+    ``extra`` and ``extra_arrays``. Raises :class:`~warpdem.CheckpointError` for another run's
+    checkpoint (naming the difference) or a damaged one, before anything is changed."""
+    meta, arrays = read_checkpoint(path)
+    diff = first_difference(meta.get("identity"), sim.model.identity, "")
+    if diff:
+        raise CheckpointError(f"checkpoint {path} is of another run: {diff}")
+    if meta.get("dt") != sim.dt:
+        raise CheckpointError(f"checkpoint {path} was run with dt {meta.get('dt')!r} s, this simulation has {sim.dt!r} s")
+    state = _validated(sim, path, meta, arrays)
+    sim.load_state_dict(state)
+    extra_arrays = {k[len("extra_"):]: v for k, v in arrays.items() if k.startswith("extra_")}
     return meta["extra"], extra_arrays
+
+
+def _validated(sim, path, meta: dict, arrays: dict) -> dict:
+    """The state dict of a checkpoint, every array checked against this simulation's shapes, types and ranges."""
+    def bad(msg):
+        return CheckpointError(f"checkpoint {path}: {msg}")
+
+    here = sim.state_dict()
+    m = sim.model
+    missing = [k for k in (*RUN_ARRAYS, *_HISTORY, "spawner_active") if k not in arrays]
+    if missing:
+        raise bad(f"arrays {missing} are missing")
+    for name in (*RUN_ARRAYS, "wall_spring"):
+        want, got = here["state"][name], arrays[name]
+        if got.shape != want.shape or got.dtype != want.dtype:
+            raise bad(f"{name} has shape {got.shape} and type {got.dtype}, this run needs {want.shape} {want.dtype}")
+        if got.dtype.kind == "f" and not np.all(np.isfinite(got)):
+            raise bad(f"{name} holds non-finite values")
+    if not np.all(np.isin(arrays["body_active"], (0, 1))):
+        raise bad("body_active holds values other than 0 and 1")
+    if np.any(arrays["sphere_group"] < 0) or np.any(arrays["sphere_group"] > m.parking_group):
+        raise bad(f"sphere_group holds values outside [0, {m.parking_group}]")
+    if np.any(arrays["wall_start"] < 0) or np.any(arrays["wall_stop"] < arrays["wall_start"]):
+        raise bad("wall_start / wall_stop hold negative or reversed times")
+    steps = meta.get("steps")
+    if not isinstance(steps, int) or isinstance(steps, bool) or not 0 <= steps <= _MAX_STEPS \
+            or int(arrays["step"][0]) != steps:
+        raise bad(f"steps {steps!r} is not a step count in [0, {_MAX_STEPS}] matching the step array")
+    i, j, spring = arrays["pair_i"], arrays["pair_j"], arrays["pair_spring"]
+    n = len(i)
+    if i.shape != (n,) or j.shape != (n,) or spring.shape != (n, 3) or i.dtype.kind != "i" or j.dtype.kind != "i" \
+            or spring.dtype != np.float32:
+        raise bad("the contact history (pair_i, pair_j, pair_spring) has inconsistent shapes or types")
+    if n and (min(i.min(), j.min()) < 0 or max(i.max(), j.max()) >= m.num_spheres):
+        raise bad(f"the contact history names spheres outside [0, {m.num_spheres - 1}]")
+    if not np.all(np.isfinite(spring)):
+        raise bad("the contact history holds non-finite displacements")
+    capacity = arrays["capacity"]
+    if capacity.shape != () or capacity.dtype.kind != "i" or not 1 <= int(capacity) <= MAX_CAPACITY:
+        raise bad(f"capacity must be one integer in [1, {MAX_CAPACITY}], got {capacity!r}")
+    if n and np.bincount(i, minlength=m.num_spheres).max() > int(capacity):
+        raise bad("the contact history has more entries in a row than its capacity")
+    active = arrays["spawner_active"]
+    if active.shape != (m.num_bodies,) or active.dtype != np.bool_ or not np.array_equal(active, arrays["body_active"] == 1):
+        raise bad("spawner_active does not match body_active")
+    runs = meta.get("runs")
+    if not isinstance(runs, list) or len(runs) != len(sim.spawner.runs):
+        raise bad(f"it holds {len(runs) if isinstance(runs, list) else runs!r} factory runs, this run has "
+                  f"{len(sim.spawner.runs)}")
+    for k, (saved, r) in enumerate(zip(runs, sim.spawner.runs)):
+        try:
+            placed, times, next_try = saved["placed"], saved["times"], saved["next_try"]
+            ok = (isinstance(placed, int) and 0 <= placed <= r.factory.count and len(times) == placed
+                  and all(isinstance(t, (int, float)) and math.isfinite(t) for t in times)
+                  and (next_try is None or (isinstance(next_try, (int, float)) and math.isfinite(next_try)))
+                  and isinstance(saved["failed_attempts"], int) and saved["failed_attempts"] >= 0
+                  and int(active[r.bodies].sum()) == placed)
+            if ok:
+                np.random.default_rng().bit_generator.state = saved["rng"]  # a valid generator state
+        except (KeyError, TypeError, ValueError) as e:
+            raise bad(f"factory run {k}'s record is damaged ({type(e).__name__}: {e})") from None
+        if not ok:
+            raise bad(f"factory run {k}'s record is inconsistent (placed, times, next try or its bodies)")
+    state = {name: arrays[name] for name in (*RUN_ARRAYS, *_HISTORY)}
+    return {"state": state, "spawner": {"active": active, "runs": runs}, "steps": steps, "dt": meta["dt"]}

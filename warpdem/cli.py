@@ -115,10 +115,12 @@ def _pile(args) -> int:
 
 
 def main(argv=None) -> int:
+    from .scenarios import PRESETS  # warpdem/__init__.py has imported it already: no cost
+
     ap = argparse.ArgumentParser(prog="warpdem", description="DEM calibration tools on NVIDIA Warp")
     sub = ap.add_subparsers(dest="command")
     p = sub.add_parser("pile", help="the cylinder-lifting angle-of-repose test (default)")
-    p.add_argument("--preset", default="quick", choices=["paper", "quick", "tiny"])
+    p.add_argument("--preset", default="quick", choices=list(PRESETS))
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="a coefficient by its name (repeatable); the others take the middle of their range")
     p.add_argument("--seed", type=int, default=0)

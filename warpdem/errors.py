@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["ContactCapacityError", "SimulationError", "WarpDemError"]
+__all__ = ["CheckpointError", "ContactCapacityError", "SimulationError", "WarpDemError"]
 
 
 class WarpDemError(RuntimeError):
@@ -26,3 +26,7 @@ class SimulationError(WarpDemError):
 
 class ContactCapacityError(WarpDemError):
     """The per-sphere contact buffer could not grow to the size a step needs."""
+
+
+class CheckpointError(WarpDemError, ValueError):
+    """A checkpoint that cannot be resumed here: another run's, of another format, or damaged."""

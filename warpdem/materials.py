@@ -19,7 +19,9 @@ class Material:
     """An isotropic elastic material (immutable).
 
     Args:
-        poisson: Poisson's ratio v, in (-1, 0.5).
+        poisson: Poisson's ratio v, in (-1, 0.5]: 0.5 (incompressible) is accepted, as in EDEM, since no
+            formula here or in the contact law is singular there; at -1 Young's modulus E = 2 G (1 + v)
+            would be 0.
         shear_modulus: shear modulus G in Pa, > 0.
         density: density in kg/m^3, > 0.
     """
@@ -29,7 +31,7 @@ class Material:
     density: float
 
     def __post_init__(self):
-        object.__setattr__(self, "poisson", real_in("poisson", self.poisson, -1.0, 0.5, low_open=True, high_open=True))
+        object.__setattr__(self, "poisson", real_in("poisson", self.poisson, -1.0, 0.5, low_open=True, high_open=False))
         object.__setattr__(
             self, "shear_modulus", real_in("shear_modulus", self.shear_modulus, 0.0, math.inf, low_open=True, high_open=True)
         )

@@ -6,7 +6,7 @@ the floor, lengths in m, angles in degrees:
 1. **Surface map.** The horizontal plane is cut into square bins of ``bin_width``; each bin keeps
    the highest sphere top in it. Only this surface enters the next steps.
 2. **Pile axis.** If ``center`` is not given: a first guess is the centroid of the surface bins in
-   the top 20 % of the height; then a cone h = H - t |p - c| is fitted by Gauss-Newton to the
+   the top 20 % of the height; then a cone h = H - t |p - c| is fitted by Levenberg-Marquardt to the
    surface bins whose height lies in the flank band, giving the apex position c.
 3. **Profiles.** Around the axis the plane is cut into ``sectors`` equal azimuthal sectors. In each,
    radial bins of ``bin_width`` take the mean of the surface-map heights (highest sphere tops) of

@@ -15,6 +15,7 @@ import warp as wp
 from ._quat import quat_from_matrix, quat_multiply, quat_rotate
 from .materials import damping_ratio, effective_shear_modulus, effective_youngs_modulus
 from .scene import ParticleGroup, Scene
+from .identity import scene_identity
 from .kernels_walls import device_time, wall_table
 from .timestep import rayleigh_time_step
 
@@ -85,6 +86,8 @@ class Model:
                 raise ValueError(f"scenes[{k}] must be a warpdem.Scene, got {type(s).__name__}")
             s.check()
         self.device = device
+        #: what determines each world's run (:func:`~warpdem.identity.scene_identity`), JSON-able
+        self.identity = [scene_identity(s) for s in scenes]
         self.num_worlds = len(scenes)
         self.world_materials = [sorted(s.materials) for s in scenes]
         self.num_materials = max(len(m) for m in self.world_materials)

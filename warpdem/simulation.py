@@ -28,7 +28,7 @@ from .kernels_walls import device_time, launch_update_walls
 from .model import Model
 from .scene import Scene
 from .spawner import Spawner
-from .state import State, WorldState, kinetic_energies, world_states
+from .state import MAX_CAPACITY, State, WorldState, kinetic_energies, world_states
 
 __all__ = ["Simulation", "default_device"]
 
@@ -37,7 +37,6 @@ _CAUSES = {
     RUNAWAY_SPEED: "a body exceeded max_speed: the run is exploding (time step too large or bodies created overlapping)",
     DEEP_OVERLAP: "an overlap exceeded overlap_limit of a sphere radius: contacts too soft or bodies created overlapping",
 }
-_MAX_CAPACITY = 1024
 _SEGMENT_STEPS = 10  # steps per segment (one grid build, at most one list rebuild, one captured graph)
 _MAX_CELLS = {"cpu": 1 << 21, "cuda": 1 << 23}
 
@@ -82,7 +81,7 @@ class Simulation:
         self.max_speed = real_in("max_speed", max_speed, 0.0, math.inf, low_open=True, high_open=True)
         self.overlap_limit = real_in("overlap_limit", overlap_limit, 0.0, 1.0, low_open=True, high_open=False)
         self.check_interval = int(real_in("check_interval", check_interval, 1, math.inf, low_open=False, high_open=True))
-        capacity = int(real_in("contact_capacity", contact_capacity, 1, _MAX_CAPACITY, low_open=False, high_open=False))
+        capacity = int(real_in("contact_capacity", contact_capacity, 1, MAX_CAPACITY, low_open=False, high_open=False))
         self.model = Model(scenes, self.device)
         self.rayleigh_time_step = self.model.min_rayleigh_step
         if dt is None:
@@ -313,10 +312,10 @@ class Simulation:
         if code == CONTACT_OVERFLOW:  # a neighbour-list row was full: the live copy is intact, the step is redone
             needed = int(s.needed.numpy()[0])
             capacity = max(2 * self.contact_capacity, needed + 4)
-            if capacity > _MAX_CAPACITY:
+            if capacity > MAX_CAPACITY:
                 raise ContactCapacityError(
                     f"world {world}, step {step}: a sphere has {needed} neighbours, more than the largest "
-                    f"neighbour list ({_MAX_CAPACITY} per sphere); bodies are likely packed into each other")
+                    f"neighbour list ({MAX_CAPACITY} per sphere); bodies are likely packed into each other")
             s.grow(capacity)
             self._graphs.clear()  # the list arrays are new
             s.status.zero_()

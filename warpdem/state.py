@@ -10,7 +10,10 @@ import warp as wp
 from ._quat import quat_inverse, quat_multiply, quat_rotate
 from .model import Model
 
-__all__ = ["RUN_ARRAYS", "NeighborList", "State", "WorldState", "kinetic_energies", "world_states"]
+__all__ = ["MAX_CAPACITY", "RUN_ARRAYS", "NeighborList", "State", "WorldState", "kinetic_energies", "world_states"]
+
+#: the most neighbour-list slots per sphere
+MAX_CAPACITY = 1024
 
 #: the State arrays that a run's continuation depends on, beside the contact history
 RUN_ARRAYS = ("body_x", "body_q", "body_v", "body_w", "body_active", "sphere_group", "wall_start", "wall_stop", "step")

@@ -10,5 +10,8 @@ __all__ = ["rayleigh_time_step"]
 
 
 def rayleigh_time_step(material: Material, radius: float) -> float:
-    """T_R = pi R sqrt(rho / G) / (0.1631 v + 0.8766), s, for the smallest sphere radius R (m)."""
+    """T_R = pi R sqrt(rho / G) / (0.1631 v + 0.8766), s, for the smallest sphere radius R (m).
+
+    The denominator is positive for every Poisson's ratio a :class:`Material` takes, (-1, 0.5].
+    """
     return math.pi * radius * math.sqrt(material.density / material.shear_modulus) / (0.1631 * material.poisson + 0.8766)

@@ -19,15 +19,18 @@ from pathlib import Path
 
 import numpy as np
 
-from .._checks import real
+from ..checkpoint import read_checkpoint
+from ..errors import CheckpointError
 from ..factory import Disc, Factory
+from ..identity import describe, first_difference
 from ..measure import repose_angle
 from ..progress import Progress
 from ..scene import Scene
 from ..shapes import hollow_stem
 from ..simulation import Simulation
-from ..study import PARAMETER_RANGES, middle_parameters, study_scene
+from ..study import STUDY_SPACE, study_scene
 from ..walls import Cylinder, Plane
+from .phases import MEASURE, START_LIFT, STOP_LIFT, Observation, WorldPhases
 from .presets import PRESETS, Preset
 
 __all__ = ["PileResult", "RunPaused", "cylinder_lift", "cylinder_lift_batch", "resolve_parameters"]
@@ -37,17 +40,8 @@ TUBE = 1  # the tube's index among a scene's walls (the floor is 0)
 
 def resolve_parameters(params: dict | None) -> dict[str, float]:
     """The full coefficient set: ``params`` checked against the study's names and ranges, the rest
-    at the middle of their ranges."""
-    full = middle_parameters()
-    for name, value in (params or {}).items():
-        if name not in PARAMETER_RANGES:
-            raise ValueError(f"unknown parameter {name!r}; known: {', '.join(PARAMETER_RANGES)}")
-        lo, hi = PARAMETER_RANGES[name]
-        v = real(name, value)
-        if not lo <= v <= hi:
-            raise ValueError(f"{name} must lie in [{lo:g}, {hi:g}] (the study's range), got {v:g}")
-        full[name] = v
-    return full
+    at the middle of their ranges (:meth:`~warpdem.study.ParameterSpace.resolve` of the study's space)."""
+    return STUDY_SPACE.resolve(params)
 
 
 def _preset(preset) -> Preset:
@@ -121,36 +115,9 @@ def _versions() -> dict:
             "python": platform.python_version()}
 
 
-class _World:
-    """One world's progress through the phases."""
-
-    def __init__(self, index: int):
-        self.index = index
-        self.phase = "fill"
-        self.phase_start = 0.0
-        self.phases: list[dict] = []
-        self.measurement = None
-        self.final_state = None
-        self.final_positions = None  # (sphere positions, radii) of a world finished before a resume
-        self.end_time = None
-
-    def measure(self, pr: Preset) -> None:
-        s = self.final_state
-        self.measurement = repose_angle(s.sphere_positions, s.sphere_radii, floor_z=0.0, sectors=pr.measure_sectors,
-                                        bin_width=pr.measure_bin_width, min_points=pr.measure_min_points)
-
-    def saved(self) -> dict:
-        return {"phase": self.phase, "phase_start": self.phase_start, "phases": self.phases, "end_time": self.end_time}
-
-    def restore(self, saved: dict, arrays: dict) -> None:
-        self.phase, self.phase_start = saved["phase"], saved["phase_start"]
-        self.phases, self.end_time = saved["phases"], saved["end_time"]
-        if f"{self.index}_x" in arrays:
-            self.final_positions = (arrays[f"{self.index}_x"], arrays[f"{self.index}_r"])
-
-    def end_phase(self, t: float, reason: str, nxt: str) -> None:
-        self.phases.append({"name": self.phase, "start": self.phase_start, "end": t, "reason": reason})
-        self.phase, self.phase_start = nxt, t
+def _measure(positions, radii, pr: Preset):
+    return repose_angle(positions, radii, floor_z=0.0, sectors=pr.measure_sectors, bin_width=pr.measure_bin_width,
+                        min_points=pr.measure_min_points)
 
 
 class RunPaused(Exception):
@@ -160,6 +127,97 @@ class RunPaused(Exception):
         self.checkpoint, self.simulated_time = checkpoint, simulated_time
         super().__init__(f"wall-time limit reached at t = {simulated_time:.4f} s simulated; state saved to "
                          f"{checkpoint}: run again with the same arguments to continue")
+
+
+class _Checkpoints:
+    """A batch's checkpoint file: resumes from it, saves every ``interval`` s of wall time, and at
+    ``wall_limit`` s saves and raises :class:`RunPaused`. Worlds that finished keep their final spheres
+    in the file, so a resumed run measures them as they were."""
+
+    def __init__(self, sim: Simulation, worlds: list[WorldPhases], run: dict, path, interval: float,
+                 wall_limit: float | None, wall0: float):
+        self.sim, self.worlds, self.run, self.path = sim, worlds, run, path
+        self.interval, self.wall_limit, self.wall0 = interval, wall_limit, wall0
+        self.finished: dict[int, tuple] = {}  # world -> (sphere positions, radii) of its final pile
+        self.last_save = time.perf_counter()
+
+    def resume(self) -> None:
+        if self.path is None or not Path(self.path).exists():
+            return
+        meta, _ = read_checkpoint(self.path)
+        diff = first_difference(meta.get("extra", {}).get("run"), self.run)
+        if diff:
+            raise CheckpointError(f"checkpoint {self.path} is of another cylinder-lifting run: {diff}")
+        extra, arrays = self.sim.load_checkpoint(self.path)
+        saved_worlds = extra.get("worlds")
+        if not isinstance(saved_worlds, list) or len(saved_worlds) != len(self.worlds):
+            raise CheckpointError(f"checkpoint {self.path}: its world records do not match the {len(self.worlds)} worlds")
+        for w, saved in zip(self.worlds, saved_worlds):
+            try:
+                w.load_state_dict(saved)
+            except (AttributeError, KeyError, TypeError, ValueError) as e:
+                raise CheckpointError(f"checkpoint {self.path}: world {w.index}'s phase record is damaged ({e})") from None
+            if w.done:
+                x, r = arrays.get(f"{w.index}_x"), arrays.get(f"{w.index}_r")
+                if x is None or r is None or x.ndim != 2 or x.shape[1:] != (3,) or r.shape != x.shape[:1] \
+                        or not (np.all(np.isfinite(x)) and np.all(r > 0)):
+                    raise CheckpointError(f"checkpoint {self.path}: world {w.index} is done but its final pile is "
+                                          f"missing or damaged")
+                self.finished[w.index] = (x, r)
+
+    def tick(self) -> None:
+        """Save if the interval has passed; save and pause at the wall-time limit."""
+        now = time.perf_counter()
+        if self.path is not None and now - self.last_save >= self.interval:
+            self.save()
+            self.last_save = now
+        if self.wall_limit is not None and now - self.wall0 >= self.wall_limit:
+            if self.path is None:
+                raise ValueError("wall_limit needs a checkpoint path to save the run to")
+            self.save()
+            raise RunPaused(self.path, self.sim.time)
+
+    def save(self) -> None:
+        if self.path is None:
+            return
+        extra = {"run": self.run, "worlds": [w.state_dict() for w in self.worlds]}
+        arrays = {f"{i}_{k}": v for i, (x, r) in self.finished.items() for k, v in (("x", x), ("r", r))}
+        self.sim.save_checkpoint(self.path, extra, arrays)
+
+
+class _Recorder:
+    """The rerun recording of one world of the batch (frames, metrics, the final measurement)."""
+
+    def __init__(self, log, world: int, pr: Preset, params: dict, seed: int, device: str):
+        from ..rerun_log import PileLogger
+        self.world = world
+        meta = dict(params, preset=pr.name, seed=seed, device=device)
+        self.logger = PileLogger(log, _stem(pr), pr.tube_radius, pr.tube_height, pr.tube_thickness, meta,
+                                 pr.frame_rate)
+
+    def check(self, sim: Simulation, t: float, energy: np.ndarray, state=None) -> None:
+        """After a check: a frame when one is due (``state``: the world's state if already copied), metrics."""
+        if self.logger.wants_frame(t):
+            state = state if state is not None else sim.state(self.world)
+            self.logger.frame(t, state, state.wall_origins[TUBE])
+        self.logger.metrics(t, float(energy[self.world]), float(sim.wall_origins(self.world)[TUBE][2]))
+
+    def final(self, t: float, measurement) -> None:
+        self.logger.final(t, measurement)
+
+    def close(self) -> None:
+        self.logger.close()
+
+
+def _observe(sim: Simulation, w: WorldPhases, t: float, energy: np.ndarray, state) -> Observation:
+    reports = sim.factory_reports(w.index)
+    placed = int(sum(r.placed for r in reports))
+    filled = all(r.done for r in reports)
+    if state is None:
+        return Observation(t, float(energy[w.index]), placed, filled)
+    ex = state.existing()
+    top = float(np.max(ex.sphere_positions[:, 2] + ex.sphere_radii)) if len(ex.sphere_radii) else 0.0
+    return Observation(t, float(energy[w.index]), placed, filled, pile_top=top, tube_bottom=state.wall_origins[TUBE][2])
 
 
 def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0, device=None, log=None,
@@ -186,106 +244,73 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
     wall0 = time.perf_counter()
     sim = Simulation([build_scene(pr, p, s) for p, s in zip(full, seed_list)], device=device,
                      rayleigh_fraction=pr.rayleigh_fraction)
-    stem_mass = sim.model.body_mass.numpy()[sim.model.world_body_start[0]]
+    device_name = str(sim.device.alias)
+    stem_mass = float(sim.state(0).masses[0])
     rest_energy = 0.5 * stem_mass * pr.rest_speed ** 2
-    clearance = pr.stem_outer_diameter
-    worlds = [_World(i) for i in range(len(full))]
+    worlds = [WorldPhases(i, pr, rest_energy, clearance=pr.stem_outer_diameter) for i in range(len(full))]
+    measurements: dict[int, object] = {}
+    final_states: dict[int, object] = {}
     limit = pr.fill_time_limit + pr.lift_time_limit + pr.settle_time_limit
     bar = Progress(limit, enabled=progress)
-    logger = None
-    if log is not None:
-        from ..rerun_log import PileLogger
-        meta = dict(full[log_world], preset=pr.name, seed=seed_list[log_world], device=str(sim.device.alias))
-        logger = PileLogger(log, _stem(pr), pr.tube_radius, pr.tube_height, pr.tube_thickness, meta, pr.frame_rate)
+    recorder = None if log is None else _Recorder(log, log_world, pr, full[log_world], seed_list[log_world],
+                                                     device_name)
     check_steps = max(1, int(round(pr.check_period / sim.dt)))
-    if checkpoint is not None and Path(checkpoint).exists():
-        extra, arrays = sim.load_checkpoint(checkpoint)
-        for w, saved in zip(worlds, extra["worlds"]):
-            w.restore(saved, arrays)
-    last_save = time.perf_counter()
-
-    def save():
-        extra = {"worlds": [w.saved() for w in worlds]}
-        arrays = {f"{w.index}_{k}": v for w in worlds if w.final_state is not None
-                  for k, v in (("x", w.final_state.sphere_positions), ("r", w.final_state.sphere_radii))}
-        sim.save_checkpoint(checkpoint, extra, arrays)
-
+    run = describe({"preset": pr.to_dict(), "params": full, "seeds": seed_list})
+    checkpoints = _Checkpoints(sim, worlds, run, checkpoint, checkpoint_interval, wall_limit, wall0)
+    checkpoints.resume()
     try:
-        while any(w.phase != "done" for w in worlds):
-            now = time.perf_counter()
-            if checkpoint is not None and now - last_save >= checkpoint_interval:
-                save()
-                last_save = now
-            if wall_limit is not None and now - wall0 >= wall_limit:
-                if checkpoint is None:
-                    raise ValueError("wall_limit needs a checkpoint path to save the run to")
-                save()
-                raise RunPaused(checkpoint, sim.time)
+        while not all(w.done for w in worlds):
+            checkpoints.tick()
             sim.step(check_steps)
             t = sim.time
             energy = sim.kinetic_energy()
+            recording = recorder is not None and not worlds[recorder.world].done
+            lifting = [w.index for w in worlds if w.lifting]
+            states = dict(zip(lifting, sim.states(lifting))) if lifting else {}
             for w in worlds:
-                if w.phase == "done":
+                if w.done:
                     continue
-                state = None
-                n = max(1, int(sum(r.placed for r in sim.factory_reports(w.index))))
-                at_rest = energy[w.index] / n < rest_energy and t - w.phase_start >= pr.min_phase_time
-                if w.phase == "fill":
-                    filled = all(r.done for r in sim.factory_reports(w.index))
-                    if (filled and at_rest) or t - w.phase_start >= pr.fill_time_limit:
-                        w.end_phase(t, "at rest" if filled and at_rest else "time limit", "lift")
-                        sim.set_wall_motion(w.index, TUBE, start_time=t)
-                elif w.phase == "lift":
-                    state = sim.state(w.index)
-                    ex = state.existing()
-                    top = float(np.max(ex.sphere_positions[:, 2] + ex.sphere_radii)) if len(ex.sphere_radii) else 0.0
-                    if state.wall_origins[TUBE][2] > top + clearance or t - w.phase_start >= pr.lift_time_limit:
-                        clear = state.wall_origins[TUBE][2] > top + clearance
-                        w.end_phase(t, "tube clear" if clear else "time limit", "settle")
-                        sim.set_wall_motion(w.index, TUBE, stop_time=t)
-                elif w.phase == "settle":
-                    if at_rest or t - w.phase_start >= pr.settle_time_limit:
-                        w.end_phase(t, "at rest" if at_rest else "time limit", "done")
-                        w.final_state = sim.state(w.index).existing()
-                        w.measure(pr)
-                        w.end_time = t
-                        if logger is not None and w.index == log_world:
-                            logger.final(t, w.measurement)
-                if logger is not None and w.index == log_world:
-                    if state is None and logger.wants_frame(t):
-                        state = sim.state(w.index)
-                    if state is not None and logger.wants_frame(t):
-                        logger.frame(t, state, state.wall_origins[TUBE])
-                    tube_z = float(sim.state_arrays.wall_origin.numpy()[sim.model.world_wall_start_host[w.index] + TUBE][2])
-                    logger.metrics(t, float(energy[w.index]), tube_z)
-            lead = min(worlds, key=lambda w: (w.phase == "done", w.phase_start))
+                action = w.advance(_observe(sim, w, t, energy, states.get(w.index)))
+                if action == START_LIFT:
+                    sim.set_wall_motion(w.index, TUBE, start_time=t)
+                elif action == STOP_LIFT:
+                    sim.set_wall_motion(w.index, TUBE, stop_time=t)
+                elif action == MEASURE:
+                    final_states[w.index] = sim.state(w.index).existing()
+                    fs = final_states[w.index]
+                    checkpoints.finished[w.index] = (fs.sphere_positions, fs.sphere_radii)
+                    measurements[w.index] = _measure(fs.sphere_positions, fs.sphere_radii, pr)
+                    if recorder is not None and w.index == recorder.world:
+                        recorder.final(t, measurements[w.index])
+            if recording:
+                recorder.check(sim, t, energy, states.get(recorder.world))
+            lead = min(worlds, key=lambda w: (w.done, w.phase_start))
             bar.update(min(t, limit), f"{lead.phase} (world {lead.index})" if len(worlds) > 1 else lead.phase)
     finally:
         bar.close()
-        if logger is not None:
-            logger.close()
-    if checkpoint is not None:
-        save()
-    for w in worlds:
-        if w.measurement is None and w.final_positions is not None:  # finished before the resume
-            x, r = w.final_positions
-            w.final_state = sim.state(w.index).existing()
-            w.measurement = repose_angle(x, r, floor_z=0.0, sectors=pr.measure_sectors,
-                                         bin_width=pr.measure_bin_width, min_points=pr.measure_min_points)
+        if recorder is not None:
+            recorder.close()
+    checkpoints.save()
+    for i, (x, r) in checkpoints.finished.items():  # worlds that finished before a resume
+        if i not in measurements:
+            final_states[i] = sim.state(i).existing()
+            measurements[i] = _measure(x, r, pr)
     wall = time.perf_counter() - wall0
     versions = _versions()
-    results = []
-    for w, p, s in zip(worlds, full, seed_list):
-        m = w.measurement
-        results.append(PileResult(
-            angle=m.angle, sector_angles=[float(a) for a in m.sector_angles], spread=m.spread,
-            pile_height=m.height, pile_radius=m.radius, params=p, preset=pr.name, seed=s,
-            device=str(sim.device.alias), simulated_time=w.end_time, wall_time=wall, phases=w.phases,
-            factory="; ".join(r.summary() for r in sim.factory_reports(w.index)), scaled=pr.demonstration,
-            versions=versions, excluded_sectors={str(k): v for k, v in m.excluded.items()},
-            preset_settings=pr.to_dict(), final_state=w.final_state, measurement=m,
-        ))
-    return results
+    return [_result(sim, w, measurements[w.index], final_states[w.index], p, s, pr, device_name, wall, versions)
+            for w, p, s in zip(worlds, full, seed_list)]
+
+
+def _result(sim, w: WorldPhases, m, final_state, params, seed, pr: Preset, device: str, wall: float,
+            versions: dict) -> PileResult:
+    return PileResult(
+        angle=m.angle, sector_angles=[float(a) for a in m.sector_angles], spread=m.spread,
+        pile_height=m.height, pile_radius=m.radius, params=params, preset=pr.name, seed=seed,
+        device=device, simulated_time=w.end_time, wall_time=wall, phases=w.phases,
+        factory="; ".join(r.summary() for r in sim.factory_reports(w.index)), scaled=pr.demonstration,
+        versions=versions, excluded_sectors={str(k): v for k, v in m.excluded.items()},
+        preset_settings=pr.to_dict(), final_state=final_state, measurement=m,
+    )
 
 
 def cylinder_lift(params: dict | None = None, preset="paper", seed: int = 0, device=None, log=None,

@@ -1,0 +1,161 @@
+"""A known-response stand-in for the cylinder-lifting vector env: for dry runs and tests ONLY.
+
+:class:`StandInVectorEnv` has the interface of :class:`envs.CylinderLiftVectorEnv` (the same
+constructor arguments, ``param_names``, action and observation spaces, ``reset(seed=...)``,
+``step(actions)``, the same ``info`` keys and ``last_wall_time``) but simulates nothing. The
+"angle of repose" of a run is :func:`known_response` of its eight coefficients plus Gaussian noise
+of standard deviation :data:`NOISE_SD` (0.1 deg) drawn from the run's seed alone, so that a run
+is reproducible, runs on one seed share their noise (as common random numbers share a packing),
+and a whole campaign on it has a known right answer: the factors that matter are
+:data:`SIGNIFICANT`, and the setting a calibration finds can be checked against
+:func:`known_response`.
+
+The response is made up. It is shaped like the study's (static and both rolling frictions
+matter, with curvature in the stem-stem rolling friction) but it is no model of stems, and
+nothing it returns is a result. Use it only to dry-run the pipeline and in tests
+(``scripts/reproduce_study.py --stand-in``, ``scripts/optimize_angle.py --stand-in``,
+tests/test_pipeline.py, tests/test_scripts.py); nothing in the package uses it to make a result.
+A campaign store written through it labels its runs with the preset :data:`LABEL` ("stand-in"),
+and :func:`check_store` refuses to mix such runs with simulated ones in one store.
+
+:func:`campaigns_use_stand_in` makes every :class:`~calibration.campaign.Campaign` created or
+used inside its ``with`` block run on the stand-in instead of the real env.
+"""
+
+from __future__ import annotations
+
+import math
+import sqlite3
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from envs import CylinderLiftVectorEnv
+from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
+
+__all__ = ["LABEL", "NOISE_SD", "SECTORS", "SIGNIFICANT", "StandInVectorEnv", "campaigns_use_stand_in",
+           "check_store", "known_response"]
+
+#: standard deviation (deg) of the seeded Gaussian noise added to :func:`known_response`
+NOISE_SD = 0.1
+#: the coefficients :func:`known_response` depends on; the other five do not matter at all
+SIGNIFICANT = ("stem_stem_static_friction", "stem_stem_rolling_friction", "stem_steel_rolling_friction")
+#: the preset name recorded for stand-in runs (in a campaign store, summary and report)
+LABEL = "stand-in"
+#: sectors of ``info["sector_angles"]`` (all equal to the angle: the stand-in has no pile)
+SECTORS = 4
+
+
+def known_response(params) -> float:
+    """The stand-in's noise-free angle (deg) for ``params`` (name -> value; any coefficient left
+    out takes the middle of its range, any given must lie in it):
+
+        12 + 30 mu_s + 90 mu_r + 20 mu_r,steel - 300 (mu_r - 0.1)^2
+
+    with mu_s, mu_r the stem-stem static and rolling frictions and mu_r,steel the stem-steel
+    rolling friction. Made up, for dry runs and tests only (see the module's docstring).
+    """
+    p = STUDY_SPACE.resolve(params)
+    return (12.0 + 30.0 * p["stem_stem_static_friction"] + 90.0 * p["stem_stem_rolling_friction"]
+            + 20.0 * p["stem_steel_rolling_friction"] - 300.0 * (p["stem_stem_rolling_friction"] - 0.1) ** 2)
+
+
+@dataclass(frozen=True)
+class _StandInResult:
+    """What the env reads of a run; the stand-in has no pile, so its shape is NaN and nothing is simulated."""
+
+    angle: float
+    wall_time: float
+    spread: float = 0.0
+    pile_height: float = math.nan
+    pile_radius: float = math.nan
+    simulated_time: float = 0.0
+    excluded_sectors: dict = field(default_factory=dict)
+
+    @property
+    def sector_angles(self) -> list:
+        return [self.angle] * SECTORS
+
+
+class StandInVectorEnv(CylinderLiftVectorEnv):
+    """The real vector env with its simulation replaced by :func:`known_response` plus seeded noise.
+
+    Same arguments as :class:`envs.CylinderLiftVectorEnv` (``preset``, ``device`` and ``log`` are
+    accepted and ignored; ``preset`` defaults to :data:`LABEL`) plus ``noise_sd`` (deg, default
+    :data:`NOISE_SD`). Everything but the run itself is the real env's: seeding, action checks,
+    ``info``. The noise of a run is ``np.random.default_rng(seed).normal(0, noise_sd)``;
+    ``sector_angles`` all equal the angle, ``spread`` is 0, ``pile_height`` and ``pile_radius`` are
+    NaN and ``simulated_time`` 0. ``steps`` counts the steps taken. For dry runs and tests only (see
+    the module's docstring).
+    """
+
+    def __init__(self, num_envs: int = 1, preset: str = LABEL, device=None, params=None, fixed=None,
+                 target_angle: float = MEASURED_ANGLE, log=None, render_mode=None, noise_sd: float = NOISE_SD):
+        if not (isinstance(noise_sd, (int, float)) and math.isfinite(noise_sd) and noise_sd >= 0.0):
+            raise ValueError(f"noise_sd must be finite and >= 0, got {noise_sd!r}")
+        super().__init__(num_envs, preset=preset, device=device, params=params, fixed=fixed,
+                         target_angle=target_angle, log=log, render_mode=render_mode)
+        self.noise_sd = float(noise_sd)
+        self.steps = 0
+
+    @staticmethod
+    def _check_preset(preset) -> None:
+        """The stand-in runs no preset: it accepts any name (its runs are labelled :data:`LABEL`)."""
+
+    def _run(self, params: list[dict], seeds: list[int]) -> list:
+        t0 = time.perf_counter()
+        angles = [known_response(p) + np.random.default_rng(s).normal(0.0, self.noise_sd) for p, s in zip(params, seeds)]
+        self.steps += 1
+        wall = time.perf_counter() - t0
+        return [_StandInResult(float(a), wall) for a in angles]
+
+
+@contextmanager
+def campaigns_use_stand_in(noise_sd: float = NOISE_SD):
+    """Inside the ``with`` block, every :class:`~calibration.campaign.Campaign` runs its batches on a
+    :class:`StandInVectorEnv` (with the campaign's fixed coefficients) instead of the real vector env;
+    yields the list of stand-in envs made, in order. It replaces ``Campaign._env`` for the whole
+    process while the block runs. For dry runs and tests only (see the module's docstring)."""
+    from .campaign import Campaign
+
+    made: list[StandInVectorEnv] = []
+
+    def env(self, names, n):
+        e = StandInVectorEnv(n, preset=LABEL, params=list(names), noise_sd=noise_sd,
+                             fixed={k: v for k, v in self.fixed.items() if k not in names})
+        made.append(e)
+        return e
+
+    original = Campaign.__dict__["_env"]
+    Campaign._env = env
+    try:
+        yield made
+    finally:
+        Campaign._env = original
+
+
+def check_store(store, stand_in: bool) -> None:
+    """ValueError if the campaign store ``store`` (a SQLite file; a missing one passes) holds runs
+    of the other kind: stand-in runs (preset :data:`LABEL`) when ``stand_in`` is false, or
+    simulated runs when it is true. A campaign skips the runs it finds in its store, so mixing the
+    two would pass made-up angles off as simulated ones, or the reverse."""
+    path = Path(store)
+    if not path.exists():
+        return
+    db = sqlite3.connect(path)
+    try:
+        try:
+            presets = {p for (p,) in db.execute("SELECT DISTINCT preset FROM runs")}
+        except sqlite3.OperationalError:  # no runs table yet
+            return
+    finally:
+        db.close()
+    if stand_in and presets - {LABEL}:
+        raise ValueError(f"{path} holds simulated runs (preset {', '.join(sorted(presets - {LABEL}))}); "
+                         "a stand-in dry run needs a store of its own")
+    if not stand_in and LABEL in presets:
+        raise ValueError(f"{path} holds stand-in runs of a dry run (preset {LABEL!r}), not simulations; "
+                         "use another output folder for a real campaign")
