@@ -1,6 +1,7 @@
 """A run saved and resumed continues exactly, factories and contact history included."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -58,3 +59,112 @@ def test_checkpoint_of_an_older_version_is_refused_clearly(tmp_path):
     np.savez(tmp_path / "old.npz", **old)
     with pytest.raises(ValueError, match="written by an older warpdem"):
         wd.Simulation(_scenes(), device=DEVICE).load_checkpoint(tmp_path / "old.npz")
+
+
+def _saved(tmp_path):
+    sim = wd.Simulation(_scenes(), device=DEVICE)
+    sim.step(150)
+    return sim.save_checkpoint(tmp_path / "run.npz")
+
+
+def _rewrite(path, out, meta_changes=None, **arrays):
+    """A consistent checkpoint (checksum recomputed) with some arrays or meta entries replaced: what a
+    hand-edited or wrongly generated file looks like."""
+    from warpdem.checkpoint import _checksum
+    with np.load(path) as data:
+        d = {k: data[k] for k in data.files}
+    meta = json.loads(bytes(d.pop("meta")).decode())
+    d.update(arrays)
+    meta.update(meta_changes or {})
+    meta["checksum"] = _checksum(d)
+    d["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    np.savez(out, **d)
+    return out
+
+
+def _refused(path, match):
+    sim = wd.Simulation(_scenes(), device=DEVICE)
+    before = sim.state_arrays.body_x.numpy().copy()
+    with pytest.raises(wd.CheckpointError, match=match):
+        sim.load_checkpoint(path)
+    np.testing.assert_array_equal(sim.state_arrays.body_x.numpy(), before)  # nothing was changed
+
+
+def test_files_that_are_not_checkpoints_are_refused_clearly(tmp_path):
+    good = _saved(tmp_path)
+    noise = tmp_path / "noise.npz"
+    noise.write_bytes(np.random.default_rng(0).bytes(4096))
+    _refused(noise, "cannot be read as a warpdem checkpoint")
+    foreign = tmp_path / "foreign.npz"
+    np.savez(foreign, x=np.zeros(3))
+    _refused(foreign, "is not a warpdem checkpoint")
+    raw = good.read_bytes()
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes(raw[: len(raw) // 2])
+    _refused(truncated, "cannot be read")
+    reference = wd.Simulation(_scenes(), device=DEVICE)
+    reference.load_checkpoint(good)
+    refused = 0
+    for k, offset in enumerate(range(0, len(raw), max(1, len(raw) // 40))):
+        flipped = bytearray(raw)
+        flipped[offset] ^= 0xFF
+        bad = tmp_path / f"flipped{k}.npz"
+        bad.write_bytes(bytes(flipped))
+        sim = wd.Simulation(_scenes(), device=DEVICE)
+        try:
+            sim.load_checkpoint(bad)
+        except wd.CheckpointError as e:
+            assert re.search("cannot be read|damaged|is not a warpdem checkpoint|older warpdem", str(e)), str(e)
+            refused += 1
+            continue
+        # a flipped byte that reaches no data (a zip header's time stamp, say) leaves the same run
+        np.testing.assert_array_equal(sim.state_arrays.body_x.numpy(), reference.state_arrays.body_x.numpy())
+        assert sim.step_count == reference.step_count
+    assert refused >= 30
+
+
+def test_checkpoints_with_wrong_arrays_are_refused_before_use(tmp_path):
+    good = _saved(tmp_path)
+    with np.load(good) as data:
+        body_x, wall_spring, pair_j = data["body_x"], data["wall_spring"], data["pair_j"]
+        wall_start = data["wall_start"]
+    cases = {
+        "short_body_x": ({}, {"body_x": body_x[:-1]}, "body_x has shape"),
+        "wall_spring": ({}, {"wall_spring": wall_spring[:, :1]}, "wall_spring has shape"),
+        "pair_j": ({}, {"pair_j": pair_j + 10**6}, "names spheres outside"),
+        "nan_wall_start": ({}, {"wall_start": np.where(np.arange(len(wall_start)) == 0, np.nan, wall_start)},
+                           "wall_start holds non-finite"),
+        "capacity": ({}, {"capacity": np.array(10**6)}, "capacity must be one integer"),
+        "steps": ({"steps": 10**12}, {}, "steps .* is not a step count"),
+        "runs": ({"runs": []}, {}, "factory runs"),
+    }
+    for name, (meta, arrays, match) in cases.items():
+        _refused(_rewrite(good, tmp_path / f"{name}.npz", meta, **arrays), match)
+
+
+def test_a_scenario_checkpoint_with_a_damaged_phase_is_refused(tmp_path):
+    path = tmp_path / "tiny.npz"
+    with pytest.raises(wd.scenarios.RunPaused):
+        wd.scenarios.cylinder_lift(preset="tiny", device=DEVICE, progress=False, checkpoint=path, wall_limit=0.2)
+    with np.load(path) as data:
+        meta = json.loads(bytes(data["meta"]).decode())
+    extra = meta["extra"]
+    extra["worlds"][0]["phase"] = "bogus"
+    bad = _rewrite(path, tmp_path / "bogus.npz", {"extra": extra})
+    with pytest.raises(wd.CheckpointError, match="phase must be one of fill, lift, settle, done, got 'bogus'"):
+        wd.scenarios.cylinder_lift(preset="tiny", device=DEVICE, progress=False, checkpoint=bad)
+
+
+def test_a_checkpoint_resumed_as_another_run_is_refused_naming_the_difference(tmp_path):
+    path = tmp_path / "tiny.npz"
+    with pytest.raises(wd.scenarios.RunPaused):
+        wd.scenarios.cylinder_lift(preset="tiny", seed=1, device=DEVICE, progress=False, checkpoint=path,
+                                   wall_limit=0.2)
+    with pytest.raises(wd.CheckpointError, match=r"seeds.0: 1 in the saved run, 0 here"):
+        wd.scenarios.cylinder_lift(preset="tiny", seed=0, device=DEVICE, progress=False, checkpoint=path)
+    with pytest.raises(wd.CheckpointError, match=r"stem_stem_static_friction: 0.4 in the saved run, 0.2 here"):
+        wd.scenarios.cylinder_lift({"stem_stem_static_friction": 0.2}, preset="tiny", seed=1, device=DEVICE,
+                                   progress=False, checkpoint=path)
+    sim_other = wd.Simulation(_scenes()[::-1], device=DEVICE)
+    with pytest.raises(wd.CheckpointError, match="is of another run"):
+        sim_other.load_checkpoint(_saved(tmp_path))

@@ -89,6 +89,26 @@ def test_cli_refuses_bad_parameters(args, message):
         cli.main(["pile", "--preset", "tiny"] + args)
 
 
+def test_cli_checks_its_outputs_and_limits_before_the_run(tmp_path, monkeypatch):
+    """Each of these would have lost a whole run (or hung, or traced back): refused before any work."""
+    started = []
+    monkeypatch.setattr(wd.scenarios, "cylinder_lift", lambda *a, **k: started.append(1))
+    not_a_folder = tmp_path / "file"
+    not_a_folder.write_text("")
+    cases = [
+        (["--out", str(not_a_folder / "r.json")], "--out .*: the folder .* does not exist"),
+        (["--checkpoint", str(tmp_path / "missing" / "c.npz")], "--checkpoint .*: the folder .* does not exist"),
+        (["--rerun", str(not_a_folder / "r.rrd")], "--rerun .*: the folder .* does not exist"),
+        (["--wall-limit", "5"], "--wall-limit needs --checkpoint"),
+        (["--wall-limit", "nan", "--checkpoint", str(tmp_path / "c.npz")], "--wall-limit must be a finite number"),
+        (["--wall-limit", "-1", "--checkpoint", str(tmp_path / "c.npz")], "--wall-limit must be a finite number"),
+    ]
+    for args, message in cases:
+        with pytest.raises(SystemExit, match=message):
+            cli.main(["pile", "--preset", "tiny", "--device", DEVICE, "--quiet"] + args)
+    assert not started
+
+
 def test_scenario_refuses_bad_parameters():
     with pytest.raises(ValueError, match="unknown parameter 'poisson'"):
         wd.scenarios.cylinder_lift({"poisson": 0.3}, preset="tiny")

@@ -52,6 +52,8 @@ def save_checkpoint(sim, path, extra: dict | None = None, extra_arrays: dict | N
     d = sim.state_dict()
     arrays = dict(d["state"])
     arrays["spawner_active"] = d["spawner"]["active"]
+    for k, v in (d["energy"] or {}).items():
+        arrays[f"energy_{k}"] = v
     for k, v in (extra_arrays or {}).items():
         arrays[f"extra_{k}"] = np.asarray(v)
     meta = {"format": FORMAT_VERSION, "identity": sim.model.identity, "steps": d["steps"], "dt": d["dt"],
@@ -168,5 +170,14 @@ def _validated(sim, path, meta: dict, arrays: dict) -> dict:
             raise bad(f"factory run {k}'s record is damaged ({type(e).__name__}: {e})") from None
         if not ok:
             raise bad(f"factory run {k}'s record is inconsistent (placed, times, next try or its bodies)")
+    energy = None
+    if here["energy"] is not None:
+        energy = {}
+        for k, want in here["energy"].items():
+            got = arrays.get(f"energy_{k}")
+            if got is None or got.shape != want.shape or got.dtype != want.dtype or not np.all(np.isfinite(got)):
+                raise bad(f"the energy record energy_{k} is missing or damaged")
+            energy[k] = got
     state = {name: arrays[name] for name in (*RUN_ARRAYS, *_HISTORY)}
-    return {"state": state, "spawner": {"active": active, "runs": runs}, "steps": steps, "dt": meta["dt"]}
+    return {"state": state, "spawner": {"active": active, "runs": runs}, "energy": energy, "steps": steps,
+            "dt": meta["dt"]}

@@ -17,8 +17,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -78,12 +82,48 @@ def _parse_set(items) -> dict[str, float]:
     return params
 
 
+def _writable(option: str, path) -> None:
+    """SystemExit naming ``option`` unless a file can be created beside ``path`` (checked before any work)."""
+    folder = Path(path).expanduser().resolve().parent
+    if not folder.is_dir():
+        raise SystemExit(f"warpdem pile: {option} {path}: the folder {folder} does not exist")
+    try:
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".warpdem-check-"):
+            pass
+    except OSError as e:
+        raise SystemExit(f"warpdem pile: {option} {path}: cannot write in {folder} ({e.strerror})") from None
+
+
+def _write_atomically(path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder, renamed over it."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.resolve().parent, prefix=f".{path.name}.")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+
+
+def _check_outputs(args) -> None:
+    """Every output and limit of ``warpdem pile``, before the run starts."""
+    _writable("--out", args.out)
+    if args.checkpoint is not None:
+        _writable("--checkpoint", args.checkpoint)
+    if args.rerun not in (None, "spawn"):
+        _writable("--rerun", args.rerun)
+    if args.wall_limit is not None:
+        if args.checkpoint is None:
+            raise SystemExit("warpdem pile: --wall-limit needs --checkpoint PATH (the run is saved there to continue)")
+        if not (math.isfinite(args.wall_limit) and args.wall_limit > 0):
+            raise SystemExit(f"warpdem pile: --wall-limit must be a finite number of seconds > 0, got {args.wall_limit}")
+
+
 def _pile(args) -> int:
     import warp as wp
 
     from . import scenarios
 
     wp.config.log_level = wp.LOG_WARNING
+    _check_outputs(args)
     try:
         params = scenarios.resolve_parameters(_parse_set(args.set))
         preset = scenarios.PRESETS[args.preset]
@@ -108,8 +148,7 @@ def _pile(args) -> int:
     print(f"angle of repose: {result.angle:.2f} deg (sectors {sectors}; spread {result.spread:.2f} deg), "
           f"pile {result.pile_height * 1e3:.1f} mm high, {result.pile_radius * 1e3:.1f} mm radius; "
           f"{result.simulated_time:.3f} s simulated in {result.wall_time:.1f} s on {result.device}")
-    with open(args.out, "w") as fh:
-        fh.write(result.to_json(indent=2))
+    _write_atomically(args.out, result.to_json(indent=2))
     print(f"result written to {args.out}" + (f"; rerun recording {args.rerun}" if args.rerun else ""))
     return 0
 

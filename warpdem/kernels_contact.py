@@ -6,7 +6,9 @@ list (``kernels_neighbors``), updated in place: no thread writes another's data 
 touch forces. A pair is evaluated in its canonical orientation (a = min(i, j), b = max(i, j)) by
 both of its spheres, so the two copies of force and displacement agree bit for bit and momentum is
 conserved. A pair that does not touch has its displacement set to zero (the contact has ended).
-Wall contacts keep one displacement per (sphere, wall of its world).
+Wall contacts keep one displacement per (sphere, wall of its world); the work moving walls do on
+the spheres is summed per world (``wall_work``, float64 atomics: a diagnostic for the energy check,
+which no force reads).
 """
 
 from __future__ import annotations
@@ -77,6 +79,7 @@ def sphere_contacts(
     sphere_force: wp.array(dtype=wp.vec3f),
     sphere_torque: wp.array(dtype=wp.vec3f),
     sphere_rolling: wp.array(dtype=wp.float32),
+    wall_work: wp.array(dtype=wp.float64),
 ):
     t = wp.tid()
     if status[0] != OK:
@@ -147,6 +150,9 @@ def sphere_contacts(
         f, s_new, fn = hertz_mindlin(n, overlap, v_c, wall_spring[i, slot], dt, pair_e_star[k], pair_g_star[k],
                                      r_i, wp.float32(m_i), pair_beta[k], pair_mu_s[k])
         wall_spring[i, slot] = s_new
+        v_wall = wall_velocity[wall]
+        if v_wall[0] != 0.0 or v_wall[1] != 0.0 or v_wall[2] != 0.0:  # a moving wall's work on the sphere, J
+            wp.atomic_add(wall_work, world, wp.float64(wp.dot(f, v_wall)) * wp.float64(dt))
         if overlap > overlap_limit * r_i:
             raise_status(status, DEEP_OVERLAP, world, step[0], body_local[b_i])
         arm = wp.vec3f(x_c - com_i)
@@ -194,7 +200,7 @@ def launch_sphere_contacts(model: Model, state: State, dt: float, overlap_limit:
         m.pair_e_star, m.pair_g_star, m.pair_beta, m.pair_mu_s, m.pair_mu_r,
         m.world_wall_start, m.wall_shape, s.wall_origin, s.wall_velocity, m.wall_material,
         nl.current, nl.order, nl.count, nl.nbr, nl.spring, nl.wall_spring,
-    ], outputs=[s.sphere_force, s.sphere_torque, s.sphere_rolling])
+    ], outputs=[s.sphere_force, s.sphere_torque, s.sphere_rolling, s.wall_work])
 
 
 def launch_placement_overlaps(model: Model, state: State, grid: wp.HashGrid, world: int, spheres: np.ndarray,

@@ -94,7 +94,9 @@ class Model:
         self._build_bodies(scenes)
         self._build_tables(scenes)
         self._build_walls(scenes)
-        self.min_rayleigh_step = min(self._rayleigh_steps(s) for s in scenes)
+        #: each world's smallest Rayleigh step over its particle materials, s
+        self.world_rayleigh_steps = np.array([self._rayleigh_steps(s) for s in scenes])
+        self.min_rayleigh_step = float(self.world_rayleigh_steps.min())
 
     # -- bodies and spheres ------------------------------------------------------------------------
     def _build_bodies(self, scenes):
@@ -197,6 +199,7 @@ class Model:
                         tables["mu_r"][wi, a, b] = it.rolling_friction
         for k, v in tables.items():
             setattr(self, f"pair_{k}", wp.array(v.ravel(), dtype=wp.float32, device=self.device))
+        self.pair_e_star_host = tables["e_star"]  # (W, M, M), Pa
 
     # -- walls -----------------------------------------------------------------------------------------
     def _build_walls(self, scenes):

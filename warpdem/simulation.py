@@ -18,6 +18,7 @@ import numpy as np
 import warp as wp
 
 from ._checks import real_in
+from .energy import EnergyBudget
 from .errors import ContactCapacityError, SimulationError
 from .kernels_bodies import launch_integrate_bodies, launch_spheres_from_bodies
 from .kernels_contact import launch_sphere_contacts
@@ -26,17 +27,20 @@ from .kernels_status import (CONTACT_OVERFLOW, DEEP_OVERLAP, NON_FINITE, OK, RUN
                              launch_advance_clock)
 from .kernels_walls import device_time, launch_update_walls
 from .model import Model
+from .overlaps import initial_contacts
 from .scene import Scene
 from .spawner import Spawner
 from .state import MAX_CAPACITY, State, WorldState, kinetic_energies, world_states
 
-__all__ = ["Simulation", "default_device"]
+__all__ = ["MAX_RAYLEIGH_FRACTION", "Simulation", "default_device"]
 
 _CAUSES = {
     NON_FINITE: "the state became non-finite (NaN or inf): the time step is likely too large for the stiffness",
     RUNAWAY_SPEED: "a body exceeded max_speed: the run is exploding (time step too large or bodies created overlapping)",
     DEEP_OVERLAP: "an overlap exceeded overlap_limit of a sphere radius: contacts too soft or bodies created overlapping",
 }
+#: the largest time step, as a fraction of a world's Rayleigh step, accepted without allow_large_dt
+MAX_RAYLEIGH_FRACTION = 0.4
 _SEGMENT_STEPS = 10  # steps per segment (one grid build, at most one list rebuild, one captured graph)
 _MAX_CELLS = {"cpu": 1 << 21, "cuda": 1 << 23}
 
@@ -53,8 +57,18 @@ class Simulation:
         scenes: a :class:`Scene` or a list of them; each is an independent world.
         device: Warp device ("cpu", "cuda", "cuda:0"); default CUDA when present, else CPU.
         dt: time step in s; default ``rayleigh_fraction`` times the smallest Rayleigh step over the
-            particle materials of all worlds.
-        rayleigh_fraction: fraction of the Rayleigh step, in (0, 1] (EDEM's "20 %" is 0.2).
+            particle materials of all worlds. A ``dt`` above :data:`MAX_RAYLEIGH_FRACTION` (40 %) of any
+            world's Rayleigh step is refused unless ``allow_large_dt=True`` (beyond it a Hertz impact
+            gains energy: a ball dropped at 1 m/s with e = 0.5 rebounds at 1.5 m/s at 100 %).
+        rayleigh_fraction: fraction of the Rayleigh step, in (0, 0.4] (EDEM's "20 %" is 0.2).
+        allow_large_dt: accept a ``dt`` above 40 % of a world's Rayleigh step (knowingly).
+        max_initial_overlap: the deepest overlap, as a fraction of the smaller radius, that particles
+            placed by the scene (not by factories) may start with, in [0, 0.5]; deeper raises ValueError
+            naming the world and the bodies (such overlaps throw bodies apart at tens of m/s).
+        energy_tolerance: a world whose kinetic and potential energy exceeds the energy put into it
+            (:mod:`warpdem.energy`) by more than this fraction of it is stopped with
+            :class:`~warpdem.SimulationError` (checked every ``check_interval`` steps); None turns the
+            check off.
         contact_capacity: initial neighbour-list slots per sphere (grows when full).
         skin: neighbour-list skin as a multiple of the smallest sphere radius (>= 0): pairs closer
             than this are listed, and the list is rebuilt once a sphere has moved a quarter of it.
@@ -69,13 +83,20 @@ class Simulation:
     """
 
     def __init__(self, scenes, device=None, *, dt=None, rayleigh_fraction=0.2, contact_capacity=12,
-                 skin=0.5, cell_size_factor=2.5, max_speed=100.0, overlap_limit=0.5, check_interval=200, use_graphs=True):
+                 skin=0.5, cell_size_factor=2.5, max_speed=100.0, overlap_limit=0.5, check_interval=200, use_graphs=True,
+                 allow_large_dt=False, max_initial_overlap=0.1, energy_tolerance=0.05):
         if isinstance(scenes, Scene):
             scenes = [scenes]
         scenes = list(scenes)
         wp.init()
         self.device = wp.get_device(device if device is not None else default_device())
-        self.rayleigh_fraction = real_in("rayleigh_fraction", rayleigh_fraction, 0.0, 1.0, low_open=True, high_open=False)
+        self.rayleigh_fraction = real_in("rayleigh_fraction", rayleigh_fraction, 0.0, MAX_RAYLEIGH_FRACTION,
+                                         low_open=True, high_open=False)
+        max_initial_overlap = real_in("max_initial_overlap", max_initial_overlap, 0.0, 0.5, low_open=False,
+                                      high_open=False)
+        if energy_tolerance is not None:
+            energy_tolerance = real_in("energy_tolerance", energy_tolerance, 0.0, math.inf, low_open=True,
+                                       high_open=True)
         skin_factor = real_in("skin", skin, 0.0, math.inf, low_open=False, high_open=True)
         self.cell_size_factor = real_in("cell_size_factor", cell_size_factor, 1.0, math.inf, low_open=False, high_open=True)
         self.max_speed = real_in("max_speed", max_speed, 0.0, math.inf, low_open=True, high_open=True)
@@ -88,6 +109,21 @@ class Simulation:
             self.dt = self.rayleigh_fraction * self.rayleigh_time_step
         else:
             self.dt = real_in("dt", dt, 0.0, math.inf, low_open=True, high_open=True)
+            fractions = self.dt / self.model.world_rayleigh_steps
+            w = int(np.argmax(fractions))
+            if fractions[w] > MAX_RAYLEIGH_FRACTION and not allow_large_dt:
+                raise ValueError(
+                    f"dt = {self.dt:.4g} s is {fractions[w]:.0%} of world {w}'s Rayleigh step "
+                    f"({self.model.world_rayleigh_steps[w]:.4g} s); it must be at most {MAX_RAYLEIGH_FRACTION:.0%} "
+                    f"(larger steps gain energy at impacts); pass allow_large_dt=True to run it anyway")
+        contacts = initial_contacts(self.model)
+        for w, c in enumerate(contacts):
+            if c.depth > max_initial_overlap:
+                raise ValueError(f"world {w}: {c.where} start overlapping by {c.depth:.3g} of the smaller sphere "
+                                 f"radius, more than max_initial_overlap = {max_initial_overlap:g}: place them "
+                                 f"apart (the stored elastic energy would throw them out)")
+        self.energy = None if energy_tolerance is None else EnergyBudget(
+            self.model, [c.elastic_energy for c in contacts], energy_tolerance)
         self.state_arrays = State(self.model, capacity)
         self.spawner = Spawner(self.model)
         self.skin = skin_factor * self.model.min_radius
@@ -167,7 +203,8 @@ class Simulation:
         ``steps`` and ``dt`` (s). :meth:`load_state_dict` on a simulation of the same scenes continues
         from it bit for bit on the same device."""
         return {"state": self.state_arrays.state_dict(), "spawner": self.spawner.state_dict(),
-                "steps": self._steps, "dt": self.dt}
+                "energy": None if self.energy is None else self.energy.state_dict(), "steps": self._steps,
+                "dt": self.dt}
 
     def load_state_dict(self, d: dict) -> None:
         """Restore what :meth:`state_dict` returned; ValueError if it was made with another time step."""
@@ -177,6 +214,8 @@ class Simulation:
         self._graphs.clear()  # the list arrays may be new
         self._steps = int(d["steps"])
         self.spawner.load_state_dict(d["spawner"])
+        if self.energy is not None and d.get("energy") is not None:
+            self.energy.load_state_dict(d["energy"])
         wp.synchronize_device(self.device)
 
     def save_checkpoint(self, path, extra: dict | None = None, extra_arrays: dict | None = None):
@@ -251,7 +290,10 @@ class Simulation:
     def _run_factories(self):
         """Create the factory bodies due now, placed against the current spheres and walls."""
         self._update_spheres()
-        self.spawner.create(self.time, self.state_arrays, self.grid, self.cell_size, retry=self.check_interval * self.dt)
+        ids, coms, velocities = self.spawner.create(self.time, self.state_arrays, self.grid, self.cell_size,
+                                                    retry=self.check_interval * self.dt)
+        if self.energy is not None:
+            self.energy.created(ids, coms, velocities)
 
     def _run_steps(self, n: int) -> None:
         """Launch ``n`` steps in segments of ``self._segment`` steps (a shorter one last), each a
@@ -295,6 +337,8 @@ class Simulation:
         self._steps = int(s.step.numpy()[0])
         status = s.status.numpy()
         if status[0] == OK:
+            if self.energy is not None:
+                self.energy.check(s, self._steps)
             self._clean_chunks += 1
             if self._clean_chunks >= 20 and self._segment < _SEGMENT_STEPS:
                 self._segment = min(_SEGMENT_STEPS, 2 * self._segment)

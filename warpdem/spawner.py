@@ -73,16 +73,17 @@ class Spawner:
             r.next_try = saved["next_try"] if saved["next_try"] is not None else np.inf
             r.rng.bit_generator.state = saved["rng"]
 
-    def create(self, time: float, state, grid: wp.HashGrid, cell_size: float, retry: float) -> int:
+    def create(self, time: float, state, grid: wp.HashGrid, cell_size: float, retry: float):
         """Create the bodies due at ``time`` that fit, for the runs whose next try has come; a run that
         could not place a due body tries again ``retry`` s later. Poses are tested against the existing
         spheres by ``grid`` (built here on the current spheres, cells of ``cell_size`` m, once per round:
-        the spheres do not move within it). Returns how many were created."""
+        the spheres do not move within it). Returns the created bodies' indices, centres of mass (m) and
+        velocities (m/s)."""
         eps = 1e-12 + 1e-9 * abs(time)
         due = [r for r in self.runs
                if not r.report.done and r.next_try <= time + eps and r.report.placed < r.factory.due(time + eps)]
         if not due:
-            return 0
+            return [], [], []
         m = self.model
         built = []
 
@@ -122,7 +123,7 @@ class Spawner:
                 r.next_try = r.factory.due_time(r.report.placed) if not r.report.done else np.inf
         if ids:
             launch_activate_bodies(m, state, ids, coms, quats, vels)
-        return len(ids)
+        return ids, coms, vels
 
     @staticmethod
     def _find_pose(r: _Run, near: "_Neighbourhood", com_local, extent: float, wall_specs, wall_origins,

@@ -16,7 +16,8 @@ __all__ = ["MAX_CAPACITY", "RUN_ARRAYS", "NeighborList", "State", "WorldState", 
 MAX_CAPACITY = 1024
 
 #: the State arrays that a run's continuation depends on, beside the contact history
-RUN_ARRAYS = ("body_x", "body_q", "body_v", "body_w", "body_active", "sphere_group", "wall_start", "wall_stop", "step")
+RUN_ARRAYS = ("body_x", "body_q", "body_v", "body_w", "body_active", "sphere_group", "wall_start", "wall_stop", "step",
+              "wall_work")
 
 
 class NeighborList:
@@ -118,6 +119,7 @@ class State:
         self.wall_start = wp.array(model.wall_start.numpy(), dtype=wp.float64, device=d)
         self.wall_stop = wp.array(model.wall_stop.numpy(), dtype=wp.float64, device=d)
         self.step = wp.zeros(1, dtype=wp.int32, device=d)
+        self.wall_work = wp.zeros(model.num_worlds, dtype=wp.float64, device=d)  # J, per world, since the start
         self.status = wp.zeros(4, dtype=wp.int32, device=d)
         self.needed = wp.zeros(1, dtype=wp.int32, device=d)
 

@@ -1,0 +1,92 @@
+"""Unstable physics stops: a time step too large for a world's stiffness, deep initial overlaps, and a
+world that gains energy it was not given (each world of a batch on its own)."""
+
+import numpy as np
+import pytest
+
+import warpdem as wd
+from helpers import DEVICE, ball_scene
+
+BALL = wd.MultiSphere([[0.0, 0.0, 0.0]], [5e-3])
+
+
+def _dropped_ball(speed=1.0, restitution=0.5, material=None):
+    scene = ball_scene(restitution=restitution, friction=0.3, gravity=(0, 0, -9.81))
+    if material is not None:
+        scene.add_material("glass", material)
+    scene.add_particles(BALL, "glass", positions=[[0, 0, 0.0052]], velocities=[[0, 0, -speed]])
+    return scene
+
+
+def test_a_time_step_above_forty_percent_of_any_worlds_rayleigh_step_is_refused():
+    soft, stiff = _dropped_ball(), _dropped_ball(material=wd.Material(poisson=0.25, shear_modulus=2e9, density=2500.0))
+    rayleigh_soft = wd.Simulation(soft, device=DEVICE).rayleigh_time_step
+    # a step that is 20 % of the soft world's Rayleigh step is 200 % of the stiff one's (G x 100 -> step / 10)
+    with pytest.raises(ValueError, match=r"world 1's Rayleigh step .* at most 40%.*allow_large_dt"):
+        wd.Simulation([soft, stiff], device=DEVICE, dt=0.2 * rayleigh_soft)
+    with pytest.raises(ValueError, match=r"rayleigh_fraction must lie in \(0, 0.4\]"):
+        wd.Simulation(soft, device=DEVICE, rayleigh_fraction=0.5)
+    sim = wd.Simulation(soft, device=DEVICE, dt=0.4 * rayleigh_soft)
+    assert sim.dt == pytest.approx(0.4 * rayleigh_soft)
+
+
+@pytest.mark.parametrize("k", [2.0, 5.0, 10.0])
+def test_a_world_that_gains_energy_stops_naming_the_world_and_step(k):
+    """dt = k Rayleigh steps of world 1, allowed knowingly: its impact gains energy; world 0 runs at 20 %."""
+    rayleigh = wd.Simulation(_dropped_ball(), device=DEVICE).rayleigh_time_step
+    stiff = wd.Material(poisson=0.25, shear_modulus=2e7 * (5 * k) ** 2, density=2500.0)  # step / (5 k)
+    sim = wd.Simulation([_dropped_ball(), _dropped_ball(material=stiff)], device=DEVICE, dt=0.2 * rayleigh,
+                        allow_large_dt=True, check_interval=5)
+    assert sim.dt / sim.model.world_rayleigh_steps[1] == pytest.approx(k)
+    with pytest.raises(wd.SimulationError, match=r"world 1, step \d+, body -1: energy gain") as err:
+        sim.step(int(5e-3 / sim.dt))
+    assert err.value.world == 1 and err.value.step > 0
+
+
+def test_a_stable_elastic_bounce_keeps_within_its_energy():
+    sim = wd.Simulation(_dropped_ball(restitution=1.0), device=DEVICE, check_interval=50)
+    sim.step(int(0.05 / sim.dt))  # several bounces at e = 1: no energy gain is reported
+    mech, budget = sim.energy.energies(sim.state_arrays)
+    assert mech[0] == pytest.approx(budget[0], rel=0.02)
+    assert mech[0] <= budget[0] * (1 + sim.energy.tolerance)
+
+
+def test_moving_wall_work_counts_as_given_energy():
+    """A plane pushing a ball upwards does positive work: the ball gains energy and no error is raised."""
+    scene = ball_scene(restitution=0.5, friction=0.3, gravity=(0, 0, -9.81))
+    scene.add_particles(BALL, "glass", positions=[[0, 0, 0.0051]])
+    scene.walls.clear()
+    scene.add_wall(wd.Plane(point=(0, 0, 0), normal=(0, 0, 1)), material="steel", velocity=(0, 0, 0.2))
+    sim = wd.Simulation(scene, device=DEVICE, check_interval=20)
+    sim.step(int(0.02 / sim.dt))
+    _, budget = sim.energy.energies(sim.state_arrays)
+    work = float(sim.state_arrays.wall_work.numpy()[0])
+    assert work > 0 and budget[0] == pytest.approx(work, rel=1e-9)
+    assert sim.state().centers_of_mass[0][2] > 0.0051 + 0.2 * 0.015  # lifted with the plane
+
+
+@pytest.mark.parametrize("depth", [0.3, 0.49])
+def test_deep_initial_overlaps_of_placed_particles_are_refused(depth):
+    scene = ball_scene(gravity=(0, 0, -9.81))
+    r = 1e-3
+    scene.add_particles(wd.MultiSphere([[0, 0, 0]], [r]), "glass", positions=[[0, 0, 0.01], [0, 0, 0.01 + 2 * r - depth * r]])
+    with pytest.raises(ValueError, match=rf"world 0: bodies 0 and 1 start overlapping by {depth:g} of the smaller"):
+        wd.Simulation(scene, device=DEVICE)
+    into_floor = ball_scene(gravity=(0, 0, -9.81))
+    into_floor.add_particles(wd.MultiSphere([[0, 0, 0]], [r]), "glass", positions=[[0, 0, r * (1 - depth)]])
+    with pytest.raises(ValueError, match=r"world 0: body 0 and wall 0 start overlapping"):
+        wd.Simulation(into_floor, device=DEVICE)
+    assert wd.Simulation(scene, device=DEVICE, max_initial_overlap=0.5).num_worlds == 1  # allowed knowingly
+
+
+def test_shallow_initial_overlaps_count_as_given_elastic_energy():
+    scene = ball_scene(restitution=1.0, friction=0.0, gravity=(0, 0, 0))
+    r = 1e-3
+    scene.add_particles(wd.MultiSphere([[0, 0, 0]], [r]), "glass", positions=[[0, 0, 0.01], [0, 0, 0.01 + 1.95 * r]])
+    sim = wd.Simulation(scene, device=DEVICE, check_interval=20)
+    e_star = sim.model.pair_e_star_host[0, 0, 0]
+    expected = 8 / 15 * e_star * np.sqrt(r / 2) * (0.05 * r) ** 2.5
+    assert sim.energy.given[0] == pytest.approx(expected, rel=1e-9)
+    sim.step(2000)  # the pair springs apart with about that energy, and no error
+    ke = sim.kinetic_energy()[0]
+    assert 0.5 * expected < ke <= expected * 1.05
