@@ -69,16 +69,17 @@ def _settle(args) -> int:
     return 0
 
 
-def _parse_set(items) -> dict[str, float]:
+def parse_set(items, prog: str = "warpdem pile") -> dict[str, float]:
+    """``--set NAME=VALUE`` items as a dict of floats (SystemExit naming the item otherwise)."""
     params = {}
     for item in items or []:
         name, sep, value = item.partition("=")
         if not sep:
-            raise SystemExit(f"warpdem pile: --set takes NAME=VALUE, got {item!r}")
+            raise SystemExit(f"{prog}: --set takes NAME=VALUE, got {item!r}")
         try:
             params[name.strip()] = float(value)
         except ValueError:
-            raise SystemExit(f"warpdem pile: --set {name}: {value!r} is not a number") from None
+            raise SystemExit(f"{prog}: --set {name}: {value!r} is not a number") from None
     return params
 
 
@@ -125,7 +126,7 @@ def _pile(args) -> int:
     wp.config.log_level = wp.LOG_WARNING
     _check_outputs(args)
     try:
-        params = scenarios.resolve_parameters(_parse_set(args.set))
+        params = scenarios.resolve_parameters(parse_set(args.set))
         preset = scenarios.PRESETS[args.preset]
     except ValueError as e:
         raise SystemExit(f"warpdem pile: {e}") from None
