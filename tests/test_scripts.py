@@ -27,7 +27,7 @@ from warpdem.shapes import hollow_stem
 from warpdem.study import MEASURED_ANGLE
 
 SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
-NAMES = ["bench", "optimize_angle", "profile_step", "reanalyse_study_tables", "reproduce_study", "scaling"]
+NAMES = ["bench", "noise_budget", "optimize_angle", "profile_step", "reanalyse_study_tables", "reproduce_study", "scaling"]
 SPHERES_PER_STEM = hollow_stem().sphere_count  # the bench's bed: study stems of 308 spheres
 
 
@@ -235,3 +235,31 @@ def test_reproduce_study_stand_in(script, tmp_path, capsys):
     db = sqlite3.connect(tmp_path / "campaign.sqlite")
     assert db.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == len(runs)
     db.close()
+
+
+def test_noise_budget_tiny(script, tmp_path, capsys):
+    """Two seeds as two worlds: the summary is the statistics of the worlds' angles, and each world is the
+    run of its seed alone (bit for bit on the CPU)."""
+    out, piles = tmp_path / "budget.json", tmp_path / "piles.npz"
+    code = script("noise_budget").main(["--preset", "tiny", "--replicates", "2", "--override", "stems=12", "--seed", "3",
+                                        "--set", "stem_stem_static_friction=0.5", "--device", DEVICE, "--quiet",
+                                        "--out", str(out), "--piles", str(piles)])
+    assert code == 0
+    text = capsys.readouterr().out
+    d = json.loads(out.read_text())
+    angles = [r["angle"] for r in d["runs"]]
+    assert d["seeds"] == [3, 4] and d["preset"] == "tiny[stems=12]" and d["preset_settings"]["stems"] == 12
+    assert d["params"]["stem_stem_static_friction"] == 0.5 and d["params"]["stem_poisson"] == 0.35
+    assert d["summary"]["mean"] == pytest.approx(np.mean(angles)) and d["summary"]["sd"] == pytest.approx(np.std(angles, ddof=1))
+    assert f"replicate SD {np.std(angles, ddof=1):.2f} deg" in text
+    import dataclasses
+
+    from warpdem.scenarios import cylinder_lift
+    alone = cylinder_lift({"stem_stem_static_friction": 0.5}, preset=dataclasses.replace(PRESETS["tiny"], stems=12),
+                          seed=4, device=DEVICE, progress=False)
+    if DEVICE == "cpu":
+        assert alone.angle == angles[1]
+    with np.load(piles) as p:
+        assert list(p["seeds"]) == [3, 4] and p["x1"].shape == alone.final_state.sphere_positions.shape
+    with pytest.raises(SystemExit, match="--override takes FIELD=VALUE"):
+        script("noise_budget").main(["--preset", "tiny", "--override", "colour=3"])
