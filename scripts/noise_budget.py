@@ -10,8 +10,8 @@ sets the study's claimed optimum) and reports each world's angle and sector angl
 replicate SD, the 95 % t-interval of the mean, the variance between seeds and between sectors of
 one pile (:func:`warpdem.replicates.summarize`), and the wall time (in all and per world).
 ``--override FIELD=VALUE`` changes a field of the preset (e.g. ``stiffness_scale=0.1``, ``stems=250``)
-and names the variant after it. ``--piles`` keeps every world's final spheres (float32) so the piles
-can be measured again later by other methods. With ``--checkpoint`` a run cut off by ``--wall-limit``
+and names the variant after it. ``--piles`` keeps every world's final pile (each stem's pose, :mod:`warpdem.piles`) so
+the piles can be measured again later by other methods. With ``--checkpoint`` a run cut off by ``--wall-limit``
 (exit code 3) continues where it stopped when run again with the same arguments.
 
 Tiny mode on a CPU (a few seconds):
@@ -32,8 +32,9 @@ import numpy as np
 
 import warpdem as wd
 from warpdem.cli import parse_set
+from warpdem.piles import save_piles
 from warpdem.replicates import summarize
-from warpdem.scenarios import PRESETS, RunPaused, cylinder_lift_batch
+from warpdem.scenarios import PRESETS, RunPaused, cylinder_lift_batch, stem_template
 from warpdem.study import STUDY_OPTIMUM, STUDY_SPACE
 
 
@@ -113,11 +114,7 @@ def main(argv=None) -> int:
             json.dump(record, fh, indent=2)
         print(f"written to {args.out}")
     if args.piles:
-        arrays = {}
-        for i, r in enumerate(results):
-            arrays[f"x{i}"] = r.final_state.sphere_positions.astype(np.float32)
-            arrays[f"r{i}"] = r.final_state.sphere_radii.astype(np.float32)
-        np.savez_compressed(args.piles, seeds=np.array(seeds), **arrays)
+        save_piles(args.piles, [r.final_state for r in results], stem_template(pr), seeds)
         print(f"final piles written to {args.piles}")
     return 0
 

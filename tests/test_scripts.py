@@ -259,7 +259,9 @@ def test_noise_budget_tiny(script, tmp_path, capsys):
                           seed=4, device=DEVICE, progress=False)
     if DEVICE == "cpu":
         assert alone.angle == angles[1]
-    with np.load(piles) as p:
-        assert list(p["seeds"]) == [3, 4] and p["x1"].shape == alone.final_state.sphere_positions.shape
+    from warpdem.piles import load_piles
+    x, r = load_piles(piles)[1]
+    np.testing.assert_allclose(x, alone.final_state.sphere_positions, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(r, alone.final_state.sphere_radii)
     with pytest.raises(SystemExit, match="--override takes FIELD=VALUE"):
         script("noise_budget").main(["--preset", "tiny", "--override", "colour=3"])

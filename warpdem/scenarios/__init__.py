@@ -1,7 +1,8 @@
 """Ready-made laboratory tests: the cylinder-lifting angle of repose."""
 
-from .cylinder_lift import PileResult, RunPaused, build_scene, cylinder_lift, cylinder_lift_batch, resolve_parameters
+from .cylinder_lift import (PileResult, RunPaused, build_scene, cylinder_lift, cylinder_lift_batch, resolve_parameters,
+                            stem_template)
 from .presets import PRESETS, Preset
 
 __all__ = ["PRESETS", "PileResult", "Preset", "RunPaused", "build_scene", "cylinder_lift", "cylinder_lift_batch",
-           "resolve_parameters"]
+           "resolve_parameters", "stem_template"]

@@ -33,7 +33,7 @@ from ..walls import Cylinder, Plane
 from .phases import MEASURE, START_LIFT, STOP_LIFT, Observation, WorldPhases
 from .presets import PRESETS, Preset
 
-__all__ = ["PileResult", "RunPaused", "cylinder_lift", "cylinder_lift_batch", "resolve_parameters"]
+__all__ = ["PileResult", "RunPaused", "cylinder_lift", "cylinder_lift_batch", "resolve_parameters", "stem_template"]
 
 TUBE = 1  # the tube's index among a scene's walls (the floor is 0)
 
@@ -59,7 +59,7 @@ def build_scene(preset: Preset, params: dict[str, float], seed: int) -> Scene:
     scene.add_wall(Cylinder(center=(0, 0, 0), radius=preset.tube_radius, height=preset.tube_height,
                             thickness=preset.tube_thickness), material="steel",
                    velocity=(0.0, 0.0, preset.lift_speed), start_time=math.inf)
-    stem = _stem(preset)
+    stem = stem_template(preset)
     scene.add_factory(Factory(stem, material="stem", region=Disc(center=(0, 0, preset.fill_height),
                                                                  radius=preset.fill_radius, height=preset.fill_slab),
                               rate=preset.fill_rate, count=preset.stems, velocity=(0, 0, -preset.fill_velocity),
@@ -67,7 +67,8 @@ def build_scene(preset: Preset, params: dict[str, float], seed: int) -> Scene:
     return scene
 
 
-def _stem(preset: Preset):
+def stem_template(preset: Preset):
+    """The preset's stem as a :class:`~warpdem.MultiSphere` (its hollow-stem template)."""
     return hollow_stem(preset.stem_outer_diameter, preset.stem_wall_thickness, preset.stem_length,
                        rings=preset.stem_rings)
 
@@ -192,7 +193,7 @@ class _Recorder:
         from ..rerun_log import PileLogger
         self.world = world
         meta = dict(params, preset=pr.name, seed=seed, device=device)
-        self.logger = PileLogger(log, _stem(pr), pr.tube_radius, pr.tube_height, pr.tube_thickness, meta,
+        self.logger = PileLogger(log, stem_template(pr), pr.tube_radius, pr.tube_height, pr.tube_thickness, meta,
                                  pr.frame_rate)
 
     def check(self, sim: Simulation, t: float, energy: np.ndarray, state=None) -> None:
