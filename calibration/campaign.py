@@ -1,35 +1,129 @@
-"""Run designs through the vector env in batches, committing every finished run to SQLite.
+"""Run designs through the vector env in batches, every finished run committed to one SQLite store.
 
 A :class:`Campaign` owns one SQLite file. ``run(design, name)`` runs every (row, replicate) of a
-design not yet in the store, in batches of ``batch_size`` worlds (one vector-env step each), each
-run on its own seed; each finished run is committed at once with its parameters, seed, preset,
-device, result and library versions, so a killed campaign rerun skips what is done. ``results``
-reads a design's runs back as a DataFrame; ``export_csv`` writes them out.
+design that the store does not hold yet, in batches of ``batch_size`` worlds (one vector-env step
+each), each run on its own seed, and returns exactly the design's rows x replicates.
+
+**What a stored run is.** A run is found by its key, :func:`run_key`: the SHA-256 of the canonical
+description (:func:`warpdem.identity.describe`) of what determines it: all eight coefficients (the
+campaign's fixed ones plus the design row, resolved by ``STUDY_SPACE``, exactly what the env runs
+and gives back in ``info``), the preset's full settings (``PRESETS[name].to_dict()``, or a label
+such as "stand-in" for an env that runs no preset), the seed, the conventions (a dict: what else
+determines a run; an env factory's ``settings`` join it) and :data:`RUN_FORMAT`. The device does
+not enter the key (it is recorded with each run, for information). The same run asked for by two
+designs is computed once. A table links (design name, row, replicate) to run keys for
+:meth:`Campaign.results` and :meth:`Campaign.export_csv`; running a design name again with other
+rows (or replicates, or seed) *replaces* that link, with a warning: ``results(name)`` then returns
+the new design's runs, and the old ones stay in the store, found again by key.
+
+**The store's settings.** A new store records its preset, preset settings, fixed coefficients (all
+eight, resolved), conventions and (for information) device in its ``settings`` table; opening it
+with another preset, preset settings, fixed coefficients or conventions raises
+:class:`StoreSettingsError` (a ``ValueError``) naming the difference. A store of the old schema
+(runs keyed by design, row and replicate) is refused: start a new store.
+
+**Concurrency and resume.** Several runners (processes of one host: WAL mode needs a local file
+system, not a network share) may run the same or different designs on one store. A runner claims
+the missing runs of its next batch in one ``BEGIN IMMEDIATE`` transaction (a ``claims`` row per run
+key, owner ``host:pid:uuid``), skipping runs another live runner has claimed, computes them, and
+writes the results and removes its claims in one transaction; on any exception it releases its
+claims. A claim whose owner is dead (same host, its pid gone) or older than ``claim_timeout``
+(default 6 h) is taken over. When every missing run of a design is claimed by other live runners,
+``run`` polls until they are stored (``wait_timeout``, default no limit, bounds a wait without
+progress) and returns the complete results. A killed runner loses at most its batch in flight, and
+a rerun computes only what is missing. SQLite waits for locks (``timeout``) and runs in WAL mode,
+so concurrent writers wait rather than fail; a run is inserted once (its key is the primary key).
 """
 
 from __future__ import annotations
 
 import json
+import math
+import os
+import socket
 import sqlite3
 import time
+import uuid
+import warnings
+from collections.abc import Callable, Mapping
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from warpdem.identity import describe, digest
 from warpdem.study import STUDY_SPACE
 
 from .designs import to_natural
 
-__all__ = ["Campaign"]
+__all__ = ["RUN_FORMAT", "SCHEMA_VERSION", "Campaign", "StoreSettingsError", "preset_settings", "run_description",
+           "run_key", "vector_env_factory"]
+
+#: version of what a stored run means; part of every run key (bump it when that meaning changes)
+RUN_FORMAT = 1
+#: version of the store's tables, recorded in its settings
+SCHEMA_VERSION = 2
+#: seconds a connection waits for another writer's lock before SQLite gives up
+BUSY_TIMEOUT = 120.0
+_CHUNK = 500  # keys per "IN (...)" query
 
 _SCHEMA = """
-CREATE TABLE IF NOT EXISTS designs (name TEXT PRIMARY KEY, factors TEXT, coded TEXT, created REAL);
+CREATE TABLE IF NOT EXISTS settings (name TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS runs (
-    design TEXT, row INTEGER, replicate INTEGER, seed INTEGER, preset TEXT, device TEXT,
-    params TEXT, coded TEXT, angle REAL, result TEXT, versions TEXT, created REAL,
+    key TEXT PRIMARY KEY, description TEXT NOT NULL, seed INTEGER NOT NULL, preset TEXT NOT NULL, device TEXT,
+    params TEXT NOT NULL, angle REAL NOT NULL, result TEXT NOT NULL, versions TEXT NOT NULL, owner TEXT NOT NULL,
+    created REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS designs (
+    name TEXT PRIMARY KEY, factors TEXT NOT NULL, coded TEXT NOT NULL, replicates INTEGER NOT NULL,
+    seed INTEGER NOT NULL, fingerprint TEXT NOT NULL, created REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS design_runs (
+    design TEXT NOT NULL, row INTEGER NOT NULL, replicate INTEGER NOT NULL, key TEXT NOT NULL, coded TEXT NOT NULL,
     PRIMARY KEY (design, row, replicate));
+CREATE INDEX IF NOT EXISTS design_runs_by_key ON design_runs (key);
+CREATE TABLE IF NOT EXISTS claims (key TEXT PRIMARY KEY, owner TEXT NOT NULL, claimed_at REAL NOT NULL);
 """
+_COLUMNS = [*STUDY_SPACE.names, "row", "replicate", "seed", "angle", "preset", "device", "key"]
+
+
+class StoreSettingsError(ValueError):
+    """A campaign store opened with settings other than those it was filled with (or of an old schema)."""
+
+
+def preset_settings(preset: str):
+    """What a preset contributes to a run's key: ``PRESETS[preset].to_dict()``, or the label itself for
+    a name that is no preset (an env that runs none, such as the stand-in's "stand-in")."""
+    from warpdem.scenarios import PRESETS
+    return PRESETS[preset].to_dict() if preset in PRESETS else str(preset)
+
+
+def run_description(params: Mapping[str, float], preset, seed: int, conventions: Mapping | None = None) -> dict:
+    """The canonical description of one run: all eight coefficients (``params`` resolved by
+    ``STUDY_SPACE``: the others at their middle, each checked against its range), the preset's
+    settings (:func:`preset_settings`), the seed, the conventions and :data:`RUN_FORMAT`."""
+    return {"format": RUN_FORMAT, "params": describe(STUDY_SPACE.resolve(params, where="params")),
+            "preset": describe(preset), "seed": int(seed), "conventions": describe(dict(conventions or {}))}
+
+
+def run_key(params: Mapping[str, float], preset, seed: int, conventions: Mapping | None = None) -> str:
+    """SHA-256 of :func:`run_description`: the key a run is stored and found by."""
+    return digest(run_description(params, preset, seed, conventions))
+
+
+def vector_env_factory(preset: str, device=None) -> Callable:
+    """The default env factory: ``(param_names, num_envs, fixed) -> gym.make_vec`` of
+    ``warpdem/CylinderLift-v0`` at ``preset`` on ``device``."""
+
+    def make(param_names, num_envs: int, fixed: dict):
+        import gymnasium as gym
+
+        import envs
+        return gym.make_vec(envs.ENV_ID, num_envs=num_envs, preset=preset, device=device,
+                            params=list(param_names), fixed=fixed)
+
+    make.preset = preset
+    return make
 
 
 def _versions() -> dict:
@@ -42,101 +136,449 @@ def _versions() -> dict:
             "gymnasium": gymnasium.__version__, "statsmodels": statsmodels.__version__}
 
 
+def _positive(name: str, value, allow_none: bool = False):
+    if value is None and allow_none:
+        return None
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        x = math.nan
+    if not (math.isfinite(x) and x > 0):
+        raise ValueError(f"{name} must be a finite number > 0{' or None' if allow_none else ''}, got {value!r}")
+    return x
+
+
+def _differences(saved, here, label: str = "{}") -> str:
+    """"name = value in the store, value here" for each entry where two settings differ."""
+    if not (isinstance(saved, dict) and isinstance(here, dict)):
+        return f"{saved!r} in the store, {here!r} here"
+    return ", ".join(f"{label.format(k)} = {saved.get(k)!r} in the store, {here.get(k)!r} here"
+                     for k in sorted(set(saved) | set(here)) if saved.get(k) != here.get(k))
+
+
+def _chunks(items: list, n: int = _CHUNK):
+    for i in range(0, len(items), n):
+        yield items[i:i + n]
+
+
+@dataclass(frozen=True)
+class _Planned:
+    """One (row, replicate) of a design: what the env will run, and its key."""
+
+    row: int
+    replicate: int
+    seed: int
+    params: dict
+    coded: dict
+    key: str
+
+
 class Campaign:
-    """A store of runs of the cylinder-lifting env.
+    """A store of runs of the cylinder-lifting env (see the module's docstring for keys, settings
+    and concurrency).
 
     Args:
         store: SQLite file (created if missing).
-        preset, device: passed to the env ("quick", "paper", "tiny"; "cpu" or "cuda").
-        batch_size: worlds per vector-env step.
+        preset: the preset the runs are made at ("paper", "quick", "tiny"); with an ``env_factory``,
+            a label for an env that runs no preset (default: the factory's ``preset`` attribute,
+            else "quick").
+        device: passed to the default env ("cpu" or "cuda"); recorded, not part of a run's key.
+        batch_size: worlds per vector-env step (>= 1).
         fixed: values for coefficients that no design varies (default: the middle of their range).
         progress: print a line per batch.
+        env_factory: ``(param_names, num_envs, fixed) -> vector env`` (default
+            :func:`vector_env_factory` of ``preset`` and ``device``). It may carry ``preset`` (the
+            label of its runs; must equal ``preset`` if both are given) and ``settings`` (a
+            JSON-able dict of whatever else determines its runs; it joins every run key and the
+            store's settings).
+        claim_timeout: seconds after which another runner's claim is taken over even if its owner
+            seems alive (default 6 h; a batch must finish within it).
+        wait_timeout: seconds ``run`` waits without progress for runs other live runners have
+            claimed before raising ``TimeoutError`` (default None: until they finish or their claims
+            are taken over).
+        poll_interval: seconds between looks at the store while waiting.
     """
 
-    def __init__(self, store, preset: str = "quick", device=None, batch_size: int = 16, fixed: dict | None = None,
-                 progress: bool = True):
-        self.path = Path(store)
-        self.preset, self.device, self.batch_size = preset, device, int(batch_size)
-        if self.batch_size < 1:
-            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    def __init__(self, store, preset: str | None = None, device=None, batch_size: int = 16, fixed: dict | None = None,
+                 progress: bool = True, env_factory: Callable | None = None, claim_timeout: float = 6 * 3600.0,
+                 wait_timeout: float | None = None, poll_interval: float = 0.5):
+        from warpdem.scenarios import PRESETS
+
+        if not isinstance(batch_size, (int, np.integer)) or isinstance(batch_size, bool) or batch_size < 1:
+            raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+        self.batch_size = int(batch_size)
+        self.claim_timeout = _positive("claim_timeout", claim_timeout)
+        self.wait_timeout = _positive("wait_timeout", wait_timeout, allow_none=True)
+        self.poll_interval = _positive("poll_interval", poll_interval)
+        if env_factory is not None and not callable(env_factory):
+            raise ValueError(f"env_factory must be a callable (param_names, num_envs, fixed) -> vector env or None, "
+                             f"got {env_factory!r}")
+        if preset is not None and (not isinstance(preset, str) or not preset):
+            raise ValueError(f"preset must be a preset name (a non-empty string) or None, got {preset!r}")
+        if fixed is not None and not isinstance(fixed, Mapping):
+            raise ValueError(f"fixed must be a dict of coefficient values by name or None, got {fixed!r}")
+        own = getattr(env_factory, "preset", None)
+        if preset is not None and own is not None and preset != own:
+            raise ValueError(f"preset {preset!r} differs from the env_factory's preset {own!r}")
+        preset = preset if preset is not None else own if own is not None else "quick"
+        if env_factory is None and preset not in PRESETS:
+            raise ValueError(f"preset must be one of {', '.join(PRESETS)} (or give an env_factory), got {preset!r}")
+        self.preset, self.device = preset, device
+        self.env_factory = env_factory if env_factory is not None else vector_env_factory(self.preset, device)
         self.fixed = dict(fixed or {})
+        self._fixed_all = STUDY_SPACE.resolve(self.fixed, where="fixed")
+        settings = getattr(env_factory, "settings", None) or {}
+        try:
+            self.conventions = describe(dict(settings))
+        except (TypeError, ValueError):
+            raise ValueError(f"env_factory.settings must be a dict of numbers, strings and lists, got {settings!r}") \
+                from None
+        self.preset_settings = preset_settings(self.preset)
         self.progress = progress
-        self.db = sqlite3.connect(self.path)
-        self.db.executescript(_SCHEMA)
-        self.db.commit()
+        self.path = Path(store)
+        self.host = socket.gethostname()
+        self.owner = f"{self.host}:{os.getpid()}:{uuid.uuid4().hex[:12]}"
         self._envs: dict = {}
+        self._versions: str | None = None
+        try:
+            self.db = sqlite3.connect(self.path, timeout=BUSY_TIMEOUT, isolation_level=None)
+        except sqlite3.Error as e:
+            raise ValueError(f"store {self.path} cannot be opened as a SQLite file: {e}") from None
+        try:
+            self._open()
+        except BaseException:
+            self.db.close()
+            raise
+
+    # -- the store ---------------------------------------------------------------------------------
+
+    @contextmanager
+    def _write(self):
+        """One write transaction, taken at once (``BEGIN IMMEDIATE``): no other writer in between."""
+        self.db.execute("BEGIN IMMEDIATE")
+        try:
+            yield
+        except BaseException:
+            self.db.execute("ROLLBACK")
+            raise
+        self.db.execute("COMMIT")
+
+    def _settings_here(self) -> dict:
+        return {"schema": SCHEMA_VERSION, "preset": self.preset, "preset_settings": describe(self.preset_settings),
+                "fixed": describe(self._fixed_all), "conventions": self.conventions}
+
+    def _open(self) -> None:
+        try:
+            self.db.execute("PRAGMA journal_mode=WAL")
+            tables = {n for (n,) in self.db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        except sqlite3.DatabaseError as e:
+            raise StoreSettingsError(f"store {self.path} is not a campaign store (SQLite says: {e})") from None
+        if "runs" in tables and "settings" not in tables:
+            raise StoreSettingsError(
+                f"store {self.path} is a campaign store of an older format (runs keyed by design name, row and "
+                "replicate only, which could return stale runs); it cannot be reused: start a new store "
+                "(another file or output folder)")
+        if tables - {"settings", "runs", "designs", "design_runs", "claims"} or (tables and "settings" not in tables):
+            raise StoreSettingsError(f"store {self.path} is not a campaign store (it holds the tables "
+                                     f"{', '.join(sorted(tables))}); give a new file or a campaign store")
+        here = self._settings_here()
+        with self._write():
+            for statement in _SCHEMA.split(";"):
+                if statement.strip():
+                    self.db.execute(statement)
+            saved = {n: json.loads(v) for n, v in self.db.execute("SELECT name, value FROM settings")}
+            if not saved:
+                info = {**here, "device": str(self.device), "created": time.time(), "created_by": self.owner}
+                self.db.executemany("INSERT INTO settings VALUES (?, ?)",
+                                    [(n, json.dumps(v, sort_keys=True)) for n, v in info.items()])
+                return
+        self._compare(saved, here)
+
+    def _compare(self, saved: dict, here: dict) -> None:
+        where = f"store {self.path}"
+        if saved.get("schema") != here["schema"]:
+            raise StoreSettingsError(f"{where} has schema version {saved.get('schema')!r}, this code reads "
+                                     f"{here['schema']}; start a new store")
+        if saved["preset"] != here["preset"]:
+            raise StoreSettingsError(f"{where} was filled with preset {saved['preset']!r}, this campaign has preset "
+                                     f"{here['preset']!r}; use another store")
+        if saved["preset_settings"] != here["preset_settings"]:
+            raise StoreSettingsError(f"{where} was filled with preset {saved['preset']!r} as it was defined then, "
+                                     f"which differs from its definition now: "
+                                     f"{_differences(saved['preset_settings'], here['preset_settings'])}; "
+                                     "use another store")
+        if saved["fixed"] != here["fixed"]:
+            raise StoreSettingsError(f"{where} was filled with other fixed coefficients: "
+                                     f"{_differences(saved['fixed'], here['fixed'], 'fixed[{!r}]')}; use another store")
+        if saved["conventions"] != here["conventions"]:
+            raise StoreSettingsError(f"{where} was filled with other conventions: "
+                                     f"{_differences(saved['conventions'], here['conventions'])}; use another store")
+
+    def settings(self) -> dict:
+        """The store's settings, as recorded when it was created."""
+        return {n: json.loads(v) for n, v in self.db.execute("SELECT name, value FROM settings")}
 
     def close(self) -> None:
+        for env in self._envs.values():
+            close = getattr(env, "close", None)
+            if close is not None:
+                close()
+        self._envs.clear()
         self.db.close()
 
-    def _env(self, names: tuple, n: int):
-        import gymnasium as gym
+    def __enter__(self):
+        return self
 
-        import envs
+    def __exit__(self, *exc):
+        self.close()
+
+    def _env(self, names: tuple, n: int):
         key = (names, n)
         if key not in self._envs:
-            fixed = {k: v for k, v in self.fixed.items() if k not in names}
-            self._envs[key] = gym.make_vec(envs.ENV_ID, num_envs=n, preset=self.preset, device=self.device,
-                                           params=list(names), fixed=fixed)
+            env = self.env_factory(names, n, {k: v for k, v in self.fixed.items() if k not in names})
+            ran = getattr(getattr(env, "unwrapped", env), "preset", None)
+            if ran is not None and ran != self.preset:
+                raise ValueError(f"env_factory made an env of preset {ran!r}, this campaign has preset {self.preset!r}")
+            self._envs[key] = env
         return self._envs[key]
 
-    def done(self, name: str) -> set[tuple[int, int]]:
-        """(row, replicate) pairs of ``name`` already in the store."""
-        return {(r, k) for r, k in self.db.execute("SELECT row, replicate FROM runs WHERE design = ?", (name,))}
+    def _present(self, keys: list[str]) -> set[str]:
+        out = set()
+        for chunk in _chunks(keys):
+            out.update(k for (k,) in self.db.execute(
+                f"SELECT key FROM runs WHERE key IN ({','.join('?' * len(chunk))})", chunk))
+        return out
 
-    def run(self, design: pd.DataFrame, name: str, replicates: int = 1, seed: int = 0) -> pd.DataFrame:
-        """Run every row of ``design`` ``replicates`` times (row i, replicate r on seed
-        ``seed + r * len(design) + i``), skipping runs already stored; returns :meth:`results`."""
+    def _alive(self, owner: str, claimed_at: float, now: float) -> bool:
+        """Whether the runner ``owner`` (host:pid:uuid) may still be computing a claim made at ``claimed_at``."""
+        if now - claimed_at > self.claim_timeout:
+            return False
+        try:
+            host, pid, _ = owner.rsplit(":", 2)
+            pid = int(pid)
+        except ValueError:
+            return True  # not ours to judge: only the timeout ends it
+        if host != self.host or pid == os.getpid():
+            return True
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        return True
+
+    # -- running -------------------------------------------------------------------------------
+
+    def _plan(self, design: pd.DataFrame, replicates: int, seed: int) -> tuple[tuple, list[_Planned]]:
         factors = design.attrs.get("factors")
         if not factors:
             raise ValueError("design must carry its factor ranges in design.attrs['factors']")
-        names = tuple(factors)
+        names = STUDY_SPACE.subset(factors, where="the design's factors").names
         natural = to_natural(design)
-        self.db.execute("INSERT OR IGNORE INTO designs VALUES (?, ?, ?, ?)",
-                        (name, json.dumps(factors), design[list(names)].to_json(orient="values"), time.time()))
-        self.db.commit()
-        have = self.done(name)
-        todo = [(i, r) for r in range(int(replicates)) for i in range(len(design)) if (i, r) not in have]
-        versions = json.dumps(_versions())
-        for start in range(0, len(todo), self.batch_size):
-            batch = todo[start:start + self.batch_size]
-            env = self._env(STUDY_SPACE.subset(names, where="the design's factors").names, len(batch))
+        fixed = {k: v for k, v in self._fixed_all.items() if k not in names}
+        rows = []
+        for i in range(len(design)):
+            row = {n: float(natural.iloc[i][n]) for n in names}
+            rows.append((STUDY_SPACE.resolve({**fixed, **row}, where=f"design row {i}"),
+                         {n: float(design.iloc[i][n]) for n in names}))
+        plan = []
+        for r in range(replicates):
+            for i, (params, coded) in enumerate(rows):
+                s = seed + r * len(design) + i
+                plan.append(_Planned(i, r, s, params, coded,
+                                     run_key(params, self.preset_settings, s, self.conventions)))
+        return names, plan
+
+    def _register(self, design: pd.DataFrame, name: str, names: tuple, plan: list[_Planned], replicates: int,
+                  seed: int) -> None:
+        fingerprint = digest([[p.row, p.replicate, p.key] for p in plan])
+        with self._write():
+            old = self.db.execute("SELECT fingerprint FROM designs WHERE name = ?", (name,)).fetchone()
+            if old is not None and old[0] == fingerprint:
+                return
+            self.db.execute("DELETE FROM design_runs WHERE design = ?", (name,))
+            self.db.execute("INSERT OR REPLACE INTO designs VALUES (?, ?, ?, ?, ?, ?, ?)",
+                            (name, json.dumps(dict(design.attrs["factors"])),
+                             design[list(names)].to_json(orient="values"), replicates, seed, fingerprint, time.time()))
+            self.db.executemany("INSERT INTO design_runs VALUES (?, ?, ?, ?, ?)",
+                                [(name, p.row, p.replicate, p.key, json.dumps(p.coded)) for p in plan])
+        if old is not None:
+            warnings.warn(f"design {name!r} in store {self.path} was registered with other rows, replicates or seed; "
+                          f"its link now points at this design's {len(plan)} runs (the old runs stay in the store)",
+                          stacklevel=3)
+
+    def _claim(self, keys: list[str]) -> tuple[list[str], list[str], dict]:
+        """In one transaction: the missing runs among ``keys``, those claimed by other live runners
+        (key -> owner), and up to ``batch_size`` of the others, now claimed by this runner."""
+        now = time.time()
+        with self._write():
+            present = self._present(keys)
+            missing = [k for k in keys if k not in present]
+            claims = {}
+            for chunk in _chunks(missing):
+                for k, owner, at in self.db.execute(
+                        f"SELECT key, owner, claimed_at FROM claims WHERE key IN ({','.join('?' * len(chunk))})", chunk):
+                    claims[k] = (owner, at)
+            busy, free = {}, []
+            for k in missing:
+                c = claims.get(k)
+                if c is not None and c[0] != self.owner and self._alive(c[0], c[1], now):
+                    busy[k] = c[0]
+                else:
+                    free.append(k)
+            batch = free[:self.batch_size]
+            self.db.executemany("INSERT OR REPLACE INTO claims VALUES (?, ?, ?)", [(k, self.owner, now) for k in batch])
+        taken = sorted({claims[k][0] for k in batch if k in claims and claims[k][0] != self.owner})
+        if taken and self.progress:
+            print(f"  took over the claims of {', '.join(taken)} (no longer running, or older than "
+                  f"{self.claim_timeout:g} s)", flush=True)
+        return batch, missing, busy
+
+    def _release(self, keys: list[str]) -> None:
+        with self._write():
+            for chunk in _chunks(keys):
+                self.db.execute(f"DELETE FROM claims WHERE owner = ? AND key IN ({','.join('?' * len(chunk))})",
+                                [self.owner, *chunk])
+
+    def _compute(self, names: tuple, batch: list[_Planned]) -> None:
+        """Run a claimed batch and store it, releasing the claims however it ends."""
+        stored = False
+        try:
+            env = self._env(names, len(batch))
             cols = list(env.param_names)
-            actions = np.array([[natural.iloc[i][c] for c in cols] for i, _ in batch], dtype=np.float64)
-            seeds = [int(seed) + r * len(design) + i for i, r in batch]
-            env.reset(seed=seeds)
-            t0 = time.perf_counter()
+            actions = np.array([[p.params[c] for c in cols] for p in batch], dtype=np.float64)
+            env.reset(seed=[p.seed for p in batch])
             obs, _, _, _, info = env.step(actions)
-            for k, (i, r) in enumerate(batch):
-                params = {p: float(info[p][k]) for p in STUDY_SPACE.names}
+            if self._versions is None:
+                self._versions = json.dumps(_versions())
+            rows = []
+            for k, p in enumerate(batch):
+                ran = {n: float(info[n][k]) for n in STUDY_SPACE.names}
+                if ran != p.params or int(info["seed"][k]) != p.seed:
+                    raise RuntimeError(f"the env ran {ran} on seed {int(info['seed'][k])}, not the run it was asked "
+                                       f"for ({p.params} on seed {p.seed}); nothing of this batch was stored")
                 result = {"angle": float(obs[k, 0]), "spread": float(info["spread"][k]),
                           "sector_angles": [None if not np.isfinite(a) else float(a) for a in info["sector_angles"][k]],
                           "pile_height": float(info["pile_height"][k]), "pile_radius": float(info["pile_radius"][k]),
                           "simulated_time": float(info["simulated_time"][k]), "wall_time": float(info["wall_time"])}
-                self.db.execute("INSERT INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                                (name, i, r, seeds[k], self.preset, str(self.device), json.dumps(params),
-                                 json.dumps({c: float(design.iloc[i][c]) for c in names}), float(obs[k, 0]),
-                                 json.dumps(result), versions, time.time()))
-                self.db.commit()
-            if self.progress:
-                print(f"  {name}: {min(start + len(batch), len(todo))}/{len(todo)} runs "
-                      f"(batch of {len(batch)} worlds in {time.perf_counter() - t0:.1f} s)", flush=True)
-        return self.results(name)
+                description = run_description(p.params, self.preset_settings, p.seed, self.conventions)
+                rows.append((p.key, json.dumps(description, sort_keys=True), p.seed, self.preset, str(self.device),
+                             json.dumps(p.params), float(obs[k, 0]), json.dumps(result), self._versions, self.owner,
+                             time.time()))
+            twice = []
+            with self._write():
+                for row in rows:
+                    if self.db.execute("INSERT OR IGNORE INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                                       row).rowcount == 0:
+                        (angle,) = self.db.execute("SELECT angle FROM runs WHERE key = ?", (row[0],)).fetchone()
+                        if angle != row[6]:
+                            twice.append((row[0], angle, row[6]))
+                for chunk in _chunks([p.key for p in batch]):
+                    self.db.execute(f"DELETE FROM claims WHERE owner = ? AND key IN ({','.join('?' * len(chunk))})",
+                                    [self.owner, *chunk])
+            stored = True
+            for key, kept, new in twice:
+                warnings.warn(f"run {key[:12]} was computed twice (a claim taken over from a runner still running?): "
+                              f"kept the first angle {kept:.4f}, this one gave {new:.4f}", stacklevel=3)
+        finally:
+            if not stored:
+                try:
+                    self._release([p.key for p in batch])
+                except sqlite3.Error as e:  # the claims stay until their owner is seen dead
+                    warnings.warn(f"could not release the claims of a failed batch in {self.path}: {e}", stacklevel=3)
+
+    def run(self, design: pd.DataFrame, name: str, replicates: int = 1, seed: int = 0) -> pd.DataFrame:
+        """Run every row of ``design`` ``replicates`` times (row i, replicate r on seed
+        ``seed + r * len(design) + i``), computing only the runs the store lacks (found by key, never
+        by name) and waiting for those other live runners are computing; returns the design's
+        ``len(design) * replicates`` runs, ordered by replicate and row (the columns of :meth:`results`)."""
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"name must be a non-empty string, got {name!r}")
+        if not isinstance(replicates, (int, np.integer)) or isinstance(replicates, bool) or replicates < 1:
+            raise ValueError(f"replicates must be an integer >= 1, got {replicates!r}")
+        if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        replicates, seed = int(replicates), int(seed)
+        names, plan = self._plan(design, replicates, seed)
+        self._register(design, name, names, plan, replicates, seed)
+        by_key = {p.key: p for p in plan}
+        keys = list(by_key)
+        waiting_since, awaited = None, None
+        while True:
+            batch, missing, busy = self._claim(keys)
+            if not missing:
+                break
+            if batch:
+                t0 = time.perf_counter()
+                self._compute(names, [by_key[k] for k in batch])
+                waiting_since = None
+                if self.progress:
+                    print(f"  {name}: {len(keys) - len(missing) + len(batch)}/{len(keys)} runs stored "
+                          f"(batch of {len(batch)} worlds in {time.perf_counter() - t0:.1f} s)", flush=True)
+                continue
+            if waiting_since is None or len(missing) < awaited:
+                waiting_since, awaited = time.monotonic(), len(missing)
+                if self.progress:
+                    print(f"  {name}: waiting for {len(busy)} run(s) claimed by "
+                          f"{', '.join(sorted(set(busy.values())))}", flush=True)
+            elif self.wait_timeout is not None and time.monotonic() - waiting_since > self.wait_timeout:
+                raise TimeoutError(f"{len(busy)} run(s) of design {name!r} in {self.path} are claimed by runners "
+                                   f"still running ({', '.join(sorted(set(busy.values())))}) and none finished in "
+                                   f"wait_timeout = {self.wait_timeout:g} s")
+            time.sleep(self.poll_interval)
+        return self._frame([(p.row, p.replicate, p.key) for p in plan])
+
+    # -- reading ---------------------------------------------------------------------------------
+
+    def _frame(self, entries: list[tuple[int, int, str]]) -> pd.DataFrame:
+        """The stored runs of (row, replicate, key) entries, in their order (runs not stored are left out)."""
+        stored = {}
+        keys = [k for _, _, k in entries]
+        for chunk in _chunks(keys):
+            for key, seed, params, angle, preset, device in self.db.execute(
+                    f"SELECT key, seed, params, angle, preset, device FROM runs WHERE key IN "
+                    f"({','.join('?' * len(chunk))})", chunk):
+                stored[key] = (seed, json.loads(params), angle, preset, device)
+        out = []
+        for row, rep, key in entries:
+            if key in stored:
+                seed, params, angle, preset, device = stored[key]
+                out.append({**params, "row": row, "replicate": rep, "seed": seed, "angle": angle, "preset": preset,
+                            "device": device, "key": key})
+        return pd.DataFrame(out, columns=_COLUMNS)
+
+    def _require(self, name: str) -> None:
+        if self.db.execute("SELECT 1 FROM designs WHERE name = ?", (name,)).fetchone() is None:
+            known = [n for (n,) in self.db.execute("SELECT name FROM designs ORDER BY name")]
+            raise ValueError(f"no design named {name!r} in store {self.path}; known: {', '.join(known) or 'none'}")
+
+    def designs(self) -> list[str]:
+        """The names of the designs registered in the store."""
+        return [n for (n,) in self.db.execute("SELECT name FROM designs ORDER BY name")]
 
     def results(self, name: str) -> pd.DataFrame:
-        """The stored runs of ``name``: natural factor columns, angle, seed, replicate, row."""
-        rows = self.db.execute("SELECT row, replicate, seed, params, angle, preset, device FROM runs WHERE design = ? "
-                               "ORDER BY replicate, row", (name,)).fetchall()
-        out = []
-        for row, rep, seed, params, angle, preset, device in rows:
-            d = json.loads(params)
-            d.update({"row": row, "replicate": rep, "seed": seed, "angle": angle, "preset": preset, "device": device})
-            out.append(d)
-        return pd.DataFrame(out)
+        """The stored runs of the design registered as ``name`` (its latest registration): the eight
+        coefficients, row, replicate, seed, angle, preset, device and run key, ordered by replicate and
+        row; only the design's own rows x replicates, and of those only the runs already stored."""
+        self._require(name)
+        entries = self.db.execute("SELECT row, replicate, key FROM design_runs WHERE design = ? "
+                                  "ORDER BY replicate, row", (name,)).fetchall()
+        return self._frame(entries)
+
+    def done(self, name: str) -> set[tuple[int, int]]:
+        """(row, replicate) pairs of the design ``name`` whose runs are stored."""
+        self._require(name)
+        return {(r, k) for r, k in self.db.execute(
+            "SELECT d.row, d.replicate FROM design_runs d JOIN runs r ON r.key = d.key WHERE d.design = ?", (name,))}
 
     def export_csv(self, path, name: str | None = None) -> Path:
-        """Write the runs (of one design, or all) to CSV with every column of the store."""
-        query = "SELECT * FROM runs" + (" WHERE design = ?" if name else "") + " ORDER BY design, replicate, row"
-        df = pd.read_sql_query(query, self.db, params=(name,) if name else ())
+        """Write the stored runs of one design (or of every design) to CSV: the link (design, row,
+        replicate, coded levels) and every column of the run."""
+        if name is not None:
+            self._require(name)
+        query = ("SELECT d.design, d.row, d.replicate, d.coded, r.* FROM design_runs d JOIN runs r ON r.key = d.key"
+                 + (" WHERE d.design = ?" if name is not None else "") + " ORDER BY d.design, d.replicate, d.row")
+        df = pd.read_sql_query(query, self.db, params=(name,) if name is not None else ())
         df.to_csv(path, index=False)
         return Path(path)

@@ -10,6 +10,7 @@ run resumes where it stopped.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,7 +28,9 @@ __all__ = ["StudyOptions", "reproduce_study"]
 
 @dataclass
 class StudyOptions:
-    """Settings of a campaign (the defaults are the study's)."""
+    """Settings of a campaign (the defaults are the study's). ``env_factory``: passed to the
+    :class:`Campaign` (None: the real env at ``preset`` on ``device``; the stand-in's
+    ``calibration.standin.env_factory()`` with ``preset`` "stand-in" for a dry run)."""
 
     preset: str = "quick"
     device: str | None = None
@@ -40,6 +43,7 @@ class StudyOptions:
     batch_size: int = 16
     min_factors: int = 3
     notes: list = field(default_factory=list)
+    env_factory: Callable | None = None
 
 
 def _choose_factors(anova: pd.DataFrame, opts: StudyOptions) -> list[str]:
@@ -59,7 +63,8 @@ def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
     opts = opts or StudyOptions()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    camp = Campaign(out / "campaign.sqlite", preset=opts.preset, device=opts.device, batch_size=opts.batch_size)
+    camp = Campaign(out / "campaign.sqlite", preset=opts.preset, device=opts.device, batch_size=opts.batch_size,
+                    env_factory=opts.env_factory)
     try:
         # 1. screening
         pb = designs.plackett_burman(8, n_runs=12, center_points=1, seed=opts.seed, factors=STUDY_SPACE.ranges)

@@ -15,29 +15,25 @@ matter, with curvature in the stem-stem rolling friction) but it is no model of 
 nothing it returns is a result. Use it only to dry-run the pipeline and in tests
 (``scripts/reproduce_study.py --stand-in``, ``scripts/optimize_angle.py --stand-in``,
 tests/test_pipeline.py, tests/test_scripts.py); nothing in the package uses it to make a result.
-A campaign store written through it labels its runs with the preset :data:`LABEL` ("stand-in"),
-and :func:`check_store` refuses to mix such runs with simulated ones in one store.
-
-:func:`campaigns_use_stand_in` makes every :class:`~calibration.campaign.Campaign` created or
-used inside its ``with`` block run on the stand-in instead of the real env.
+A campaign runs on it through :func:`env_factory` (``Campaign(store, env_factory=env_factory())``):
+its runs are labelled with the preset :data:`LABEL` ("stand-in") and its noise SD joins every run
+key and the store's settings, so a store filled on the stand-in is refused for a real campaign
+(another preset) and the reverse, naming the difference.
 """
 
 from __future__ import annotations
 
 import math
-import sqlite3
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from envs import CylinderLiftVectorEnv
 from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
 
-__all__ = ["LABEL", "NOISE_SD", "SECTORS", "SIGNIFICANT", "StandInVectorEnv", "campaigns_use_stand_in",
-           "check_store", "known_response"]
+__all__ = ["LABEL", "NOISE_SD", "SECTORS", "SIGNIFICANT", "StandInFactory", "StandInVectorEnv", "env_factory",
+           "known_response"]
 
 #: standard deviation (deg) of the seeded Gaussian noise added to :func:`known_response`
 NOISE_SD = 0.1
@@ -88,18 +84,18 @@ class StandInVectorEnv(CylinderLiftVectorEnv):
     :data:`NOISE_SD`). Everything but the run itself is the real env's: seeding, action checks,
     ``info``. The noise of a run is ``np.random.default_rng(seed).normal(0, noise_sd)``;
     ``sector_angles`` all equal the angle, ``spread`` is 0, ``pile_height`` and ``pile_radius`` are
-    NaN and ``simulated_time`` 0. ``steps`` counts the steps taken. For dry runs and tests only (see
-    the module's docstring).
+    NaN and ``simulated_time`` 0. ``steps`` counts the steps taken, ``runs`` the worlds run. For dry
+    runs and tests only (see the module's docstring).
     """
 
     def __init__(self, num_envs: int = 1, preset: str = LABEL, device=None, params=None, fixed=None,
                  target_angle: float = MEASURED_ANGLE, log=None, render_mode=None, noise_sd: float = NOISE_SD):
-        if not (isinstance(noise_sd, (int, float)) and math.isfinite(noise_sd) and noise_sd >= 0.0):
-            raise ValueError(f"noise_sd must be finite and >= 0, got {noise_sd!r}")
+        noise_sd = _noise_sd(noise_sd)
         super().__init__(num_envs, preset=preset, device=device, params=params, fixed=fixed,
                          target_angle=target_angle, log=log, render_mode=render_mode)
-        self.noise_sd = float(noise_sd)
+        self.noise_sd = noise_sd
         self.steps = 0
+        self.runs = 0
 
     @staticmethod
     def _check_preset(preset) -> None:
@@ -109,53 +105,48 @@ class StandInVectorEnv(CylinderLiftVectorEnv):
         t0 = time.perf_counter()
         angles = [known_response(p) + np.random.default_rng(s).normal(0.0, self.noise_sd) for p, s in zip(params, seeds)]
         self.steps += 1
+        self.runs += len(params)
         wall = time.perf_counter() - t0
         return [_StandInResult(float(a), wall) for a in angles]
 
 
-@contextmanager
-def campaigns_use_stand_in(noise_sd: float = NOISE_SD):
-    """Inside the ``with`` block, every :class:`~calibration.campaign.Campaign` runs its batches on a
-    :class:`StandInVectorEnv` (with the campaign's fixed coefficients) instead of the real vector env;
-    yields the list of stand-in envs made, in order. It replaces ``Campaign._env`` for the whole
-    process while the block runs. For dry runs and tests only (see the module's docstring)."""
-    from .campaign import Campaign
-
-    made: list[StandInVectorEnv] = []
-
-    def env(self, names, n):
-        e = StandInVectorEnv(n, preset=LABEL, params=list(names), noise_sd=noise_sd,
-                             fixed={k: v for k, v in self.fixed.items() if k not in names})
-        made.append(e)
-        return e
-
-    original = Campaign.__dict__["_env"]
-    Campaign._env = env
-    try:
-        yield made
-    finally:
-        Campaign._env = original
+def _noise_sd(noise_sd) -> float:
+    if isinstance(noise_sd, bool) or not (isinstance(noise_sd, (int, float)) and math.isfinite(noise_sd)
+                                          and noise_sd >= 0.0):
+        raise ValueError(f"noise_sd must be finite and >= 0, got {noise_sd!r}")
+    return float(noise_sd)
 
 
-def check_store(store, stand_in: bool) -> None:
-    """ValueError if the campaign store ``store`` (a SQLite file; a missing one passes) holds runs
-    of the other kind: stand-in runs (preset :data:`LABEL`) when ``stand_in`` is false, or
-    simulated runs when it is true. A campaign skips the runs it finds in its store, so mixing the
-    two would pass made-up angles off as simulated ones, or the reverse."""
-    path = Path(store)
-    if not path.exists():
-        return
-    db = sqlite3.connect(path)
-    try:
-        try:
-            presets = {p for (p,) in db.execute("SELECT DISTINCT preset FROM runs")}
-        except sqlite3.OperationalError:  # no runs table yet
-            return
-    finally:
-        db.close()
-    if stand_in and presets - {LABEL}:
-        raise ValueError(f"{path} holds simulated runs (preset {', '.join(sorted(presets - {LABEL}))}); "
-                         "a stand-in dry run needs a store of its own")
-    if not stand_in and LABEL in presets:
-        raise ValueError(f"{path} holds stand-in runs of a dry run (preset {LABEL!r}), not simulations; "
-                         "use another output folder for a real campaign")
+class StandInFactory:
+    """A campaign's env factory (``(param_names, num_envs, fixed) -> vector env``) of stand-in envs.
+
+    ``preset`` is :data:`LABEL` (a campaign given this factory takes it as its preset);
+    ``settings`` ({"stand_in_noise_sd": noise_sd}) joins every run key and the store's settings;
+    ``made`` lists the envs made, in order. :meth:`make` builds one env: override it for a stand-in
+    env with extra behaviour (a test's slow env, say). For dry runs and tests only (see the
+    module's docstring).
+    """
+
+    preset = LABEL
+
+    def __init__(self, noise_sd: float = NOISE_SD):
+        self.noise_sd = _noise_sd(noise_sd)
+        self.made: list[StandInVectorEnv] = []
+
+    @property
+    def settings(self) -> dict:
+        return {"stand_in_noise_sd": self.noise_sd}
+
+    def make(self, param_names, num_envs: int, fixed: dict) -> StandInVectorEnv:
+        return StandInVectorEnv(num_envs, preset=LABEL, params=list(param_names), fixed=fixed, noise_sd=self.noise_sd)
+
+    def __call__(self, param_names, num_envs: int, fixed: dict) -> StandInVectorEnv:
+        env = self.make(param_names, num_envs, fixed)
+        self.made.append(env)
+        return env
+
+
+def env_factory(noise_sd: float = NOISE_SD) -> StandInFactory:
+    """The env factory that makes a :class:`~calibration.campaign.Campaign` run on stand-in envs of
+    noise SD ``noise_sd`` (deg): ``Campaign(store, env_factory=env_factory())``."""
+    return StandInFactory(noise_sd)

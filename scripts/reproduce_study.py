@@ -12,8 +12,10 @@ summary.json, runs.csv and campaign.sqlite; rerunning with the same folder skips
 ``--stand-in``: a dry run of the whole pipeline on the known-response stand-in
 (calibration.standin: a made-up angle of three coefficients plus seeded noise of SD 0.1 deg)
 instead of simulations, in seconds. ``--preset`` and ``--device`` are then ignored; the runs are
-stored under the preset "stand-in", report.md opens with a DRY RUN banner, and a folder holding
-stand-in runs is refused for a real campaign (and the reverse). Nothing it writes is a result.
+stored under the preset "stand-in", report.md opens with a DRY RUN banner, and a folder whose
+campaign store was filled on the stand-in is refused for a real campaign (and the reverse): the
+store records its settings and refuses others, naming the difference (exit status 2). Nothing it
+writes is a result.
 
 Tiny modes on a CPU: the tiny preset, a real campaign of 38 simulations (about 16 minutes),
 
@@ -27,12 +29,12 @@ and the dry run, a few seconds:
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import sys
 from pathlib import Path
 
 from calibration import standin
+from calibration.campaign import StoreSettingsError
 from calibration.pipeline import StudyOptions, reproduce_study
 from warpdem.scenarios import PRESETS
 from warpdem.study import MEASURED_ANGLE
@@ -59,20 +61,18 @@ def main(argv=None) -> int:
     import warp as wp
     wp.config.log_level = wp.LOG_WARNING
     out = Path(args.out)
-    try:
-        standin.check_store(out / "campaign.sqlite", stand_in=args.stand_in)
-    except ValueError as e:
-        print(f"reproduce_study.py: {e}", file=sys.stderr)
-        return 2
     opts = StudyOptions(preset=standin.LABEL if args.stand_in else args.preset,
                         device=None if args.stand_in else args.device, target=args.target, seed=args.seed,
                         batch_size=args.batch_size, steps=args.steps, bbd_center_points=args.bbd_center_points,
-                        verification_runs=args.verify)
+                        verification_runs=args.verify, env_factory=standin.env_factory() if args.stand_in else None)
     if args.stand_in:
         opts.notes.append(f"DRY RUN: every run is calibration.standin's known response plus seeded noise of SD "
                           f"{standin.NOISE_SD} deg, not a simulation")
-    with standin.campaigns_use_stand_in() if args.stand_in else contextlib.nullcontext():
+    try:
         summary = reproduce_study(out, opts)
+    except StoreSettingsError as e:  # raised when the store opens, before anything runs
+        print(f"reproduce_study.py: {e}", file=sys.stderr)
+        return 2
     if args.stand_in:  # the banner under the report's title; its "went through the env" is then untrue
         report = out / "report.md"
         title, _, rest = report.read_text().partition("\n")

@@ -11,19 +11,14 @@ import json
 import numpy as np
 import pytest
 
-from calibration import pipeline
-from calibration.standin import SIGNIFICANT, campaigns_use_stand_in, known_response
+from calibration import pipeline, standin
+from calibration.campaign import Campaign
+from calibration.standin import LABEL, SIGNIFICANT, known_response
 
 
-@pytest.fixture
-def stand_in():
-    """Every Campaign runs on calibration.standin's known response (noise SD 0.1 deg); the envs made."""
-    with campaigns_use_stand_in() as made:
-        yield made
-
-
-def test_study_pipeline_finds_the_factors_and_the_setting(tmp_path, stand_in):
-    opts = pipeline.StudyOptions(preset="tiny", device="cpu", batch_size=8)
+def test_study_pipeline_finds_the_factors_and_the_setting(tmp_path):
+    factory = standin.env_factory()  # calibration.standin's known response, noise SD 0.1 deg
+    opts = pipeline.StudyOptions(preset=LABEL, batch_size=8, env_factory=factory)
     summary = pipeline.reproduce_study(tmp_path, opts)
     assert summary["chosen_factors"] == ["stem_stem_static_friction", "stem_stem_rolling_friction",
                                          "stem_steel_rolling_friction"] == list(SIGNIFICANT)
@@ -40,15 +35,15 @@ def test_study_pipeline_finds_the_factors_and_the_setting(tmp_path, stand_in):
     assert "## 1. Plackett-Burman screening" in report and "## 5. Verification" in report
     assert json.loads((tmp_path / "summary.json").read_text())["chosen_factors"] == summary["chosen_factors"]
     # 13 + 6 + 16 + 3 runs in batches of at most 8 worlds
-    assert sum(e.steps for e in stand_in) == 2 + 1 + 2 + 1
+    assert sum(e.steps for e in factory.made) == 2 + 1 + 2 + 1
+    assert sum(e.runs for e in factory.made) == 13 + 6 + 16 + 3
     # a second call finds every run in the store and simulates nothing
-    before = len(stand_in)
-    pipeline.reproduce_study(tmp_path, opts)
-    assert len(stand_in) == before
+    before = len(factory.made)
+    assert pipeline.reproduce_study(tmp_path, opts)["verification_angles"] == summary["verification_angles"]
+    assert len(factory.made) == before
 
 
 def test_the_stand_in_is_its_stated_response_and_noise():
-    from calibration.campaign import Campaign
     from calibration.standin import NOISE_SD, StandInVectorEnv
 
     env = StandInVectorEnv(400, params=["stem_stem_static_friction"], fixed={"stem_poisson": 0.3})
@@ -63,26 +58,25 @@ def test_the_stand_in_is_its_stated_response_and_noise():
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"stem_stem_static_friction must lie in \[0.2, 0.6\]"):
         env.step(np.full((400, 1), 0.7))  # the real env's range check
-    original = Campaign._env
-    with campaigns_use_stand_in():
-        assert Campaign._env is not original
-    assert Campaign._env is original
+    assert env.steps == 1 and env.runs == 400
+    with pytest.raises(ValueError, match="noise_sd must be finite and >= 0, got -0.1"):
+        standin.env_factory(-0.1)
+    factory = standin.env_factory(0.2)
+    made = factory(("stem_stem_rolling_friction",), 3, {"stem_poisson": 0.3})
+    assert (factory.preset, factory.settings, factory.made) == (LABEL, {"stand_in_noise_sd": 0.2}, [made])
+    assert made.num_envs == 3 and made.noise_sd == 0.2 and made.param_names == ("stem_stem_rolling_friction",)
 
 
 def test_a_store_never_mixes_stand_in_and_simulated_runs(tmp_path):
-    import sqlite3
-
-    from calibration.standin import LABEL, check_store
-
-    check_store(tmp_path / "missing.sqlite", stand_in=True)  # a new store takes either
-    for preset, ok_for_stand_in in ((LABEL, True), ("tiny", False)):
-        path = tmp_path / f"{preset}.sqlite"
-        db = sqlite3.connect(path)
-        db.execute("CREATE TABLE runs (preset TEXT)")
-        db.execute("INSERT INTO runs VALUES (?)", (preset,))
-        db.commit()
-        db.close()
-        good, bad = (True, False) if ok_for_stand_in else (False, True)
-        check_store(path, stand_in=good)
-        with pytest.raises(ValueError, match="stand-in" if ok_for_stand_in else "simulated runs"):
-            check_store(path, stand_in=bad)
+    """The store's settings refuse a stand-in store for a real campaign and the reverse, before anything runs."""
+    dry, real = tmp_path / "dry.sqlite", tmp_path / "real.sqlite"
+    Campaign(dry, env_factory=standin.env_factory(), progress=False).close()
+    Campaign(real, preset="tiny", device="cpu", progress=False).close()
+    with pytest.raises(ValueError, match=rf"dry.sqlite was filled with preset '{LABEL}', this campaign has preset "
+                                         "'tiny'"):
+        Campaign(dry, preset="tiny", device="cpu", progress=False)
+    with pytest.raises(ValueError, match=rf"real.sqlite was filled with preset 'tiny', this campaign has preset "
+                                         f"'{LABEL}'"):
+        Campaign(real, env_factory=standin.env_factory(), progress=False)
+    with pytest.raises(ValueError, match=rf"preset 'tiny' differs from the env_factory's preset '{LABEL}'"):
+        pipeline.reproduce_study(tmp_path / "out", pipeline.StudyOptions(preset="tiny", env_factory=standin.env_factory()))

@@ -229,12 +229,23 @@ def test_reproduce_study_stand_in(script, tmp_path, capsys):
         expected = known_response(json.loads(r["params"])) + np.random.default_rng(int(r["seed"])).normal(0, NOISE_SD)
         assert float(r["angle"]) == pytest.approx(expected, abs=1e-5)
     capsys.readouterr()
-    # a real campaign refuses the folder of a dry run, before it simulates anything
+    # a real campaign refuses the folder of a dry run, before it simulates anything, naming the difference
     assert main(["--preset", "tiny", "--device", DEVICE, "--out", str(tmp_path)]) == 2
-    assert "holds stand-in runs" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"campaign.sqlite was filled with preset '{LABEL}', this campaign has preset 'tiny'" in err
     db = sqlite3.connect(tmp_path / "campaign.sqlite")
     assert db.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == len(runs)
+    assert db.execute("SELECT COUNT(*) FROM claims").fetchone()[0] == 0
     db.close()
+    # and a dry run refuses the folder of a real campaign
+    from calibration.campaign import Campaign
+
+    real = tmp_path / "real"
+    real.mkdir()
+    Campaign(real / "campaign.sqlite", preset="tiny", device=DEVICE, progress=False).close()
+    assert main(["--stand-in", "--out", str(real)]) == 2
+    assert f"was filled with preset 'tiny', this campaign has preset '{LABEL}'" in capsys.readouterr().err
+    assert not (real / "summary.json").exists()
 
 
 def test_noise_budget_tiny(script, tmp_path, capsys):
