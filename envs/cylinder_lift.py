@@ -8,6 +8,7 @@ warpdem simulation (one set of kernel launches); :class:`CylinderLiftEnv` is the
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -16,10 +17,14 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from warpdem._checks import integer, output_path, real_array, real_in, sequence, warp_device
 from warpdem.scenarios import cylinder_lift_batch
 from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
 
-__all__ = ["PARAMETER_NAMES", "CylinderLiftEnv", "CylinderLiftVectorEnv"]
+__all__ = ["MAX_ENVS", "PARAMETER_NAMES", "CylinderLiftEnv", "CylinderLiftVectorEnv"]
+
+#: most envs (worlds) of one vector env
+MAX_ENVS = 1 << 20
 
 #: Table 2's order, X1..X8 (the names of :data:`warpdem.study.STUDY_SPACE`)
 PARAMETER_NAMES = STUDY_SPACE.names
@@ -41,11 +46,21 @@ class CylinderLiftVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, preset: str = "quick", device=None, params=None, fixed=None,
                  target_angle: float = MEASURED_ANGLE, log=None, render_mode=None):
-        if int(num_envs) != num_envs or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if not (isinstance(target_angle, (int, float)) and 0.0 <= target_angle <= 90.0):
-            raise ValueError(f"target_angle must lie in [0, 90] degrees, got {target_angle!r}")
+        num_envs = integer("num_envs", num_envs, 1, MAX_ENVS)
+        target_angle = real_in("target_angle", target_angle, 0.0, 90.0, low_open=False, high_open=False,
+                               unit="degrees")
         self._check_preset(preset)
+        warp_device("device", device)
+        if log is not None:
+            output_path("log", log, allow_spawn=True)
+        if render_mode is not None:
+            raise ValueError(f"render_mode must be None (this env does not render), got {render_mode!r}")
+        if params is not None:
+            params = sequence("params", params, "a list of coefficient names (strings)")
+            if not all(isinstance(n, str) for n in params):
+                raise ValueError(f"params must be a list of coefficient names (strings), got {params!r}")
+        if fixed is not None and not isinstance(fixed, Mapping):
+            raise ValueError(f"fixed must be a dict of coefficient values by name, got {fixed!r}")
         self.num_envs = int(num_envs)
         self.preset, self.device, self.log, self.render_mode = preset, device, log, render_mode
         self.target_angle = float(target_angle)
@@ -70,8 +85,9 @@ class CylinderLiftVectorEnv(VectorEnv):
         return self.space.to_natural(coded)
 
     def _check(self, actions) -> np.ndarray:
-        """Actions as a (num_envs, k) float64 array; ValueError naming the coefficient and its range."""
-        a = np.asarray(actions, dtype=np.float64)
+        """Actions as a (num_envs, k) float64 array; ValueError naming the coefficient and its range
+        (a complex, boolean or string action is refused, never cast)."""
+        a = real_array("action", actions)
         k, rows = len(self.param_names), self.num_envs
         if a.shape == (k,) and rows == 1:
             a = a[None, :]
@@ -129,7 +145,7 @@ class CylinderLiftVectorEnv(VectorEnv):
     @staticmethod
     def _check_preset(preset) -> None:
         from warpdem.scenarios import PRESETS
-        if preset not in PRESETS:
+        if not isinstance(preset, str) or preset not in PRESETS:
             raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {preset!r}")
 
     def _run(self, params: list[dict], seeds: list[int]) -> list:
@@ -191,7 +207,7 @@ class CylinderLiftEnv(gym.Env):
     def __init__(self, preset: str = "quick", device=None, params=None, fixed=None,
                  target_angle: float = MEASURED_ANGLE, log=None, render_mode=None):
         self._vec = CylinderLiftVectorEnv(1, preset=preset, device=device, params=params, fixed=fixed,
-                                          target_angle=target_angle, log=log)
+                                          target_angle=target_angle, log=log, render_mode=render_mode)
         self.render_mode = render_mode
         self.param_names = self._vec.param_names
         self.action_space = self._vec.single_action_space
@@ -219,8 +235,8 @@ class CylinderLiftEnv(gym.Env):
         return obs[0], {"seed": s}
 
     def step(self, action):
-        obs, reward, terminated, truncated, info = self._vec.step(np.asarray(action, dtype=np.float64)[None, :]
-                                                                  if np.ndim(action) == 1 else action)
+        a = real_array("action", action)
+        obs, reward, terminated, truncated, info = self._vec.step(a[None, :] if a.ndim == 1 else a)
         single = {
             "angle": float(info["angle"][0]),
             "sector_angles": {k: float(a) for k, a in enumerate(info["sector_angles"][0]) if math.isfinite(a)},

@@ -12,8 +12,8 @@ from helpers import DEVICE, GLASS, ball_scene
 @pytest.mark.parametrize("kwargs, match", [
     (dict(poisson=0.5 + 1e-9, shear_modulus=1e7, density=1000), r"poisson must lie in \(-1, 0.5\]"),
     (dict(poisson=-1.0, shear_modulus=1e7, density=1000), r"poisson must lie in \(-1, 0.5\]"),
-    (dict(poisson=0.3, shear_modulus=0.0, density=1000), r"shear_modulus must lie in \(0, inf\)"),
-    (dict(poisson=0.3, shear_modulus=1e7, density=-1), r"density must lie in \(0, inf\)"),
+    (dict(poisson=0.3, shear_modulus=0.0, density=1000), r"shear_modulus must lie in \[0.001, 1e\+15\] Pa"),
+    (dict(poisson=0.3, shear_modulus=1e7, density=-1), r"density must lie in \[0.001, 1e\+06\] kg/m\^3"),
     (dict(poisson=float("nan"), shear_modulus=1e7, density=1000), "poisson must be finite"),
 ])
 def test_material_ranges(kwargs, match):
@@ -24,8 +24,8 @@ def test_material_ranges(kwargs, match):
 @pytest.mark.parametrize("kwargs, match", [
     (dict(restitution=0.0, static_friction=0.3, rolling_friction=0.1), r"restitution must lie in \(0, 1\]"),
     (dict(restitution=1.2, static_friction=0.3, rolling_friction=0.1), r"restitution must lie in \(0, 1\]"),
-    (dict(restitution=0.5, static_friction=-0.1, rolling_friction=0.1), r"static_friction must lie in \[0, inf\)"),
-    (dict(restitution=0.5, static_friction=0.3, rolling_friction=-1e-3), r"rolling_friction must lie in \[0, inf\)"),
+    (dict(restitution=0.5, static_friction=-0.1, rolling_friction=0.1), r"static_friction must lie in \[0, 1e\+06\]"),
+    (dict(restitution=0.5, static_friction=0.3, rolling_friction=-1e-3), r"rolling_friction must lie in \[0, 1e\+06\]"),
     (dict(restitution=0.5, static_friction=math.inf, rolling_friction=0.1), "static_friction must be finite"),
 ])
 def test_interaction_ranges(kwargs, match):
@@ -72,7 +72,7 @@ def test_shape_and_particle_input():
         scene.add_wall(wd.Plane(), material="rubber")
     with pytest.raises(ValueError, match="normal must be a non-zero vector"):
         wd.Plane(normal=(0, 0, 0))
-    with pytest.raises(ValueError, match=r"radius must lie in \(0, inf\)"):
+    with pytest.raises(ValueError, match=r"radius must lie in \[1e-09, 1e\+06\] m"):
         wd.Cylinder(radius=-0.1)
 
 
@@ -94,7 +94,7 @@ def test_missing_interaction_and_empty_scene():
 def test_simulation_arguments():
     scene = ball_scene()
     scene.add_particles(wd.MultiSphere([[0, 0, 0]], [1e-3]), "glass", positions=[[0, 0, 0.1]])
-    with pytest.raises(ValueError, match=r"rayleigh_fraction must lie in \(0, 1\]"):
+    with pytest.raises(ValueError, match=r"rayleigh_fraction must lie in \(0, "):
         wd.Simulation(scene, device=DEVICE, rayleigh_fraction=1.5)
     with pytest.raises(ValueError, match=r"dt must lie in \(0, inf\)"):
         wd.Simulation(scene, device=DEVICE, dt=0.0)
@@ -109,7 +109,7 @@ def test_unstable_world_is_named_with_its_step():
         s = ball_scene(restitution=0.5)
         s.add_particles(wd.MultiSphere([[0, 0, 0]], [1e-3]), "glass", positions=[[0, 0, 1.5e-3]], velocities=[[0, 0, -v]])
         scenes.append(s)
-    sim = wd.Simulation(scenes, device=DEVICE, dt=1e-4)
+    sim = wd.Simulation(scenes, device=DEVICE, dt=1e-4, allow_large_dt=True)
     with pytest.raises(wd.SimulationError) as info:
         sim.step(100)
     err = info.value

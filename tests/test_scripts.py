@@ -27,7 +27,8 @@ from warpdem.shapes import hollow_stem
 from warpdem.study import MEASURED_ANGLE
 
 SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
-NAMES = ["bench", "noise_budget", "optimize_angle", "profile_step", "reanalyse_study_tables", "reproduce_study", "scaling"]
+NAMES = ["bench", "noise_budget", "optimize_angle", "profile_step", "reanalyse_study_tables", "reliability",
+         "reproduce_study", "scaling"]
 SPHERES_PER_STEM = hollow_stem().sphere_count  # the bench's bed: study stems of 308 spheres
 
 
@@ -276,3 +277,21 @@ def test_noise_budget_tiny(script, tmp_path, capsys):
     np.testing.assert_array_equal(r, alone.final_state.sphere_radii)
     with pytest.raises(SystemExit, match="--override takes FIELD=VALUE"):
         script("noise_budget").main(["--preset", "tiny", "--override", "colour=3"])
+
+
+def test_reliability_tiny(script, tmp_path, capsys):
+    """The input-fuzzing harness's tiny mode: every entry point tried, every bad class empty, the table written."""
+    table = tmp_path / "table.md"
+    code = script("reliability").main(["--examples", "5", "--markdown", str(table)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "every class closed" in out
+    rows = [line.split("|")[1:-1] for line in table.read_text().splitlines()[2:]]
+    names = [r[0].strip() for r in rows[:-1]]
+    for entry in ("Material", "Plane", "Factory", "Scene.add_wall", "Simulation.step", "measure.repose_angle",
+                  "scenarios.cylinder_lift", "env.step (single)", "cli: warpdem pile"):
+        assert entry in names
+    for r in rows[:-1]:
+        tried, good, refused, *bad = (int(c.strip()) for c in r[1:])
+        assert tried == 5 and good + refused == tried and not any(bad), r
+

@@ -76,11 +76,35 @@ def parse_set(items, prog: str = "warpdem pile") -> dict[str, float]:
         name, sep, value = item.partition("=")
         if not sep:
             raise SystemExit(f"{prog}: --set takes NAME=VALUE, got {item!r}")
+        if name.strip() in params:
+            raise SystemExit(f"{prog}: --set {name.strip()} is given more than once")
         try:
             params[name.strip()] = float(value)
         except ValueError:
             raise SystemExit(f"{prog}: --set {name}: {value!r} is not a number") from None
     return params
+
+
+def _seed(text: str) -> int:
+    """argparse type of --seed: an integer >= 0 (NumPy's generators take no negative seed)."""
+    try:
+        seed = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"the seed must be an integer >= 0, got {text!r}") from None
+    if seed < 0:
+        raise argparse.ArgumentTypeError(f"the seed must be an integer >= 0, got {text!r}")
+    return seed
+
+
+def _device(text: str) -> str:
+    """argparse type of --device: a Warp device present here ("cpu", "cuda", "cuda:0", ...)."""
+    from ._checks import warp_device
+
+    try:
+        warp_device("device", text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return text
 
 
 def _writable(option: str, path) -> None:
@@ -163,8 +187,8 @@ def main(argv=None) -> int:
     p.add_argument("--preset", default="quick", choices=list(PRESETS))
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="a coefficient by its name (repeatable); the others take the middle of their range")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--device", default=None, help="cpu or cuda (default: cuda if present)")
+    p.add_argument("--seed", type=_seed, default=0, help="an integer >= 0 (default 0)")
+    p.add_argument("--device", type=_device, default=None, help="cpu or cuda (default: cuda if present)")
     p.add_argument("--rerun", default=None, metavar="PATH|spawn", help="write a rerun recording (or spawn a viewer)")
     p.add_argument("--out", default="result.json", help="where to write the result JSON (default result.json)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -178,8 +202,8 @@ def main(argv=None) -> int:
     s.add_argument("--min-time", type=float, default=0.01, help="earliest simulated time to accept rest, s")
     s.add_argument("--rest-energy", type=float, default=1e-9, help="kinetic energy per body counted as rest, J")
     s.add_argument("--report", type=float, default=0.0025, help="simulated s between progress lines")
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--device", default=None, help="cpu or cuda (default: cuda if present)")
+    s.add_argument("--seed", type=_seed, default=0, help="an integer >= 0 (default 0)")
+    s.add_argument("--device", type=_device, default=None, help="cpu or cuda (default: cuda if present)")
     s.add_argument("--out", default=None, help="write the result as JSON here")
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] not in ("pile", "settle", "-h", "--help"):

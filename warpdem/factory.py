@@ -14,22 +14,26 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._checks import finite_array, real_in
+from ._checks import COORDINATE_LIMIT, LENGTH_RANGE, integer, name_string, real_in, vector
 from .shapes import MultiSphere
 
-__all__ = ["Box", "Disc", "Factory", "FactoryReport", "random_quaternions"]
+__all__ = ["Box", "Disc", "Factory", "FactoryReport", "MAX_ATTEMPTS", "random_quaternions"]
+
+#: most random poses tried per body at each try
+MAX_ATTEMPTS = 1_000_000
+_MAX_SPHERES = 2**31 - 1  # sphere indices are int32 on the device
 
 
 @dataclass(frozen=True)
 class Box:
-    """An axis-aligned box from ``lower`` to ``upper`` corner (m)."""
+    """An axis-aligned box from ``lower`` to ``upper`` corner (m): 3-vectors, components within +-1e6 m."""
 
     lower: tuple
     upper: tuple
 
     def __post_init__(self):
-        lo = finite_array("lower", self.lower, (3,))[0]
-        hi = finite_array("upper", self.upper, (3,))[0]
+        lo = vector("lower", self.lower, limit=COORDINATE_LIMIT)
+        hi = vector("upper", self.upper, limit=COORDINATE_LIMIT)
         if np.any(hi < lo):
             raise ValueError(f"upper must be >= lower on every axis, got lower {lo} upper {hi}")
         object.__setattr__(self, "lower", tuple(lo))
@@ -44,16 +48,19 @@ class Box:
 
 @dataclass(frozen=True)
 class Disc:
-    """A horizontal disc of ``radius`` (m) centred at ``center``, or a slab of ``height`` above it."""
+    """A horizontal disc of ``radius`` (m) centred at ``center``, or a slab of ``height`` above it
+    (``center`` a 3-vector within +-1e6 m; ``radius`` in (0, 1e6] m, ``height`` in [0, 1e6] m)."""
 
     center: tuple
     radius: float
     height: float = 0.0
 
     def __post_init__(self):
-        object.__setattr__(self, "center", tuple(finite_array("center", self.center, (3,))[0]))
-        object.__setattr__(self, "radius", real_in("radius", self.radius, 0.0, math.inf, low_open=True, high_open=True))
-        object.__setattr__(self, "height", real_in("height", self.height, 0.0, math.inf, low_open=False, high_open=True))
+        object.__setattr__(self, "center", tuple(vector("center", self.center, limit=COORDINATE_LIMIT)))
+        object.__setattr__(self, "radius", real_in("radius", self.radius, 0.0, LENGTH_RANGE[1], low_open=True,
+                                                   high_open=False, unit="m"))
+        object.__setattr__(self, "height", real_in("height", self.height, 0.0, LENGTH_RANGE[1], low_open=False,
+                                                   high_open=False, unit="m"))
 
     def sample(self, rng: np.random.Generator) -> np.ndarray:
         r = self.radius * math.sqrt(rng.random())
@@ -79,7 +86,9 @@ class Factory:
     """Create ``count`` bodies of ``shape`` at ``rate`` bodies/s from ``start_time`` (s) in ``region``.
 
     ``velocity`` (m/s) is every created body's initial velocity; ``max_attempts`` random poses are
-    tried per body at each try.
+    tried per body at each try. ``material`` is a material's name (a string); ``count`` (>= 1, at most
+    2^31 - 1 spheres in all), ``seed`` (>= 0, as NumPy's ``default_rng`` needs) and ``max_attempts``
+    (1 to 1e6) are integers: 2.5 is refused, not truncated.
     """
 
     shape: MultiSphere
@@ -95,17 +104,17 @@ class Factory:
     def __post_init__(self):
         if not isinstance(self.shape, MultiSphere):
             raise ValueError(f"shape must be a warpdem.MultiSphere, got {type(self.shape).__name__}")
+        name_string("material", self.material)
         if not isinstance(self.region, (Box, Disc)):
             raise ValueError(f"region must be a warpdem.Box or warpdem.Disc, got {type(self.region).__name__}")
         object.__setattr__(self, "rate", real_in("rate", self.rate, 0.0, math.inf, low_open=True, high_open=True))
-        object.__setattr__(self, "count", int(real_in("count", self.count, 1, math.inf, low_open=False, high_open=True)))
+        most = _MAX_SPHERES // self.shape.sphere_count
+        object.__setattr__(self, "count", integer("count", self.count, 1, most))
         object.__setattr__(self, "start_time", real_in("start_time", self.start_time, 0.0, math.inf, low_open=False,
                                                        high_open=True))
-        object.__setattr__(self, "velocity", tuple(finite_array("velocity", self.velocity, (3,))[0]))
-        object.__setattr__(self, "max_attempts", int(real_in("max_attempts", self.max_attempts, 1, math.inf,
-                                                             low_open=False, high_open=True)))
-        if int(self.seed) != self.seed:
-            raise ValueError(f"seed must be an integer, got {self.seed!r}")
+        object.__setattr__(self, "velocity", tuple(vector("velocity", self.velocity)))
+        object.__setattr__(self, "max_attempts", integer("max_attempts", self.max_attempts, 1, MAX_ATTEMPTS))
+        object.__setattr__(self, "seed", integer("seed", self.seed, 0))
 
     def due(self, time: float) -> int:
         """How many bodies the schedule asks for by ``time`` (s)."""

@@ -11,7 +11,15 @@ from dataclasses import dataclass
 
 from ._checks import real_in
 
-__all__ = ["Interaction", "Material", "damping_ratio", "effective_shear_modulus", "effective_youngs_modulus"]
+#: allowed shear modulus, Pa: far inside float32 (the device stores E* and G*), from foams to diamond
+MODULUS_RANGE = (1e-3, 1e15)
+#: allowed density, kg/m^3 (with the sizes of ``_checks.LENGTH_RANGE`` every mass and Rayleigh step is finite)
+DENSITY_RANGE = (1e-3, 1e6)
+#: largest static or rolling friction coefficient (the device stores them in float32)
+FRICTION_MAX = 1e6
+
+__all__ = ["DENSITY_RANGE", "FRICTION_MAX", "Interaction", "MODULUS_RANGE", "Material", "damping_ratio",
+           "effective_shear_modulus", "effective_youngs_modulus"]
 
 
 @dataclass(frozen=True)
@@ -22,8 +30,10 @@ class Material:
         poisson: Poisson's ratio v, in (-1, 0.5]: 0.5 (incompressible) is accepted, as in EDEM, since no
             formula here or in the contact law is singular there; at -1 Young's modulus E = 2 G (1 + v)
             would be 0.
-        shear_modulus: shear modulus G in Pa, > 0.
-        density: density in kg/m^3, > 0.
+        shear_modulus: shear modulus G in Pa, in [1e-3, 1e15] (:data:`MODULUS_RANGE`).
+        density: density in kg/m^3, in [1e-3, 1e6] (:data:`DENSITY_RANGE`).
+
+    Each is a real number (not a bool, string or complex); ValueError names the field otherwise.
     """
 
     poisson: float
@@ -32,10 +42,10 @@ class Material:
 
     def __post_init__(self):
         object.__setattr__(self, "poisson", real_in("poisson", self.poisson, -1.0, 0.5, low_open=True, high_open=False))
-        object.__setattr__(
-            self, "shear_modulus", real_in("shear_modulus", self.shear_modulus, 0.0, math.inf, low_open=True, high_open=True)
-        )
-        object.__setattr__(self, "density", real_in("density", self.density, 0.0, math.inf, low_open=True, high_open=True))
+        object.__setattr__(self, "shear_modulus", real_in("shear_modulus", self.shear_modulus, *MODULUS_RANGE,
+                                                          low_open=False, high_open=False, unit="Pa"))
+        object.__setattr__(self, "density", real_in("density", self.density, *DENSITY_RANGE, low_open=False,
+                                                    high_open=False, unit="kg/m^3"))
 
     @property
     def youngs_modulus(self) -> float:
@@ -49,8 +59,8 @@ class Interaction:
 
     Args:
         restitution: coefficient of restitution e, in (0, 1].
-        static_friction: Coulomb coefficient mu_s, >= 0.
-        rolling_friction: EDEM's dimensionless rolling-friction coefficient mu_r, >= 0.
+        static_friction: Coulomb coefficient mu_s, in [0, 1e6].
+        rolling_friction: EDEM's dimensionless rolling-friction coefficient mu_r, in [0, 1e6].
     """
 
     restitution: float
@@ -62,12 +72,12 @@ class Interaction:
         object.__setattr__(
             self,
             "static_friction",
-            real_in("static_friction", self.static_friction, 0.0, math.inf, low_open=False, high_open=True),
+            real_in("static_friction", self.static_friction, 0.0, FRICTION_MAX, low_open=False, high_open=False),
         )
         object.__setattr__(
             self,
             "rolling_friction",
-            real_in("rolling_friction", self.rolling_friction, 0.0, math.inf, low_open=False, high_open=True),
+            real_in("rolling_friction", self.rolling_friction, 0.0, FRICTION_MAX, low_open=False, high_open=False),
         )
 
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import finite_array, real, real_in
+from ._checks import COORDINATE_LIMIT, finite_array, time_or_never, vector
 from .factory import Factory
 from .materials import Interaction, Material
 from .shapes import MultiSphere
@@ -75,11 +75,14 @@ class Scene:
     """One world to simulate.
 
     Args:
-        gravity: gravitational acceleration, m/s^2.
+        gravity: gravitational acceleration, m/s^2: exactly 3 finite components.
+
+    Materials are referred to by their names (strings); every method raises ValueError naming the
+    argument it refuses.
     """
 
     def __init__(self, gravity=(0.0, 0.0, -9.81)):
-        self.gravity = finite_array("gravity", gravity, (3,))[0]
+        self.gravity = vector("gravity", gravity)
         self.materials: dict[str, Material] = {}
         self.interactions: dict[tuple[str, str], Interaction] = {}
         self.walls: list[WallSpec] = []
@@ -96,6 +99,8 @@ class Scene:
         self.materials[name] = material
 
     def _known(self, name: str, field: str = "material") -> str:
+        if not isinstance(name, str):
+            raise ValueError(f"{field} must be a material name (a string), got {name!r} of type {type(name).__name__}")
         if name not in self.materials:
             known = ", ".join(sorted(self.materials)) or "none yet"
             raise ValueError(f"{field} {name!r} is not a known material (known: {known})")
@@ -103,14 +108,17 @@ class Scene:
 
     def set_interaction(self, a: str, b: str, interaction: Interaction) -> None:
         """Set the contact coefficients of materials ``a`` and ``b`` (symmetric)."""
-        self._known(a)
-        self._known(b)
+        self._known(a, "material a")
+        self._known(b, "material b")
         if not isinstance(interaction, Interaction):
             raise ValueError(f"interaction must be a warpdem.Interaction, got {type(interaction).__name__}")
         self.interactions[tuple(sorted((a, b)))] = interaction
 
     def interaction(self, a: str, b: str) -> Interaction:
         """The interaction of ``a`` and ``b``; ValueError if it was never set."""
+        for field, name in (("material a", a), ("material b", b)):
+            if not isinstance(name, str):
+                raise ValueError(f"{field} must be a material name (a string), got {name!r}")
         key = tuple(sorted((a, b)))
         if key not in self.interactions:
             raise ValueError(f"interaction between {a!r} and {b!r} is missing: call scene.set_interaction({a!r}, {b!r}, ...)")
@@ -121,14 +129,14 @@ class Scene:
                  stop_time: float = math.inf) -> int:
         """Add a plane or cylinder wall moving with ``velocity`` (m/s) between ``start_time`` and
         ``stop_time`` (s); ``start_time=math.inf`` keeps it at rest until
-        :meth:`Simulation.set_wall_motion` starts it. Returns the wall's index in the scene."""
+        :meth:`Simulation.set_wall_motion` starts it (``stop_time=math.inf``: it never stops; NaN is
+        refused). Returns the wall's index in the scene."""
         if not isinstance(geometry, WallGeometry):
             raise ValueError(f"wall geometry must be a warpdem wall geometry (Plane, Cylinder), got {type(geometry).__name__}")
         self._known(material)
-        v = finite_array("velocity", velocity, (3,))[0]
-        t0 = math.inf if start_time == math.inf else real_in("start_time", start_time, 0.0, math.inf,
-                                                             low_open=False, high_open=True)
-        t1 = real("stop_time", stop_time) if math.isfinite(float(stop_time)) else math.inf
+        v = vector("velocity", velocity)
+        t0 = time_or_never("start_time", start_time)
+        t1 = time_or_never("stop_time", stop_time)
         if t1 < t0:
             raise ValueError(f"stop_time must be >= start_time ({t0:g}), got {t1:g}")
         self.walls.append(WallSpec(geometry, material, v, t0, t1))
@@ -142,12 +150,15 @@ class Scene:
         ``positions`` (n, 3) place the origin of the template's body frame (m); ``orientations``
         (n, 4) are unit quaternions (x, y, z, w), default identity; ``velocities`` (m/s) and
         ``angular_velocities`` (rad/s, world frame) default to zero. Returns the bodies' indices.
+        At least one position; each coordinate within +-1e6 m.
         """
         if not isinstance(shape, MultiSphere):
             raise ValueError(f"shape must be a warpdem.MultiSphere, got {type(shape).__name__}")
         self._known(material)
-        p = finite_array("positions", positions, (3,))
+        p = finite_array("positions", positions, (3,), limit=COORDINATE_LIMIT)
         n = len(p)
+        if n == 0:
+            raise ValueError("positions must hold at least one body, got none")
         group = ParticleGroup(shape, material, p, _quaternions(orientations, n), _vectors("velocities", velocities, n),
                               _vectors("angular_velocities", angular_velocities, n))
         first = self.body_count

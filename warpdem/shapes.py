@@ -14,9 +14,43 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._checks import finite_array, real_in
+from ._checks import COORDINATE_LIMIT, LENGTH_RANGE, finite_array, integer, real_array, real_in, vector
+from .materials import DENSITY_RANGE
 
-__all__ = ["MassProperties", "MultiSphere", "hollow_stem", "tube_mass_properties", "union_mass_properties"]
+__all__ = ["MAX_TEMPLATE_SPHERES", "MassProperties", "MultiSphere", "hollow_stem", "tube_mass_properties",
+           "union_mass_properties"]
+
+#: most spheres in one template (the study's stem has 308)
+MAX_TEMPLATE_SPHERES = 100_000
+#: most lattice points :func:`union_mass_properties` visits for one sphere (beyond this, a template whose
+#: largest sphere is more than about 11 times its smallest needs its mass properties given explicitly)
+_MAX_LATTICE_POINTS = 50_000_000
+
+
+def _length(name: str, value, low: float = LENGTH_RANGE[0]) -> float:
+    return real_in(name, value, low, LENGTH_RANGE[1], low_open=False, high_open=False, unit="m")
+
+
+def _density(value) -> float:
+    return real_in("density", value, *DENSITY_RANGE, low_open=False, high_open=False, unit="kg/m^3")
+
+
+def _spheres(centers, radii) -> tuple[np.ndarray, np.ndarray]:
+    """Checked (n, 3) centres and (n,) radii of a template (1 <= n <= MAX_TEMPLATE_SPHERES)."""
+    centers = finite_array("centers", centers, (3,), limit=COORDINATE_LIMIT)
+    if not 1 <= len(centers) <= MAX_TEMPLATE_SPHERES:
+        raise ValueError(f"centers must hold between 1 and {MAX_TEMPLATE_SPHERES} spheres, got {len(centers)}")
+    radii = np.atleast_1d(real_array("radii", radii))
+    if radii.ndim != 1 or len(radii) != len(centers):
+        raise ValueError(f"radii must have shape ({len(centers)},) to match centers, got {radii.shape}")
+    if not np.all(np.isfinite(radii)):
+        raise ValueError("radii must be finite (no NaN or inf)")
+    if np.any(radii <= 0.0):
+        raise ValueError(f"radii must be > 0, got minimum {radii.min():g}")
+    lo, hi = LENGTH_RANGE
+    if radii.min() < lo or radii.max() > hi:
+        raise ValueError(f"radii must lie in [{lo:g}, {hi:g}] m, got {radii.min():g} to {radii.max():g}")
+    return centers, radii
 
 
 @dataclass(frozen=True)
@@ -32,9 +66,9 @@ class MassProperties:
 
 
 def _checked_mass_properties(mass, center_of_mass, inertia) -> MassProperties:
-    m = real_in("mass", mass, 0.0, math.inf, low_open=True, high_open=True)
-    com = finite_array("center_of_mass", center_of_mass, (3,))[0]
-    inertia = np.array(inertia, dtype=np.float64)
+    m = real_in("mass", mass, 0.0, math.inf, low_open=True, high_open=True, unit="kg")
+    com = vector("center_of_mass", center_of_mass, limit=COORDINATE_LIMIT)
+    inertia = np.array(real_array("inertia", inertia), dtype=np.float64)
     if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)):
         raise ValueError(f"inertia must be a finite 3x3 matrix, got shape {inertia.shape}")
     if not np.allclose(inertia, inertia.T, rtol=1e-9, atol=1e-30):
@@ -50,8 +84,9 @@ class MultiSphere:
     """A rigid clump of spheres.
 
     Args:
-        centers: (n, 3) sphere centres in the body frame, m.
-        radii: (n,) sphere radii, m, > 0.
+        centers: (n, 3) sphere centres in the body frame, m, 1 <= n <= :data:`MAX_TEMPLATE_SPHERES`,
+            each component within +-1e6 m.
+        radii: (n,) sphere radii, m, in [1e-9, 1e6] (``_checks.LENGTH_RANGE``).
     """
 
     centers: np.ndarray
@@ -60,14 +95,11 @@ class MultiSphere:
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        centers = finite_array("centers", self.centers, (3,))
-        radii = np.atleast_1d(np.array(self.radii, dtype=np.float64))
-        if radii.ndim != 1 or len(radii) != len(centers):
-            raise ValueError(f"radii must have shape ({len(centers)},) to match centers, got {radii.shape}")
-        if not np.all(np.isfinite(radii)):
-            raise ValueError("radii must be finite (no NaN or inf)")
-        if np.any(radii <= 0.0):
-            raise ValueError(f"radii must be > 0, got minimum {radii.min():g}")
+        centers, radii = _spheres(self.centers, self.radii)
+        centers = np.array(centers)
+        radii = np.array(radii)
+        if self._explicit is not None and not isinstance(self._explicit, MassProperties):
+            raise ValueError("_explicit must be a MassProperties (use with_mass_properties)")
         centers.setflags(write=False)
         radii.setflags(write=False)
         object.__setattr__(self, "centers", centers)
@@ -93,7 +125,7 @@ class MultiSphere:
         """(mass kg, centre of mass m, 3x3 inertia about it kg m^2) at ``density`` kg/m^3."""
         if self._explicit is not None:
             return self._explicit
-        rho = real_in("density", density, 0.0, math.inf, low_open=True, high_open=True)
+        rho = _density(density)
         cache = self._cache
         if rho not in cache:
             cache[rho] = union_mass_properties(self.centers, self.radii, rho)
@@ -107,11 +139,21 @@ def union_mass_properties(centers, radii, density: float, resolution: int = 16) 
     counted once (it belongs to the lowest-index sphere that contains it) as a cube of side h, whose
     own inertia h^2/6 m is added. With the default resolution the error is far below 1 % for mass
     and inertia (tests compare with closed forms). Cost grows with the number of spheres times
-    ``resolution^3``.
+    ``resolution^3``; a sphere needing more than 5e7 lattice points (one about 11 times the smallest
+    at the default resolution) is refused: give such a template's mass properties with
+    :meth:`MultiSphere.with_mass_properties`.
     """
-    centers = np.asarray(centers, dtype=np.float64)
-    radii = np.asarray(radii, dtype=np.float64)
+    centers, radii = _spheres(centers, radii)
+    density = _density(density)
+    resolution = integer("resolution", resolution, 1, 1024)
     h = radii.min() / resolution
+    extent = np.ceil((centers + radii[:, None]) / h) - np.floor((centers - radii[:, None]) / h) + 1.0
+    points = np.prod(extent, axis=1)
+    if points.max() > _MAX_LATTICE_POINTS:
+        i = int(np.argmax(points))
+        raise ValueError(f"radii: sphere {i} (radius {radii[i]:g} m, {radii[i] / radii.min():.3g} times the smallest) "
+                         f"would need {points[i]:.3g} lattice points (more than {_MAX_LATTICE_POINTS:.0e}) for the "
+                         f"union's mass properties at resolution {resolution}: give them with with_mass_properties")
     cell_mass = density * h**3
     total_m = 0.0
     first = np.zeros(3)
@@ -141,7 +183,16 @@ def tube_mass_properties(outer_diameter: float, wall_thickness: float, length: f
     """Closed-form mass properties of a hollow circular tube along z, centred at the origin.
 
     m = rho pi (Ro^2 - Ri^2) L; I_zz = m (Ro^2 + Ri^2) / 2; I_xx = I_yy = m (3 (Ro^2 + Ri^2) + L^2) / 12.
+    Lengths in m within [1e-9, 1e6] (``wall_thickness`` at most half the outer diameter), density in
+    kg/m^3 within [1e-3, 1e6].
     """
+    outer_diameter = _length("outer_diameter", outer_diameter)
+    wall_thickness = _length("wall_thickness", wall_thickness)
+    if wall_thickness > outer_diameter / 2.0:
+        raise ValueError(f"wall_thickness must be at most half of outer_diameter ({outer_diameter / 2.0:g} m), "
+                         f"got {wall_thickness:g}")
+    length = _length("length", length)
+    density = _density(density)
     ro = outer_diameter / 2.0
     ri = ro - wall_thickness
     m = density * math.pi * (ro * ro - ri * ri) * length
@@ -167,21 +218,32 @@ def hollow_stem(
     it). The bore stays open. ``rings`` rings are spread evenly so the end spheres are flush with the
     stem's ends; by default their axial pitch is the smallest not above 1.15 sphere diameters
     (22 rings, 308 spheres for the study's 5.2 mm x 1 mm x 25 mm stem). With ``stagger`` every other
-    ring is turned by half a pitch, which narrows the gaps between rings. All lengths in m.
+    ring is turned by half a pitch, which narrows the gaps between rings. All lengths in m, within
+    [1e-9, 1e6]; ``rings`` and ``spheres_per_ring`` are integers (2.5 is refused, not truncated); the
+    stem may hold at most :data:`MAX_TEMPLATE_SPHERES` spheres.
     """
-    d_out = real_in("outer_diameter", outer_diameter, 0.0, math.inf, low_open=True, high_open=True)
-    t = real_in("wall_thickness", wall_thickness, 0.0, d_out / 2.0, low_open=True, high_open=False)
-    L = real_in("length", length, t, math.inf, low_open=False, high_open=True)
+    d_out = _length("outer_diameter", outer_diameter)
+    t = real_in("wall_thickness", wall_thickness, LENGTH_RANGE[0], d_out / 2.0, low_open=False, high_open=False,
+                unit="m")
+    L = _length("length", length, low=t)
+    if not isinstance(stagger, (bool, np.bool_)):
+        raise ValueError(f"stagger must be True or False, got {stagger!r}")
     r_mid = (d_out - t) / 2.0
     r = t / 2.0
     if spheres_per_ring is None:
         n_ring = max(3, math.ceil(2.0 * math.pi * r_mid / t - 1e-9))
+        if n_ring > MAX_TEMPLATE_SPHERES:
+            raise ValueError(f"wall_thickness {t:g} m is too thin for outer_diameter {d_out:g} m: a ring would need "
+                             f"{n_ring} spheres, more than {MAX_TEMPLATE_SPHERES}")
     else:
-        n_ring = int(real_in("spheres_per_ring", spheres_per_ring, 3, math.inf, low_open=False, high_open=True))
+        n_ring = integer("spheres_per_ring", spheres_per_ring, 3, MAX_TEMPLATE_SPHERES)
     if rings is None:
         n_rings = 1 + math.ceil((L - t) / (1.15 * t) - 1e-9) if L > t else 1
     else:
-        n_rings = int(real_in("rings", rings, 1, math.inf, low_open=False, high_open=True))
+        n_rings = integer("rings", rings, 1, MAX_TEMPLATE_SPHERES)
+    if n_ring * n_rings > MAX_TEMPLATE_SPHERES:
+        raise ValueError(f"rings x spheres_per_ring = {n_rings} x {n_ring} = {n_rings * n_ring} spheres, more than "
+                         f"{MAX_TEMPLATE_SPHERES} (length {L:g} m, wall_thickness {t:g} m)")
     z = np.linspace(-(L / 2.0 - r), L / 2.0 - r, n_rings) if n_rings > 1 else np.zeros(1)
     centers = []
     for k, zk in enumerate(z):

@@ -17,7 +17,7 @@ import math
 import numpy as np
 import warp as wp
 
-from ._checks import real_in
+from ._checks import integer, real_in, sequence, time_or_never, warp_device
 from .energy import EnergyBudget
 from .errors import ContactCapacityError, SimulationError
 from .kernels_bodies import launch_integrate_bodies, launch_spheres_from_bodies
@@ -43,6 +43,8 @@ _CAUSES = {
 MAX_RAYLEIGH_FRACTION = 0.4
 _SEGMENT_STEPS = 10  # steps per segment (one grid build, at most one list rebuild, one captured graph)
 _MAX_CELLS = {"cpu": 1 << 21, "cuda": 1 << 23}
+_MAX_STEPS = 2**31 - 1  # the device's step counter is int32
+_MAX_FACTOR = 1000.0  # largest skin and cell_size_factor, in smallest sphere radii
 
 
 def default_device() -> str:
@@ -89,7 +91,7 @@ class Simulation:
             scenes = [scenes]
         scenes = list(scenes)
         wp.init()
-        self.device = wp.get_device(device if device is not None else default_device())
+        self.device = warp_device("device", device if device is not None else default_device())
         self.rayleigh_fraction = real_in("rayleigh_fraction", rayleigh_fraction, 0.0, MAX_RAYLEIGH_FRACTION,
                                          low_open=True, high_open=False)
         max_initial_overlap = real_in("max_initial_overlap", max_initial_overlap, 0.0, 0.5, low_open=False,
@@ -97,12 +99,15 @@ class Simulation:
         if energy_tolerance is not None:
             energy_tolerance = real_in("energy_tolerance", energy_tolerance, 0.0, math.inf, low_open=True,
                                        high_open=True)
-        skin_factor = real_in("skin", skin, 0.0, math.inf, low_open=False, high_open=True)
-        self.cell_size_factor = real_in("cell_size_factor", cell_size_factor, 1.0, math.inf, low_open=False, high_open=True)
+        skin_factor = real_in("skin", skin, 0.0, _MAX_FACTOR, low_open=False, high_open=False)
+        self.cell_size_factor = real_in("cell_size_factor", cell_size_factor, 1.0, _MAX_FACTOR, low_open=False,
+                                        high_open=False)
         self.max_speed = real_in("max_speed", max_speed, 0.0, math.inf, low_open=True, high_open=True)
         self.overlap_limit = real_in("overlap_limit", overlap_limit, 0.0, 1.0, low_open=True, high_open=False)
-        self.check_interval = int(real_in("check_interval", check_interval, 1, math.inf, low_open=False, high_open=True))
-        capacity = int(real_in("contact_capacity", contact_capacity, 1, MAX_CAPACITY, low_open=False, high_open=False))
+        self.check_interval = integer("check_interval", check_interval, 1, _MAX_STEPS)
+        capacity = integer("contact_capacity", contact_capacity, 1, MAX_CAPACITY)
+        if not isinstance(use_graphs, (bool, np.bool_)):
+            raise ValueError(f"use_graphs must be True or False, got {use_graphs!r}")
         self.model = Model(scenes, self.device)
         self.rayleigh_time_step = self.model.min_rayleigh_step
         if dt is None:
@@ -164,8 +169,9 @@ class Simulation:
         return int(self.state_arrays.neighbors.builds.numpy()[0])
 
     def step(self, n: int = 1) -> None:
-        """Advance every world by ``n`` steps of ``dt``."""
-        n = int(real_in("n", n, 0, math.inf, low_open=False, high_open=True))
+        """Advance every world by ``n`` steps of ``dt`` (an integer >= 0: 2.5 is refused, not truncated;
+        at most 2^31 - 1 steps in all)."""
+        n = integer("n", n, 0, _MAX_STEPS - self._steps)
         target = self._steps + n
         while self._steps < target:
             chunk = min(self.check_interval, target - self._steps)
@@ -180,20 +186,25 @@ class Simulation:
 
     def state(self, world: int = 0) -> WorldState:
         """Numpy copy of world ``world``'s bodies and spheres."""
-        if not (0 <= int(world) < self.num_worlds):
-            raise ValueError(f"world must lie in [0, {self.num_worlds - 1}], got {world}")
-        return self.states([int(world)])[0]
+        return self.states([self._world(world)])[0]
+
+    def _world(self, world, name: str = "world") -> int:
+        """``world`` as a world index (an integer in [0, num_worlds - 1]) or ValueError naming ``name``."""
+        return integer(name, world, 0, self.num_worlds - 1)
 
     def states(self, worlds=None) -> list[WorldState]:
         """Numpy copies of worlds ``worlds`` (default all), from one copy of the batch to the host."""
-        worlds = range(self.num_worlds) if worlds is None else list(worlds)
+        if worlds is None:
+            worlds = range(self.num_worlds)
+        else:
+            items = sequence("worlds", worlds, "None or a sequence of world indices")
+            worlds = [self._world(w, "worlds") for w in items]
         self._update_spheres()
         return world_states(self.model, self.state_arrays, worlds)
 
     def wall_origins(self, world: int = 0) -> np.ndarray:
         """Each wall of ``world``'s reference point now (m), (walls, 3), without copying the bodies."""
-        if not (0 <= int(world) < self.num_worlds):
-            raise ValueError(f"world must lie in [0, {self.num_worlds - 1}], got {world}")
+        world = self._world(world)
         m = self.model
         return self.state_arrays.wall_origin.numpy()[m.world_wall_start_host[world]:m.world_wall_start_host[world + 1]]
 
@@ -231,6 +242,7 @@ class Simulation:
 
     def factory_reports(self, world: int = 0) -> list:
         """A :class:`~warpdem.factory.FactoryReport` per factory of ``world``: placed count and times."""
+        world = self._world(world)
         return [r.report for r in self.spawner.runs if r.world == world]
 
     def set_wall_motion(self, world: int, wall: int, start_time: float | None = None,
@@ -239,18 +251,20 @@ class Simulation:
 
         The wall keeps its velocity; its displacement stays continuous only if the change does not
         rewrite a moving interval that has already passed (the scenario starts a lift now and stops
-        it later).
+        it later). ``world`` and ``wall`` are integers; a time is >= 0 or ``math.inf`` (never).
         """
         m, s = self.model, self.state_arrays
-        if not (0 <= int(world) < self.num_worlds):
-            raise ValueError(f"world must lie in [0, {self.num_worlds - 1}], got {world}")
+        world = self._world(world)
         first, end = m.world_wall_start_host[world], m.world_wall_start_host[world + 1]
-        if not (0 <= int(wall) < end - first):
-            raise ValueError(f"wall must lie in [0, {end - first - 1}] for world {world}, got {wall}")
+        if end == first:
+            raise ValueError(f"wall: world {world} has no walls")
+        wall = integer("wall", wall, 0, int(end - first - 1))
+        times = {name: None if value is None else time_or_never(name, value)
+                 for name, value in (("start_time", start_time), ("stop_time", stop_time))}
         k = int(first + wall)
-        for arr, value, name in ((s.wall_start, start_time, "start_time"), (s.wall_stop, stop_time, "stop_time")):
-            if value is not None:
-                v = real_in(name, value, 0.0, math.inf, low_open=False, high_open=False)
+        for arr, name in ((s.wall_start, "start_time"), (s.wall_stop, "stop_time")):
+            v = times[name]
+            if v is not None:
                 host = arr.numpy()
                 host[k] = device_time(v)
                 arr.assign(host)

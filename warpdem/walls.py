@@ -15,14 +15,13 @@ Adding a geometry is one class here and one device function in ``kernels_walls``
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
 
-from ._checks import finite_array, real_in
+from ._checks import COORDINATE_LIMIT, LENGTH_RANGE, real_in, vector
 
 __all__ = ["CYLINDER", "Cylinder", "PLANE", "Plane", "WallGeometry"]
 
@@ -31,11 +30,19 @@ CYLINDER = 1  #: device code of a :class:`Cylinder`
 
 
 def _unit(name: str, v) -> np.ndarray:
-    a = finite_array(name, v, (3,))[0]
-    n = float(np.linalg.norm(a))
-    if n == 0.0:
+    """``v`` (exactly shape (3,), finite) scaled to unit length. A vector whose norm would overflow or
+    underflow (components of 1e200 or 1e-200) is first divided by its largest component, so it is
+    normalised safely; only the zero vector is refused."""
+    a = vector(name, v)
+    with np.errstate(over="ignore", under="ignore"):
+        n = float(np.linalg.norm(a))
+    if 1e-150 < n < 1e150:  # the plain division, as always (bit for bit) where the norm is safe
+        return a / n
+    big = float(np.max(np.abs(a)))
+    if big == 0.0:
         raise ValueError(f"{name} must be a non-zero vector")
-    return a / n
+    a = a / big
+    return a / float(np.linalg.norm(a))
 
 
 class WallGeometry(ABC):
@@ -65,14 +72,17 @@ class WallGeometry(ABC):
 
 @dataclass(frozen=True)
 class Plane(WallGeometry):
-    """An infinite plane through ``point`` (m); bodies are kept on the side ``normal`` points to."""
+    """An infinite plane through ``point`` (m); bodies are kept on the side ``normal`` points to.
+
+    ``point``: exactly 3 components, each within +-1e6 m; ``normal``: any non-zero 3-vector, scaled to
+    unit length (safely for components as large as 1e200 or as small as 1e-200)."""
 
     point: tuple = (0.0, 0.0, 0.0)
     normal: tuple = (0.0, 0.0, 1.0)
     kind: ClassVar[int] = PLANE
 
     def __post_init__(self):
-        object.__setattr__(self, "point", tuple(finite_array("point", self.point, (3,))[0]))
+        object.__setattr__(self, "point", tuple(vector("point", self.point, limit=COORDINATE_LIMIT)))
         object.__setattr__(self, "normal", tuple(_unit("normal", self.normal)))
 
     @property
@@ -98,7 +108,8 @@ class Cylinder(WallGeometry):
     ``radius`` is the inner radius, ``height`` the length along the axis and ``thickness`` the wall
     thickness (all m). In the plane through the axis the wall is the rectangle
     ``[radius, radius + thickness] x [0, height]``; a sphere touches its closest point, which may lie
-    on a face, a rim or a rim's edge.
+    on a face, a rim or a rim's edge. ``center`` and ``axis`` are 3-vectors as a :class:`Plane`'s
+    ``point`` and ``normal``; ``radius``, ``height`` and ``thickness`` lie in [1e-9, 1e6] m.
     """
 
     center: tuple = (0.0, 0.0, 0.0)
@@ -109,10 +120,11 @@ class Cylinder(WallGeometry):
     kind: ClassVar[int] = CYLINDER
 
     def __post_init__(self):
-        object.__setattr__(self, "center", tuple(finite_array("center", self.center, (3,))[0]))
+        object.__setattr__(self, "center", tuple(vector("center", self.center, limit=COORDINATE_LIMIT)))
         object.__setattr__(self, "axis", tuple(_unit("axis", self.axis)))
-        for name in ("radius", "height", "thickness"):
-            object.__setattr__(self, name, real_in(name, getattr(self, name), 0.0, math.inf, low_open=True, high_open=True))
+        for name in ("radius", "height", "thickness"):  # stored in float32 on the device
+            object.__setattr__(self, name, real_in(name, getattr(self, name), *LENGTH_RANGE, low_open=False,
+                                                   high_open=False, unit="m"))
 
     @property
     def origin(self) -> np.ndarray:
