@@ -1,7 +1,20 @@
-"""Angle of repose of a pile from its sphere positions: an automated, reproducible method.
+"""Angle of repose of a pile from its sphere positions: automated, reproducible methods.
 
-The method (:func:`repose_angle`), in the order it runs; heights are sphere tops (z + r) above
-the floor, lengths in m, angles in degrees:
+:func:`repose_angle` measures by one of three methods (``method=``), :func:`repose_angles` by all:
+
+- ``"flank"`` (the default, and the only method of earlier versions): a line fitted to each of
+  ``sectors`` azimuthal sectors' radial profile of the free surface; below.
+- ``"silhouette"``: the outline of the pile as a camera at ``views`` azimuths sees it, a line fitted
+  to both flanks of each view, as on a laboratory's side photograph
+  (:mod:`warpdem.measure_silhouette`).
+- ``"cone"``: one cone fitted robustly to the whole free surface (:mod:`warpdem.measure_cone`).
+
+Every result carries ``method``, ``interval`` (95 %, degrees, over the sectors or views) and
+``points`` (how many points the fits used). Which method should be the default is decided from
+replicate piles in docs/precision.md; docs/cylinder_lift.md compares them on synthetic piles.
+
+The "flank" method, in the order it runs; heights are sphere tops (z + r) above the floor, lengths
+in m, angles in degrees:
 
 1. **Surface map.** The horizontal plane is cut into square bins of ``bin_width``; each bin keeps
    the highest sphere top in it. Only this surface enters the next steps.
@@ -19,108 +32,92 @@ the floor, lengths in m, angles in degrees:
    the pile height H (the highest sphere top), leaving out the rounded apex and the toe.
 5. **Fit.** A straight line h = a + b r is fitted by least squares to each sector's flank; the
    sector's angle is atan(-b). A sector with fewer than ``min_points`` flank bins is reported and
-   left out. The result is the mean over the remaining sectors, with their standard deviation.
+   left out. The result is the mean over the remaining sectors, with their standard deviation;
+   ``interval`` is the 95 % Student-t interval of that mean over the sectors.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._checks import finite_array, real_in
+from ._checks import COORDINATE_LIMIT, LENGTH_RANGE, finite_array, integer, real_array, real_in, sequence, vector
+from .measure_base import ReposeAngle, pile_axis, surface_map, t_interval
 
-__all__ = ["ReposeAngle", "repose_angle"]
+__all__ = ["METHODS", "ReposeAngle", "repose_angle", "repose_angles"]
 
+_MAX_SECTORS = 3600  # most sectors or views
+_MAX_BINS = 1_000_000  # most bins across the pile
 
-@dataclass(frozen=True)
-class ReposeAngle:
-    """Result of :func:`repose_angle`.
-
-    angle: mean flank angle over the valid sectors, degrees. sector_angles: per sector (NaN where left
-    out). spread: their standard deviation (degrees). center: the pile axis (x, y), m. height: pile
-    height H, m. radius: mean over valid sectors of where the fitted flank line meets the floor, m. profiles: per sector the (r, h) profile
-    points up to the toe (m). flanks: per sector the (r, h) points fitted. fits: per sector (a, b) of
-    h = a + b r, or None. excluded: {sector: reason}.
-    """
-
-    angle: float
-    sector_angles: np.ndarray
-    spread: float
-    center: np.ndarray
-    height: float
-    radius: float
-    profiles: list
-    flanks: list
-    fits: list
-    excluded: dict = field(default_factory=dict)
-
-    @property
-    def valid_sectors(self) -> int:
-        return int(np.sum(np.isfinite(self.sector_angles)))
-
-
-def _surface_map(xy, top, width):
-    keys = np.floor(xy / width).astype(np.int64)
-    order = np.lexsort((-top, keys[:, 1], keys[:, 0]))
-    k = keys[order]
-    first = np.ones(len(k), dtype=bool)
-    first[1:] = np.any(k[1:] != k[:-1], axis=1)
-    return (k[first] + 0.5) * width, top[order][first]
-
-
-def _fit_cone(xy, h, c0):
-    """Least-squares fit of h = H - t |xy - c| (Levenberg-Marquardt from c0): returns c."""
-
-    def linear(c):
-        rho = np.linalg.norm(xy - c, axis=1)
-        a = np.stack([np.ones_like(rho), -rho], axis=1)
-        sol, *_ = np.linalg.lstsq(a, h, rcond=None)
-        return sol, float(np.sum((h - a @ sol) ** 2))
-
-    (h0, t0), _ = linear(c0)
-    p = np.array([c0[0], c0[1], h0, t0], dtype=np.float64)
-
-    def residual(q):
-        return h - (q[2] - q[3] * np.linalg.norm(xy - q[:2], axis=1))
-
-    cost, lam = float(np.sum(residual(p) ** 2)), 1e-3
-    for _ in range(50):
-        d = xy - p[:2]
-        rho = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
-        jac = np.stack([-p[3] * d[:, 0] / rho, -p[3] * d[:, 1] / rho, np.ones_like(rho), -rho], axis=1)
-        res = residual(p)
-        jtj = jac.T @ jac
-        step = np.linalg.solve(jtj + lam * np.diag(np.diag(jtj)), jac.T @ res)
-        trial = p + step
-        new = float(np.sum(residual(trial) ** 2))
-        if new < cost:
-            p, cost, lam = trial, new, lam * 0.3
-            if np.linalg.norm(step[:2]) < 1e-9:
-                break
-        else:
-            lam *= 10.0
-    return p[:2]
+#: The measurement methods; see the module docstring.
+METHODS = ("flank", "silhouette", "cone")
+#: Default ``flank`` band (fractions of the pile height) of each method.
+DEFAULT_BAND = {"flank": (0.2, 0.8), "silhouette": (0.1, 0.8), "cone": (0.1, 0.8)}
 
 
 def repose_angle(sphere_positions, sphere_radii, floor_z: float = 0.0, center=None, sectors: int = 8,
-                 bin_width: float | None = None, flank=(0.2, 0.8), min_points: int = 4) -> ReposeAngle:
+                 bin_width: float | None = None, flank=None, min_points: int = 4, method: str = "flank",
+                 views: int = 4) -> ReposeAngle:
     """Measure the angle of repose of the pile formed by spheres (see the module docstring).
 
     Args:
         sphere_positions: (n, 3) sphere centres, m; sphere_radii: (n,), m.
-        floor_z: height of the floor, m. center: pile axis (x, y) in m, found from the data if None.
-        sectors: number of azimuthal sectors (>= 1). bin_width: radial and surface bin width, m
-            (default: 3 median sphere diameters, at least 1/40 of the pile's horizontal extent).
-        flank: (lo, hi) fractions of the pile height bounding the fitted part of each profile.
-        min_points: fewest flank bins for a sector to count.
+        floor_z: height of the floor, m. center: pile axis (x, y) in m, found from the data if None
+            (for "cone": the apex is then fitted; given, it is held fixed).
+        sectors: number of azimuthal sectors (>= 1) of "flank" and "cone". bin_width: radial, outline
+            and surface bin width, m (default: 3 median sphere diameters, at least 1/40 of the pile's
+            horizontal extent).
+        flank: (lo, hi) fractions of the pile height bounding the fitted part of the pile; default
+            (0.2, 0.8) for "flank", (0.1, 0.8) for "silhouette" and "cone".
+        min_points: fewest fitted points for a sector or half-view to count.
+        method: "flank" (sector profiles of the free surface), "silhouette" (the outline seen from
+            ``views`` horizontal directions, both flanks of each) or "cone" (one cone fitted to the
+            free surface). The default, "flank", is the method of earlier versions; which method
+            should be the default is decided from replicate piles in docs/precision.md.
+        views: number of silhouette views (>= 1), each giving two flanks.
+
+    Returns:
+        :class:`ReposeAngle`, angles in degrees, lengths in m.
     """
-    x = finite_array("sphere_positions", sphere_positions, (3,))
-    r = np.asarray(sphere_radii, dtype=np.float64).reshape(-1)
+    x = finite_array("sphere_positions", sphere_positions, (3,), limit=COORDINATE_LIMIT)
+    if len(x) == 0:
+        raise ValueError("sphere_positions must hold at least one sphere, got none")
+    r = real_array("sphere_radii", sphere_radii).reshape(-1)
     if len(r) != len(x) or np.any(~np.isfinite(r)) or np.any(r <= 0):
         raise ValueError("sphere_radii must be finite, > 0 and one per sphere position")
-    n_sec = int(real_in("sectors", sectors, 1, math.inf, low_open=False, high_open=True))
+    if r.min() < LENGTH_RANGE[0] or r.max() > LENGTH_RANGE[1]:
+        raise ValueError(f"sphere_radii must lie in [{LENGTH_RANGE[0]:g}, {LENGTH_RANGE[1]:g}] m, got "
+                         f"{r.min():g} to {r.max():g}")
+    floor_z = real_in("floor_z", floor_z, -COORDINATE_LIMIT, COORDINATE_LIMIT, low_open=False, high_open=False,
+                      unit="m")
+    if not float(np.max(x[:, 2] + r)) > floor_z:
+        raise ValueError(f"floor_z ({floor_z:g} m) must lie below the highest sphere top "
+                         f"({float(np.max(x[:, 2] + r)):g} m): there is no pile above it")
+    n_sec = integer("sectors", sectors, 1)
+    if not isinstance(method, str) or method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    n_views = integer("views", views, 1)
+    for name, n in (("sectors", n_sec), ("views", n_views)):
+        if n > _MAX_SECTORS:
+            raise ValueError(f"{name} must be at most {_MAX_SECTORS}, got {n}")
+    integer("min_points", min_points, 2)  # a line needs two points
+    if center is not None:
+        center = vector("center", center, 2, limit=COORDINATE_LIMIT)
+    if flank is None:
+        flank = DEFAULT_BAND[method]
+    pair = sequence("flank", flank, "a pair (lo, hi) of fractions of the pile height")
+    if len(pair) != 2:
+        raise ValueError(f"flank must be a pair (lo, hi) of fractions of the pile height, got {flank!r}")
+    flank = pair
+    if bin_width is not None:
+        bin_width = real_in("bin_width", bin_width, *LENGTH_RANGE, low_open=False, high_open=False, unit="m")
+        span = float(np.max(np.ptp(x[:, :2], axis=0)))
+        if center is not None:
+            span += float(np.max(np.abs(np.clip(center, x[:, :2].min(axis=0), x[:, :2].max(axis=0)) - center)))
+        if span / bin_width > _MAX_BINS:
+            raise ValueError(f"bin_width {bin_width:g} m is too small for a pile {span:g} m across: "
+                             f"{span / bin_width:.3g} bins, at most {_MAX_BINS:.0e}")
     lo = real_in("flank[0]", flank[0], 0.0, 1.0, low_open=False, high_open=True)
     hi = real_in("flank[1]", flank[1], lo, 1.0, low_open=True, high_open=False)
     top = x[:, 2] + r - float(floor_z)
@@ -131,14 +128,15 @@ def repose_angle(sphere_positions, sphere_radii, floor_z: float = 0.0, center=No
         bin_width = max(6.0 * float(np.median(r)), extent / 40.0)
     w = real_in("bin_width", bin_width, 0.0, math.inf, low_open=True, high_open=True)
 
-    surf_xy, surf_h = _surface_map(xy, top, w)
-    if center is None:
-        high = surf_h >= 0.8 * height
-        c0 = np.average(surf_xy[high], axis=0, weights=surf_h[high])
-        band = (surf_h >= lo * height) & (surf_h <= hi * height)
-        c = _fit_cone(surf_xy[band], surf_h[band], c0) if band.sum() >= 8 else c0
-    else:
-        c = finite_array("center", center, (2,))[0]
+    surf_xy, surf_h = surface_map(xy, top, w)
+    fixed = center is not None
+    c = finite_array("center", center, (2,))[0] if fixed else pile_axis(surf_xy, surf_h, height, lo, hi)
+    if method == "silhouette":
+        from .measure_silhouette import silhouette_angle
+        return silhouette_angle(x, r, top, c, height, w, lo, hi, n_views, min_points)
+    if method == "cone":
+        from .measure_cone import cone_angle
+        return cone_angle(surf_xy, surf_h, c, fixed, height, lo, hi, n_sec, min_points)
 
     d = surf_xy - c
     rho = np.linalg.norm(d, axis=1)
@@ -146,7 +144,7 @@ def repose_angle(sphere_positions, sphere_radii, floor_z: float = 0.0, center=No
     sector = np.minimum((phi / (2 * np.pi) * n_sec).astype(np.int64), n_sec - 1)
     ring = np.floor(rho / w).astype(np.int64)
     angles = np.full(n_sec, np.nan)
-    profiles, flanks, fits, excluded, toes = [], [], [], {}, []
+    profiles, flanks, fits, excluded, toes, used = [], [], [], {}, [], 0
     for k in range(n_sec):
         sel = sector == k
         prof_r, prof_h = [], []
@@ -174,6 +172,7 @@ def repose_angle(sphere_positions, sphere_radii, floor_z: float = 0.0, center=No
             continue
         b, a = np.polyfit(pr[keep], ph[keep], 1)
         fits.append((float(a), float(b)))
+        used += int(keep.sum())
         angles[k] = math.degrees(math.atan(-b))
         toes.append(-a / b if b < 0 else np.nan)
     valid = np.isfinite(angles)
@@ -185,4 +184,14 @@ def repose_angle(sphere_positions, sphere_radii, floor_z: float = 0.0, center=No
         height=height,
         radius=float(np.nanmean(toes)) if toes else float("nan"),
         profiles=profiles, flanks=flanks, fits=fits, excluded=excluded,
+        method="flank", interval=t_interval(angles), points=used,
     )
+
+
+def repose_angles(sphere_positions, sphere_radii, methods=METHODS, **kwargs) -> dict[str, ReposeAngle]:
+    """:func:`repose_angle` by each of ``methods`` (default all of :data:`METHODS`) on the same pile:
+    ``{method: ReposeAngle}``. ``kwargs`` go to every call (``flank=None`` gives each method its own
+    default band)."""
+    if isinstance(methods, str) or not methods:
+        raise ValueError(f"methods must be a non-empty sequence of {', '.join(METHODS)}, got {methods!r}")
+    return {m: repose_angle(sphere_positions, sphere_radii, method=m, **kwargs) for m in methods}

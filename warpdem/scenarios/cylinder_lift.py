@@ -14,16 +14,18 @@ import json
 import math
 import platform
 import time
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .._checks import integer, output_path, time_or_never, warp_device
 from ..checkpoint import read_checkpoint
 from ..errors import CheckpointError
 from ..factory import Disc, Factory
 from ..identity import describe, first_difference
-from ..measure import repose_angle
+from ..measure import METHODS, repose_angles
 from ..progress import Progress
 from ..scene import Scene
 from ..shapes import hollow_stem
@@ -36,6 +38,10 @@ from .presets import PRESETS, Preset
 __all__ = ["PileResult", "RunPaused", "cylinder_lift", "cylinder_lift_batch", "resolve_parameters", "stem_template"]
 
 TUBE = 1  # the tube's index among a scene's walls (the floor is 0)
+#: the measurement a result's ``angle`` is (chosen from replicate SD and bias in docs/precision.md)
+DEFAULT_METHOD = "flank"
+#: s: the settle time over which a result's angle drift is measured
+DRIFT_WINDOW = 0.1
 
 
 def resolve_parameters(params: dict | None) -> dict[str, float]:
@@ -75,7 +81,14 @@ def stem_template(preset: Preset):
 
 @dataclass
 class PileResult:
-    """One cylinder-lifting run. Angles in degrees, lengths in m, times in s."""
+    """One cylinder-lifting run. Angles in degrees, lengths in m, times in s, energies in J.
+
+    ``angle``, ``sector_angles``, ``spread`` and ``measurement`` are those of ``method`` (the default
+    measurement, :data:`DEFAULT_METHOD`); ``methods`` holds every method's angle, 95 % interval, points
+    and sector angles. ``energy_per_stem`` is the mean kinetic energy per stem when the pile was
+    measured; ``drift`` is how much the angle changed over the last ``drift_time`` s of the settle
+    (at least :data:`DRIFT_WINDOW`, where the settle lasted that long): a pile still creeping shows it.
+    """
 
     angle: float
     sector_angles: list
@@ -94,6 +107,11 @@ class PileResult:
     versions: dict
     excluded_sectors: dict = field(default_factory=dict)
     preset_settings: dict = field(default_factory=dict)
+    method: str = DEFAULT_METHOD
+    methods: dict = field(default_factory=dict)
+    energy_per_stem: float = math.nan
+    drift: float = math.nan
+    drift_time: float = math.nan
     final_state: object = field(default=None, repr=False, compare=False)  # WorldState of the final pile
     measurement: object = field(default=None, repr=False, compare=False)  # the full ReposeAngle
 
@@ -104,8 +122,18 @@ class PileResult:
 
     def to_json(self, **kwargs) -> str:
         d = {k: v for k, v in asdict(self).items() if k not in ("final_state", "measurement")}
-        d["sector_angles"] = [None if not math.isfinite(a) else a for a in self.sector_angles]
-        return json.dumps(d, **kwargs)
+        return json.dumps(_finite_or_none(d), **kwargs)
+
+
+def _finite_or_none(v):
+    """``v`` with every non-finite float replaced by None (JSON has no NaN)."""
+    if isinstance(v, dict):
+        return {k: _finite_or_none(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_finite_or_none(x) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
 
 
 def _versions() -> dict:
@@ -116,9 +144,39 @@ def _versions() -> dict:
             "python": platform.python_version()}
 
 
-def _measure(positions, radii, pr: Preset):
-    return repose_angle(positions, radii, floor_z=0.0, sectors=pr.measure_sectors, bin_width=pr.measure_bin_width,
-                        min_points=pr.measure_min_points)
+def _measure(positions, radii, pr: Preset, methods=METHODS) -> dict:
+    """Every measurement method's :class:`~warpdem.measure.ReposeAngle` of a pile, by method."""
+    return repose_angles(positions, radii, methods=methods, floor_z=0.0, sectors=pr.measure_sectors,
+                         bin_width=pr.measure_bin_width, min_points=pr.measure_min_points)
+
+
+class _Drift:
+    """Snapshots of the worlds' piles during the settle, every half :data:`DRIFT_WINDOW`, so that the angle
+    :data:`DRIFT_WINDOW` before the measurement can be measured too."""
+
+    def __init__(self):
+        self.snapshots: dict[int, list] = {}
+
+    def wants(self, w: WorldPhases, t: float) -> bool:
+        shots = self.snapshots.get(w.index)
+        return w.phase == "settle" and (not shots or t - shots[-1][0] >= 0.5 * DRIFT_WINDOW)
+
+    def keep(self, w: WorldPhases, t: float, state) -> None:
+        ex = state.existing()
+        shots = self.snapshots.setdefault(w.index, [])
+        shots.append((t, ex.sphere_positions, ex.sphere_radii))
+        while len(shots) > 2 and t - shots[1][0] >= DRIFT_WINDOW:  # keep the latest one at least a window back
+            shots.pop(0)
+
+    def drift(self, w: WorldPhases, t: float, angle: float, pr: Preset) -> tuple[float, float]:
+        """(angle now - angle a window back, that time span) of the default method, or NaN without a snapshot."""
+        shots = [s for s in self.snapshots.pop(w.index, []) if s[0] < t]
+        if not shots:
+            return math.nan, math.nan
+        back = [s for s in shots if t - s[0] >= DRIFT_WINDOW]
+        t0, x, r = back[-1] if back else shots[0]
+        then = _measure(x, r, pr, methods=(DEFAULT_METHOD,))[DEFAULT_METHOD].angle
+        return angle - then, t - t0
 
 
 class RunPaused(Exception):
@@ -140,6 +198,7 @@ class _Checkpoints:
         self.sim, self.worlds, self.run, self.path = sim, worlds, run, path
         self.interval, self.wall_limit, self.wall0 = interval, wall_limit, wall0
         self.finished: dict[int, tuple] = {}  # world -> (sphere positions, radii) of its final pile
+        self.settled: dict[int, tuple] = {}  # world -> (energy per stem, drift, drift time) at its measurement
         self.last_save = time.perf_counter()
 
     def resume(self) -> None:
@@ -165,6 +224,8 @@ class _Checkpoints:
                     raise CheckpointError(f"checkpoint {self.path}: world {w.index} is done but its final pile is "
                                           f"missing or damaged")
                 self.finished[w.index] = (x, r)
+                saved_settled = extra.get("settled", {}).get(str(w.index), [None] * 3)
+                self.settled[w.index] = tuple(math.nan if v is None else float(v) for v in saved_settled)
 
     def tick(self) -> None:
         """Save if the interval has passed; save and pause at the wall-time limit."""
@@ -181,7 +242,8 @@ class _Checkpoints:
     def save(self) -> None:
         if self.path is None:
             return
-        extra = {"run": self.run, "worlds": [w.state_dict() for w in self.worlds]}
+        extra = {"run": self.run, "worlds": [w.state_dict() for w in self.worlds],
+                 "settled": {str(i): [_finite_or_none(v) for v in vs] for i, vs in self.settled.items()}}
         arrays = {f"{i}_{k}": v for i, (x, r) in self.finished.items() for k, v in (("x", x), ("r", r))}
         self.sim.save_checkpoint(self.path, extra, arrays)
 
@@ -221,6 +283,39 @@ def _observe(sim: Simulation, w: WorldPhases, t: float, energy: np.ndarray, stat
     return Observation(t, float(energy[w.index]), placed, filled, pile_top=top, tube_bottom=state.wall_origins[TUBE][2])
 
 
+def _check_arguments(params_list, preset, seeds, device, log, progress, log_world, checkpoint_interval, wall_limit,
+                     checkpoint) -> None:
+    """ValueError naming the argument of :func:`cylinder_lift_batch` that is wrong, before anything is built."""
+    if isinstance(params_list, (str, bytes, dict)) or not isinstance(params_list, (list, tuple)):
+        raise ValueError(f"params_list must be a list of parameter dicts (or None), got {params_list!r}")
+    for i, p in enumerate(params_list):
+        if p is not None and not isinstance(p, Mapping):
+            raise ValueError(f"params_list[{i}] must be a dict of coefficients by name (or None), got {p!r}")
+        for name in p or {}:
+            if not isinstance(name, str):
+                raise ValueError(f"params_list[{i}]: a coefficient name must be a string, got {name!r}")
+    if not (isinstance(preset, Preset) or (isinstance(preset, str) and preset in PRESETS)):
+        raise ValueError(f"preset must be one of {', '.join(PRESETS)} (or a Preset), got {preset!r}")
+    if isinstance(seeds, np.ndarray) and seeds.ndim != 1:
+        raise ValueError(f"seeds must be an integer or a list of integers, one per parameter set, got {seeds!r}")
+    if isinstance(seeds, (list, tuple, np.ndarray)):
+        for i, s in enumerate(seeds):
+            integer(f"seeds[{i}]", s, 0)
+    else:
+        integer("seeds", seeds, 0)
+    warp_device("device", device)
+    if log is not None:
+        output_path("log", log, allow_spawn=True)
+    if not isinstance(progress, (bool, np.bool_)):
+        raise ValueError(f"progress must be True or False, got {progress!r}")
+    integer("log_world", log_world, 0, max(0, len(params_list) - 1))
+    time_or_never("checkpoint_interval", checkpoint_interval, low_open=True)
+    if wall_limit is not None:
+        time_or_never("wall_limit", wall_limit, low_open=True)
+        if checkpoint is None:
+            raise ValueError("wall_limit needs a checkpoint path to save the run to (checkpoint=...)")
+
+
 def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0, device=None, log=None,
                         progress=True, log_world: int = 0, checkpoint=None, checkpoint_interval: float = 60.0,
                         wall_limit: float | None = None) -> list[PileResult]:
@@ -231,7 +326,10 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
     ``checkpoint``: a path; if it exists the run resumes from it, and the state is saved there every
     ``checkpoint_interval`` s of wall time. With ``wall_limit`` (s) the run saves and raises
     :class:`RunPaused` when that much wall time has passed, so a long run can finish across calls.
+    Seeds are integers >= 0; ``checkpoint_interval`` and ``wall_limit`` are > 0 s (``math.inf``: never).
     """
+    _check_arguments(params_list, preset, seeds, device, log, progress, log_world, checkpoint_interval, wall_limit,
+                     checkpoint)
     pr = _preset(preset)
     full = [resolve_parameters(p) for p in params_list]
     if not full:
@@ -249,8 +347,9 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
     stem_mass = float(sim.state(0).masses[0])
     rest_energy = 0.5 * stem_mass * pr.rest_speed ** 2
     worlds = [WorldPhases(i, pr, rest_energy, clearance=pr.stem_outer_diameter) for i in range(len(full))]
-    measurements: dict[int, object] = {}
+    measurements: dict[int, dict] = {}
     final_states: dict[int, object] = {}
+    drift = _Drift()
     limit = pr.fill_time_limit + pr.lift_time_limit + pr.settle_time_limit
     bar = Progress(limit, enabled=progress)
     recorder = None if log is None else _Recorder(log, log_world, pr, full[log_world], seed_list[log_world],
@@ -266,12 +365,15 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
             t = sim.time
             energy = sim.kinetic_energy()
             recording = recorder is not None and not worlds[recorder.world].done
-            lifting = [w.index for w in worlds if w.lifting]
-            states = dict(zip(lifting, sim.states(lifting))) if lifting else {}
+            wanted = [w.index for w in worlds if w.lifting or drift.wants(w, t)]
+            states = dict(zip(wanted, sim.states(wanted))) if wanted else {}
+            for i in wanted:
+                if drift.wants(worlds[i], t):
+                    drift.keep(worlds[i], t, states[i])
             for w in worlds:
                 if w.done:
                     continue
-                action = w.advance(_observe(sim, w, t, energy, states.get(w.index)))
+                action = w.advance(_observe(sim, w, t, energy, states.get(w.index) if w.lifting else None))
                 if action == START_LIFT:
                     sim.set_wall_motion(w.index, TUBE, start_time=t)
                 elif action == STOP_LIFT:
@@ -281,8 +383,11 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
                     fs = final_states[w.index]
                     checkpoints.finished[w.index] = (fs.sphere_positions, fs.sphere_radii)
                     measurements[w.index] = _measure(fs.sphere_positions, fs.sphere_radii, pr)
+                    placed = sum(r.placed for r in sim.factory_reports(w.index))
+                    checkpoints.settled[w.index] = (float(energy[w.index]) / max(1, placed),
+                                        *drift.drift(w, t, measurements[w.index][DEFAULT_METHOD].angle, pr))
                     if recorder is not None and w.index == recorder.world:
-                        recorder.final(t, measurements[w.index])
+                        recorder.final(t, measurements[w.index][DEFAULT_METHOD])
             if recording:
                 recorder.check(sim, t, energy, states.get(recorder.world))
             lead = min(worlds, key=lambda w: (w.done, w.phase_start))
@@ -298,13 +403,18 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
             measurements[i] = _measure(x, r, pr)
     wall = time.perf_counter() - wall0
     versions = _versions()
-    return [_result(sim, w, measurements[w.index], final_states[w.index], p, s, pr, device_name, wall, versions)
-            for w, p, s in zip(worlds, full, seed_list)]
+    return [_result(sim, w, measurements[w.index], checkpoints.settled.get(w.index, (math.nan,) * 3), final_states[w.index], p, s,
+                    pr, device_name, wall, versions) for w, p, s in zip(worlds, full, seed_list)]
 
 
-def _result(sim, w: WorldPhases, m, final_state, params, seed, pr: Preset, device: str, wall: float,
-            versions: dict) -> PileResult:
+def _result(sim, w: WorldPhases, methods: dict, settled: tuple, final_state, params, seed, pr: Preset, device: str,
+            wall: float, versions: dict) -> PileResult:
+    m = methods[DEFAULT_METHOD]
+    energy, drift, drift_time = settled
     return PileResult(
+        method=DEFAULT_METHOD, energy_per_stem=energy, drift=drift, drift_time=drift_time,
+        methods={k: {"angle": v.angle, "interval": list(v.interval), "points": v.points, "spread": v.spread,
+                     "sector_angles": [float(a) for a in v.sector_angles]} for k, v in methods.items()},
         angle=m.angle, sector_angles=[float(a) for a in m.sector_angles], spread=m.spread,
         pile_height=m.height, pile_radius=m.radius, params=params, preset=pr.name, seed=seed,
         device=device, simulated_time=w.end_time, wall_time=wall, phases=w.phases,
@@ -320,6 +430,9 @@ def cylinder_lift(params: dict | None = None, preset="paper", seed: int = 0, dev
     """One cylinder-lifting test: ``params`` (any of the study's eight coefficients by name; the others
     at the middle of their ranges) to a :class:`PileResult`. ``checkpoint``, ``checkpoint_interval``
     and ``wall_limit`` as in :func:`cylinder_lift_batch`."""
+    if params is not None and not isinstance(params, Mapping):
+        raise ValueError(f"params must be a dict of coefficients by name (or None), got {params!r}")
+    integer("seed", seed, 0)
     return cylinder_lift_batch([params], preset=preset, seeds=[seed], device=device, log=log, progress=progress,
                                checkpoint=checkpoint, checkpoint_interval=checkpoint_interval,
                                wall_limit=wall_limit)[0]
