@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from warpdem.replicates import summarize
 from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
 
 from . import designs, plots
@@ -40,6 +41,7 @@ class StudyOptions:
     steps: int = 6
     bbd_center_points: int = 4
     verification_runs: int = 3
+    replicates: int = 1
     batch_size: int = 16
     min_factors: int = 3
     notes: list = field(default_factory=list)
@@ -69,18 +71,23 @@ def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
         # 1. screening
         pb = designs.plackett_burman(8, n_runs=12, center_points=1, seed=opts.seed, factors=STUDY_SPACE.ranges)
         print("Plackett-Burman screening (13 runs)", flush=True)
-        pb_runs = camp.run(pb, "plackett_burman", seed=opts.seed)
-        y_pb = pb_runs.sort_values("row")["angle"].to_numpy()
-        screening = main_effects_anova(pb, y_pb, factors=list(STUDY_SPACE.names))
+        k = opts.replicates
+        pb_runs = camp.run(pb, "plackett_burman", replicates=k, seed=opts.seed)
+        pb_rep, y_pb = _stacked(pb, pb_runs)
+        screening = main_effects_anova(pb_rep, y_pb, factors=list(STUDY_SPACE.names))
         chosen = _choose_factors(screening, opts)
         plots.pareto_plot(screening, out / "pareto.png")
         # 2. steepest ascent (the study's equal-step path)
         effects = {n: float(screening.loc[n, "effect"]) for n in chosen}
         path = designs.steepest_ascent(effects, STUDY_SPACE.ranges, steps=opts.steps, method="equal")
         print(f"steepest ascent over {', '.join(chosen)} ({opts.steps} steps)", flush=True)
-        sa_runs = camp.run(path, "steepest_ascent", seed=opts.seed + 10_000).sort_values("row")
+        sa_runs = camp.run(path, "steepest_ascent", replicates=k, seed=opts.seed + 10_000)
         sa_nat = designs.to_natural(path)
-        sa_nat["angle"] = sa_runs["angle"].to_numpy()
+        per_step = [summarize(sa_runs.loc[sa_runs["row"] == i, "angle"].to_numpy()) for i in range(len(path))]
+        sa_nat["angle"] = [m.mean for m in per_step]
+        if k > 1:
+            sa_nat["sd"] = [m.sd for m in per_step]
+            sa_nat["ci95_low"], sa_nat["ci95_high"] = [m.ci95[0] for m in per_step], [m.ci95[1] for m in per_step]
         sa_nat["relative_error"] = np.abs(sa_nat["angle"] - opts.target) / opts.target
         best = int(np.argmin(sa_nat["relative_error"].to_numpy()))
         # 3. Box-Behnken around the best step: its neighbours on the path are the low and high levels
@@ -98,9 +105,10 @@ def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
             ranges[n] = (float(a), float(b))
         bbd = designs.box_behnken(len(chosen), center_points=opts.bbd_center_points, seed=opts.seed, factors=ranges)
         print(f"Box-Behnken design ({len(bbd)} runs)", flush=True)
-        bbd_runs = camp.run(bbd, "box_behnken", seed=opts.seed + 20_000).sort_values("row")
-        data = designs.to_natural(bbd)[chosen]
-        data["angle"] = bbd_runs["angle"].to_numpy()
+        bbd_runs = camp.run(bbd, "box_behnken", replicates=k, seed=opts.seed + 20_000)
+        bbd_rep, y_bbd = _stacked(bbd, bbd_runs)
+        data = designs.to_natural(bbd_rep)[chosen].reset_index(drop=True)
+        data["angle"] = y_bbd  # every replicate: the lack-of-fit test's pure error is real
         # 4. models
         full = response_surface(data, ranges, "angle")
         reduced = full.reduce(opts.alpha)
@@ -121,6 +129,7 @@ def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
         print(f"verification ({opts.verification_runs} runs)", flush=True)
         ver = camp.run(verify, "verification", seed=opts.seed + 30_000)
         angles = ver.sort_values("row")["angle"].to_numpy()
+        verified = summarize(angles)
         plots.verification_plot(angles, opts.target, solution["prediction_interval"], out / "verification.png")
         camp.export_csv(out / "runs.csv")
     finally:
@@ -130,7 +139,10 @@ def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
         "chosen_factors": chosen, "best_step": best, "bbd_ranges": ranges,
         "solution": {k: float(v) for k, v in solution["natural"].items()},
         "predicted": solution["predicted"], "prediction_interval": solution["prediction_interval"],
+        "replicates": opts.replicates, "steepest_ascent_angles": sa_nat["angle"].tolist(),
         "verification_angles": angles.tolist(), "verification_mean": float(np.mean(angles)),
+        "verification_sd": verified.sd, "verification_ci95": list(verified.ci95),
+        "target_in_verification_ci": bool(verified.ci95[0] <= opts.target <= verified.ci95[1]),
         "relative_error": float(abs(np.mean(angles) - opts.target) / opts.target),
         "model_terms": [t for t in model.coefficients.index if t != "intercept"], "notes": opts.notes,
     }
@@ -138,6 +150,14 @@ def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
     (out / "report.md").write_text(_report(opts, screening, sa_nat, best, data, full, reduced, model, solution, ridge,
                                            angles, summary))
     return summary
+
+
+def _stacked(design: pd.DataFrame, runs: pd.DataFrame) -> tuple[pd.DataFrame, np.ndarray]:
+    """The design's rows once per stored run (replicate-major) and the runs' angles in the same order."""
+    runs = runs.sort_values(["replicate", "row"])
+    rows = design.iloc[runs["row"].to_numpy()].reset_index(drop=True)
+    rows.attrs = dict(design.attrs)
+    return rows, runs["angle"].to_numpy(dtype=np.float64)
 
 
 def _table(df: pd.DataFrame, fmt="{:.4g}") -> str:
@@ -153,7 +173,8 @@ def _report(opts, screening, sa, best, data, full, reduced, model, solution, rid
     lof = full.lack_of_fit
     parts = [
         f"# Calibration campaign: target angle of repose {opts.target} deg", "",
-        f"Preset `{opts.preset}`, device `{opts.device}`, seed {opts.seed}. Every run went through the "
+        f"Preset `{opts.preset}`, device `{opts.device}`, seed {opts.seed}, {opts.replicates} replicate(s) of every "
+        "design point on distinct seeds. Every run went through the "
         "`warpdem/CylinderLift-v0` vector env; all runs are in `campaign.sqlite` and `runs.csv`.", "",
         "## 1. Plackett-Burman screening", "", _table(screening[["sum_sq", "df", "F", "p", "effect"]]), "",
         f"Chosen for the next stages: {', '.join(summary['chosen_factors'])}. ![Pareto](pareto.png)", "",
@@ -174,7 +195,10 @@ def _report(opts, screening, sa, best, data, full, reduced, model, solution, rid
         "", "![contours](contours.png) ![ridge](ridge.png)", "", "Ridge trace:", "", _table(ridge), "",
         "## 5. Verification", "",
         "Runs at that setting on new seeds: " + ", ".join(f"{a:.2f}" for a in angles) +
-        f" deg, mean {np.mean(angles):.2f} deg, relative error {summary['relative_error']:.2%}. "
+        f" deg: mean {np.mean(angles):.2f} deg, SD {summary['verification_sd']:.2f} deg, 95 % CI of the mean "
+        f"{summary['verification_ci95'][0]:.2f} - {summary['verification_ci95'][1]:.2f} deg ({len(angles)} seeds), "
+        f"relative error {summary['relative_error']:.2%}; the target {opts.target} deg is "
+        f"{'inside' if summary['target_in_verification_ci'] else 'outside'} that interval. "
         "![verification](verification.png)", "",
     ]
     if summary["notes"]:

@@ -89,10 +89,11 @@ class StandInVectorEnv(CylinderLiftVectorEnv):
     """
 
     def __init__(self, num_envs: int = 1, preset: str = LABEL, device=None, params=None, fixed=None,
-                 target_angle: float = MEASURED_ANGLE, log=None, render_mode=None, noise_sd: float = NOISE_SD):
+                 target_angle: float = MEASURED_ANGLE, log=None, render_mode=None, noise_sd: float = NOISE_SD,
+                 replicates: int = 1):
         noise_sd = _noise_sd(noise_sd)
         super().__init__(num_envs, preset=preset, device=device, params=params, fixed=fixed,
-                         target_angle=target_angle, log=log, render_mode=render_mode)
+                         target_angle=target_angle, log=log, render_mode=render_mode, replicates=replicates)
         self.noise_sd = noise_sd
         self.steps = 0
         self.runs = 0

@@ -19,9 +19,10 @@ from gymnasium.vector.utils import batch_space
 
 from warpdem._checks import integer, output_path, real_array, real_in, sequence, warp_device
 from warpdem.scenarios import cylinder_lift_batch
+from warpdem.replicates import summarize
 from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
 
-__all__ = ["MAX_ENVS", "PARAMETER_NAMES", "CylinderLiftEnv", "CylinderLiftVectorEnv"]
+__all__ = ["MAX_ENVS", "PARAMETER_NAMES", "CylinderLiftEnv", "CylinderLiftVectorEnv", "replicate_seeds"]
 
 #: most envs (worlds) of one vector env
 MAX_ENVS = 1 << 20
@@ -30,23 +31,45 @@ MAX_ENVS = 1 << 20
 PARAMETER_NAMES = STUDY_SPACE.names
 
 
+def replicate_seeds(seed: int, replicates: int) -> list[int]:
+    """The seeds of an env's ``replicates`` worlds: seed k .. seed k + k - 1 (distinct across envs with
+    distinct seeds; ``replicates=1`` runs ``seed`` itself)."""
+    return [int(seed) * replicates + r for r in range(replicates)]
+
+
+def _angle(v) -> float:
+    return math.nan if v is None else float(v)
+
+
+def _finite(v) -> float | None:
+    """A float, or None where it is undefined (NaN: Gymnasium's determinism check compares info exactly)."""
+    return float(v) if math.isfinite(v) else None
+
+
 class CylinderLiftVectorEnv(VectorEnv):
     """N cylinder-lifting tests per step, as N worlds of one simulation.
 
     Same arguments as :class:`CylinderLiftEnv` plus ``num_envs``. ``reset(seed=s)`` seeds env i with
     s + i (a list gives one seed per env). Autoreset is disabled: every step needs a reset before it.
-    Observations (N, 1) float32 angles in degrees; rewards -|angle - target_angle|; all terminated;
-    ``info`` holds arrays: ``angle``, ``spread``, ``sector_angles`` (N, sectors; NaN where a sector was
-    left out), ``excluded_sectors`` (N dicts {sector: reason}), ``pile_height``,
-    ``pile_radius``, ``simulated_time``, ``seed``, one array per coefficient, and ``wall_time`` (s,
-    of the whole batch, a float). ``last_wall_time`` holds that time too (None before the first step).
+    With ``replicates=k`` each env's parameter set runs as k worlds on the seeds
+    :func:`replicate_seeds` gives (env seed s: s k .. s k + k - 1; k = 1 runs seed s itself), N k
+    worlds in all. Observations (N, 1) float32: each env's mean angle over its replicates, degrees;
+    rewards -|mean angle - target_angle|; all terminated. ``info`` holds arrays: ``angle`` (the mean),
+    ``replicate_angles`` and ``replicate_seeds`` (N, k), ``angle_sd`` (replicate SD, NaN for k = 1),
+    ``angle_interval`` (N, 2: the 95 % t-interval of the mean, NaN for k = 1), ``method_angles`` (a
+    dict: each measurement method's mean angle, (N,)), ``spread``, ``pile_height``, ``pile_radius``,
+    ``simulated_time`` (replicate means), ``sector_angles`` (N, k sectors: every replicate's sectors,
+    replicate-major; NaN where a sector was left out), ``excluded_sectors`` (N dicts {sector: reason},
+    sectors numbered the same way), ``seed``, one array per coefficient, and ``wall_time`` (s, of the
+    whole batch, a float). ``last_wall_time`` holds that time too (None before the first step).
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.DISABLED}
 
     def __init__(self, num_envs: int = 1, preset: str = "quick", device=None, params=None, fixed=None,
-                 target_angle: float = MEASURED_ANGLE, log=None, render_mode=None):
+                 target_angle: float = MEASURED_ANGLE, log=None, render_mode=None, replicates: int = 1):
         num_envs = integer("num_envs", num_envs, 1, MAX_ENVS)
+        self.replicates = integer("replicates", replicates, 1, max(1, MAX_ENVS // num_envs))
         target_angle = real_in("target_angle", target_angle, 0.0, 90.0, low_open=False, high_open=False,
                                unit="degrees")
         self._check_preset(preset)
@@ -117,30 +140,48 @@ class CylinderLiftVectorEnv(VectorEnv):
         a = self._check(actions)
         params = [{**self._defaults, **dict(zip(self.param_names, row.tolist()))} for row in a]
         seeds, self._seeds = self._seeds, None
-        results = self._run(params, seeds)
-        angles = np.array([r.angle for r in results], dtype=np.float64)
-        if not np.all(np.isfinite(angles)):
-            bad = [i for i, r in enumerate(results) if not math.isfinite(r.angle)]
-            raise RuntimeError(f"no pile angle could be measured for env(s) {bad}: {results[bad[0]].excluded_sectors}")
+        k = self.replicates
+        world_seeds = np.array([replicate_seeds(s, k) for s in seeds])  # (N, k)
+        flat = self._run([p for p in params for _ in range(k)], [int(s) for s in world_seeds.ravel()])
+        results = [flat[i * k:(i + 1) * k] for i in range(self.num_envs)]
+        rep = np.array([[r.angle for r in rs] for rs in results], dtype=np.float64)
+        if not np.all(np.isfinite(rep)):
+            bad = [(i, r) for i in range(self.num_envs) for r in range(k) if not math.isfinite(rep[i, r])]
+            i, r = bad[0]
+            raise RuntimeError(f"no pile angle could be measured for env(s) {sorted({b[0] for b in bad})} "
+                               f"(seed {world_seeds[i, r]}): {results[i][r].excluded_sectors}")
+        angles = rep.mean(axis=1)
+        summaries = [summarize(row) for row in rep]
         obs = angles.astype(np.float32).reshape(-1, 1)
-        self.last_wall_time = results[0].wall_time
+        self.last_wall_time = flat[0].wall_time
         reward = -np.abs(angles - self.target_angle)
+
+        def mean_of(field):
+            return np.array([np.mean([getattr(r, field) for r in rs]) for rs in results])
+
+        sectors = len(flat[0].sector_angles)
+        methods = sorted({m for r in flat for m in getattr(r, "methods", {})})
         info: dict[str, Any] = {
             "angle": angles.copy(),
-            "spread": np.array([r.spread for r in results]),
-            "sector_angles": np.array([r.sector_angles for r in results]),
-            "pile_height": np.array([r.pile_height for r in results]),
-            "pile_radius": np.array([r.pile_radius for r in results]),
-            "simulated_time": np.array([r.simulated_time for r in results]),
-            "wall_time": results[0].wall_time,
+            "replicate_angles": rep,
+            "replicate_seeds": world_seeds,
+            "angle_sd": np.array([sm.sd for sm in summaries]),
+            "angle_interval": np.array([sm.ci95 for sm in summaries]),
+            "method_angles": {m: np.array([np.mean([_angle(r.methods.get(m, {}).get("angle")) for r in rs])
+                                           for rs in results]) for m in methods},
+            "spread": mean_of("spread"),
+            "sector_angles": np.array([[a for r in rs for a in r.sector_angles] for rs in results]),
+            "pile_height": mean_of("pile_height"),
+            "pile_radius": mean_of("pile_radius"),
+            "simulated_time": mean_of("simulated_time"),
+            "wall_time": flat[0].wall_time,
             "seed": np.array(seeds),
-            "excluded_sectors": np.array([{int(k): v for k, v in r.excluded_sectors.items()} for r in results],
-                                         dtype=object),
+            "excluded_sectors": np.array([{r * sectors + int(j): v for r, res in enumerate(rs)
+                                           for j, v in res.excluded_sectors.items()} for rs in results], dtype=object),
         }
         for n in PARAMETER_NAMES:
             info[n] = np.array([p[n] for p in params])
         return obs, reward, np.ones(self.num_envs, dtype=bool), np.zeros(self.num_envs, dtype=bool), info
-
 
     @staticmethod
     def _check_preset(preset) -> None:
@@ -177,13 +218,18 @@ class CylinderLiftEnv(gym.Env):
     ``to_physical`` convert to and from coded levels -1..+1; ``param_names`` lists the action's names.
 
     ## Observation
-    The pile angle in degrees, ``Box(0, 90, (1,), float32)``; ``reset`` returns 0 (a placeholder).
+    The pile angle in degrees (the mean over the replicates), ``Box(0, 90, (1,), float32)``; ``reset``
+    returns 0 (a placeholder).
 
     ## Reward and episode end
-    ``-|angle - target_angle|``. One step is a whole test: ``terminated=True``; the next step needs a
-    ``reset``. ``info``: ``angle``, ``sector_angles`` ({sector: degrees} for the measured sectors),
-    ``excluded_sectors`` ({sector: reason}), ``spread``, ``pile_height``, ``pile_radius``,
-    ``params`` (all eight, physical), ``seed``, ``simulated_time``, ``preset``. The elapsed wall time of
+    ``-|angle - target_angle|``. One step is a whole test (``replicates`` piles on distinct seeds):
+    ``terminated=True``; the next step needs a ``reset``. ``info``: ``angle`` (the mean),
+    ``replicate_angles`` and ``replicate_seeds`` (one per replicate), ``angle_sd`` (replicate SD, None
+    for one), ``angle_interval`` (95 % t-interval of the mean, None for one), ``method_angles`` ({method: mean angle}
+    for every measurement method), ``sector_angles`` ({sector: degrees} for the measured sectors of
+    every replicate, replicate-major), ``excluded_sectors`` ({sector: reason}), ``spread``,
+    ``pile_height``, ``pile_radius``, ``simulated_time`` (replicate means), ``params`` (all eight,
+    physical), ``seed``, ``preset``. The elapsed wall time of
     the last step (s) is ``last_wall_time`` (``env.unwrapped.last_wall_time`` through wrappers), not in
     ``info``: it is no part of the result, and two steps with the same seed and action have equal
     ``info`` dicts, as Gymnasium's determinism check asserts.
@@ -192,22 +238,24 @@ class CylinderLiftEnv(gym.Env):
     ``preset`` ("paper", "quick", "tiny"), ``device`` (default CUDA if present), ``params`` (names of
     the action's coefficients), ``fixed`` (values of the others; default the middle of their range),
     ``target_angle`` (degrees, default the study's measured angle :data:`warpdem.study.MEASURED_ANGLE`),
-    ``log`` (a rerun .rrd path or "spawn").
+    ``log`` (a rerun .rrd path or "spawn"), ``replicates`` (piles per step, each a world, default 1).
 
     ## Seeding
-    ``reset(seed=s)`` makes the particle generation use seed s; without a seed one is drawn from
-    ``np_random``. On the CPU the same seed and action give the same angle.
+    ``reset(seed=s)`` makes the particle generation use seed s (with ``replicates=k``, seeds s k .. s k +
+    k - 1: :func:`replicate_seeds`); without a seed one is drawn from ``np_random``. On the CPU the same
+    seed and action give the same angle.
 
     ## Version history
-    v0: initial version.
+    v0: initial version (``replicates`` added without changing what k = 1 does).
     """
 
     metadata = {"render_modes": []}
 
     def __init__(self, preset: str = "quick", device=None, params=None, fixed=None,
-                 target_angle: float = MEASURED_ANGLE, log=None, render_mode=None):
+                 target_angle: float = MEASURED_ANGLE, log=None, render_mode=None, replicates: int = 1):
         self._vec = CylinderLiftVectorEnv(1, preset=preset, device=device, params=params, fixed=fixed,
-                                          target_angle=target_angle, log=log, render_mode=render_mode)
+                                          target_angle=target_angle, log=log, render_mode=render_mode,
+                                          replicates=replicates)
         self.render_mode = render_mode
         self.param_names = self._vec.param_names
         self.action_space = self._vec.single_action_space
@@ -245,5 +293,9 @@ class CylinderLiftEnv(gym.Env):
             "pile_radius": float(info["pile_radius"][0]), "seed": int(info["seed"][0]),
             "simulated_time": float(info["simulated_time"][0]),
             "params": {n: float(info[n][0]) for n in PARAMETER_NAMES}, "preset": self._vec.preset,
+            "replicate_angles": [float(v) for v in info["replicate_angles"][0]],
+            "replicate_seeds": [int(v) for v in info["replicate_seeds"][0]],
+            "angle_sd": _finite(info["angle_sd"][0]), "angle_interval": [_finite(v) for v in info["angle_interval"][0]],
+            "method_angles": {m: _finite(v[0]) for m, v in info["method_angles"].items()},
         }
         return obs[0].copy(), float(reward[0]), True, False, single

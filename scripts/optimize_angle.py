@@ -2,13 +2,16 @@
 
     python scripts/optimize_angle.py [--preset quick] [--target 30.82]
         [--params stem_stem_static_friction stem_stem_rolling_friction stem_steel_rolling_friction]
-        [--popsize 4] [--generations 4] [--seed 0] [--device cpu|cuda] [--out evaluations.csv] [--stand-in]
+        [--popsize 4] [--generations 4] [--seed 0] [--replicates 1] [--device cpu|cuda] [--out evaluations.csv]
+        [--stand-in]
 
 SciPy's differential evolution over the chosen coefficients (the others at the middle of their
 ranges), minimising (angle - target)^2. It is vectorised: each generation is one step of the
 native vector env, i.e. the whole population runs as worlds of one simulation. Every candidate is
 simulated with the same particle seed (common random numbers), so differences between candidates
-come from the coefficients rather than from the packing. Prints a progress line per generation
+come from the coefficients rather than from the packing. With ``--replicates k`` each candidate is
+k piles on the same k seeds, and the objective is their mean angle (the CSV keeps the replicate
+SD beside it). Prints a progress line per generation
 and a table of the best evaluations; writes every evaluation to a CSV file.
 
 ``--stand-in``: a dry run of the optimiser on calibration.standin's known-response stand-in
@@ -59,16 +62,18 @@ class BatchedObjective:
         population = x.T
         if self.env is None or self.env.num_envs != len(population):
             if self.args.stand_in:
-                self.env = StandInVectorEnv(len(population), params=self.args.params, target_angle=self.args.target)
+                self.env = StandInVectorEnv(len(population), params=self.args.params, target_angle=self.args.target,
+                                            replicates=self.args.replicates)
             else:
                 self.env = gym.make_vec(envs.ENV_ID, num_envs=len(population), preset=self.args.preset,
                                         device=self.args.device, params=self.args.params,
-                                        target_angle=self.args.target)
+                                        target_angle=self.args.target, replicates=self.args.replicates)
         self.env.reset(seed=[self.args.seed] * len(population))
         obs, reward, _, _, info = self.env.step(population)
-        angles = obs[:, 0].astype(np.float64)
+        angles = info["angle"].astype(np.float64)  # replicate means
         for i, a in enumerate(angles):
-            row = {"generation": self.generation, "angle": float(a), "error": float(a - self.args.target)}
+            row = {"generation": self.generation, "angle": float(a), "error": float(a - self.args.target),
+                   "angle_sd": float(info["angle_sd"][i]), "replicates": self.args.replicates}
             row.update({n: float(info[n][i]) for n in self.env.param_names})
             self.rows.append(row)
         best = min(self.rows, key=lambda r: abs(r["error"]))
@@ -87,6 +92,8 @@ def main(argv=None) -> int:
     ap.add_argument("--popsize", type=int, default=4, help="population per coefficient (scipy's popsize)")
     ap.add_argument("--generations", type=int, default=4, help="generations after the initial one")
     ap.add_argument("--seed", type=int, default=0, help="particle seed of every run, and the optimiser's seed")
+    ap.add_argument("--replicates", type=int, default=1,
+                    help="piles per candidate on distinct seeds; the objective is their mean angle")
     ap.add_argument("--device", default=None)
     ap.add_argument("--out", default="evaluations.csv")
     ap.add_argument("--stand-in", action="store_true",
@@ -121,7 +128,7 @@ def main(argv=None) -> int:
           + f" -> angle error {np.sqrt(result.fun):.3f} deg after {len(objective.rows)} "
           + ("stand-in evaluations (dry run)" if args.stand_in else "simulated tests"))
     with open(args.out, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=["generation", *names, "angle", "error"])
+        w = csv.DictWriter(fh, fieldnames=["generation", *names, "angle", "error", "angle_sd", "replicates"])
         w.writeheader()
         w.writerows(objective.rows)
     print(f"evaluations written to {args.out}")

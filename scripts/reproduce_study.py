@@ -3,7 +3,7 @@ Plackett-Burman -> screening -> steepest ascent -> Box-Behnken -> quadratic and 
 the parameters for the target angle -> verification runs -> a report in one folder.
 
     python scripts/reproduce_study.py --preset quick|paper|tiny [--out study_out] [--device cuda]
-        [--target 30.82] [--seed 0] [--batch-size 16] [--steps 6] [--bbd-center-points 4] [--verify 3]
+        [--target 30.82] [--seed 0] [--batch-size 16] [--steps 6] [--bbd-center-points 4] [--verify 3] [--replicates 1]
         [--stand-in]
 
 The output folder holds report.md, pareto.png, contours.png, ridge.png, verification.png,
@@ -55,6 +55,8 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=6, help="steepest-ascent steps")
     ap.add_argument("--bbd-center-points", type=int, default=4)
     ap.add_argument("--verify", type=int, default=3, help="verification runs")
+    ap.add_argument("--replicates", type=int, default=1,
+                    help="runs of every design point on distinct seeds (the fits use every replicate)")
     ap.add_argument("--stand-in", action="store_true",
                     help="dry run of the whole pipeline on the known-response stand-in instead of simulations")
     args = ap.parse_args(argv)
@@ -64,7 +66,8 @@ def main(argv=None) -> int:
     opts = StudyOptions(preset=standin.LABEL if args.stand_in else args.preset,
                         device=None if args.stand_in else args.device, target=args.target, seed=args.seed,
                         batch_size=args.batch_size, steps=args.steps, bbd_center_points=args.bbd_center_points,
-                        verification_runs=args.verify, env_factory=standin.env_factory() if args.stand_in else None)
+                        verification_runs=args.verify, replicates=args.replicates,
+                        env_factory=standin.env_factory() if args.stand_in else None)
     if args.stand_in:
         opts.notes.append(f"DRY RUN: every run is calibration.standin's known response plus seeded noise of SD "
                           f"{standin.NOISE_SD} deg, not a simulation")

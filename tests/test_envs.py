@@ -114,3 +114,37 @@ def test_action_table_in_the_docstring_is_the_study_space():
     rows = [line.split("|")[1:-1] for line in CylinderLiftEnv.__doc__.splitlines() if line.strip().startswith("| X")]
     assert [r[1].strip() for r in rows] == list(STUDY_SPACE.names)
     np.testing.assert_allclose([[float(r[3]), float(r[4])] for r in rows], np.c_[STUDY_SPACE.low, STUDY_SPACE.high])
+
+
+def test_replicates_run_as_worlds_on_distinct_seeds_and_report_their_spread():
+    """Stand-in (known response plus seeded noise): the structure of replicates, exactly."""
+    from calibration.standin import StandInVectorEnv, known_response
+    env = StandInVectorEnv(2, params=["stem_stem_static_friction"], replicates=3)
+    env.reset(seed=[5, 9])
+    obs, reward, _, _, info = env.step(np.array([[0.3], [0.5]]))
+    np.testing.assert_array_equal(info["replicate_seeds"], [[15, 16, 17], [27, 28, 29]])
+    expected = np.array([[known_response({"stem_stem_static_friction": mu}) + np.random.default_rng(s).normal(0, 0.1)
+                          for s in seeds] for mu, seeds in zip([0.3, 0.5], info["replicate_seeds"])])
+    np.testing.assert_allclose(info["replicate_angles"], expected)
+    np.testing.assert_allclose(obs[:, 0], expected.mean(axis=1), rtol=1e-6)
+    np.testing.assert_allclose(info["angle_sd"], expected.std(axis=1, ddof=1))
+    lo, hi = info["angle_interval"].T
+    assert np.all((lo < info["angle"]) & (info["angle"] < hi))
+    np.testing.assert_allclose(reward, -np.abs(expected.mean(axis=1) - env.target_angle))
+    assert info["sector_angles"].shape == (2, 3 * 4)
+    with pytest.raises(ValueError, match="replicates must"):
+        CylinderLiftVectorEnv(2, preset="tiny", device=DEVICE, replicates=0)
+
+
+def test_a_replicate_is_the_run_of_its_seed_alone():
+    env = _make(params=PARAMS, replicates=2)
+    env.reset(seed=4)
+    obs, _, _, _, info = env.step(np.array([0.3, 0.08]))
+    assert info["replicate_seeds"] == [8, 9] and obs[0] == pytest.approx(np.mean(info["replicate_angles"]))
+    assert info["angle_sd"] == pytest.approx(np.std(info["replicate_angles"], ddof=1))
+    assert set(info["method_angles"]) == {"flank", "silhouette", "cone"}
+    alone = _make(params=PARAMS)
+    alone.reset(seed=9)
+    single = alone.step(np.array([0.3, 0.08]))
+    if DEVICE == "cpu":
+        assert single[0][0] == np.float32(info["replicate_angles"][1])

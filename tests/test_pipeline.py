@@ -43,6 +43,32 @@ def test_study_pipeline_finds_the_factors_and_the_setting(tmp_path):
     assert len(factory.made) == before
 
 
+def test_replicates_feed_every_fit_and_the_verification_reports_its_spread(tmp_path):
+    """Two replicates of every design point: the Box-Behnken fit sees every run (a real pure error
+    with one degree of freedom per repeated point), the path reports SDs, the verification its SD."""
+    factory = standin.env_factory()
+    opts = pipeline.StudyOptions(preset=LABEL, batch_size=16, env_factory=factory, replicates=2)
+    summary = pipeline.reproduce_study(tmp_path, opts)
+    assert summary["replicates"] == 2 and summary["chosen_factors"] == list(SIGNIFICANT)
+    assert sum(e.runs for e in factory.made) == 2 * (13 + 6 + 16) + 3
+    import pandas as pd
+    runs = pd.read_csv(tmp_path / "runs.csv")
+    bbd = runs[runs["design"] == "box_behnken"]
+    assert len(bbd) == 32 and bbd["seed"].nunique() == 32
+    # the response-surface fit used all 32 runs: 13 distinct points (12 edges + the centre), 19 pure-error df
+    from calibration.analysis import response_surface
+    data = pd.DataFrame([json.loads(p) for p in bbd["params"]])[list(SIGNIFICANT)]
+    data["angle"] = bbd["angle"].to_numpy()
+    fit = response_surface(data, summary["bbd_ranges"], "angle")
+    assert fit.fit.nobs == 32 and fit.lack_of_fit["pure_error_df"] == 32 - 13
+    sd = summary["verification_sd"]
+    assert 0 < sd < 4 * standin.NOISE_SD
+    lo, hi = summary["verification_ci95"]
+    assert lo < summary["verification_mean"] < hi
+    report = (tmp_path / "report.md").read_text()
+    assert "2 replicate(s) of every design point" in report and "95 % CI of the mean" in report
+
+
 def test_the_stand_in_is_its_stated_response_and_noise():
     from calibration.standin import NOISE_SD, StandInVectorEnv
 

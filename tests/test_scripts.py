@@ -207,6 +207,19 @@ def test_optimize_angle_stand_in(script, tmp_path, capsys):
     assert m and float(m[1]) == pytest.approx(best_so_far[-1], abs=1e-3)
 
 
+def test_optimize_angle_optimises_replicate_means(script, tmp_path, capsys):
+    out = tmp_path / "ev.csv"
+    code = script("optimize_angle").main(["--stand-in", "--popsize", "2", "--generations", "2", "--replicates", "3",
+                                          "--out", str(out)])
+    assert code == 0
+    capsys.readouterr()
+    mean_noise = np.mean([np.random.default_rng(s).normal(0.0, NOISE_SD) for s in (0, 1, 2)])  # seeds 0 x 3 + r
+    for r in csv.DictReader(out.open()):
+        p = {n: float(r[n]) for n in SIGNIFICANT}
+        assert float(r["angle"]) == pytest.approx(known_response(p) + mean_noise, abs=1e-5)
+        assert r["replicates"] == "3" and float(r["angle_sd"]) > 0
+
+
 def test_reproduce_study_stand_in(script, tmp_path, capsys):
     """The whole pipeline on the stand-in: the right factors, a setting that gives the target, a labelled store."""
     main = script("reproduce_study").main
