@@ -168,3 +168,34 @@ def test_a_checkpoint_resumed_as_another_run_is_refused_naming_the_difference(tm
     sim_other = wd.Simulation(_scenes()[::-1], device=DEVICE)
     with pytest.raises(wd.CheckpointError, match="is of another run"):
         sim_other.load_checkpoint(_saved(tmp_path))
+
+
+def test_a_run_killed_while_checkpointing_resumes_to_the_same_pile(tmp_path):
+    """SIGKILL a process that saves its checkpoint every 0.2 s of wall time, at several moments: whatever
+    the kill interrupts (a save included), the file left is a whole checkpoint, and the resumed run gives
+    the pile of a run that was never stopped."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from warpdem.checkpoint import read_checkpoint
+
+    code = ("import sys, warpdem as wd; wd.scenarios.cylinder_lift({'stem_stem_static_friction': 0.5}, preset='tiny', "
+            f"seed=1, device={DEVICE!r}, progress=False, checkpoint=sys.argv[1], checkpoint_interval=0.2)")
+    ref = wd.scenarios.cylinder_lift({"stem_stem_static_friction": 0.5}, preset="tiny", seed=1, device=DEVICE,
+                                     progress=False)
+    path = tmp_path / "run.npz"
+    for delay in (1.5, 2.0, 2.5):  # each kill lands somewhere else; the file grows older runs' state
+        proc = subprocess.Popen([sys.executable, "-c", code, str(path)], env=dict(os.environ))
+        time.sleep(delay)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        if path.exists():
+            read_checkpoint(path)  # a whole, valid checkpoint (the write is a rename)
+    assert path.exists()
+    resumed = wd.scenarios.cylinder_lift({"stem_stem_static_friction": 0.5}, preset="tiny", seed=1, device=DEVICE,
+                                         progress=False, checkpoint=path)
+    if DEVICE == "cpu":
+        assert resumed.angle == ref.angle and resumed.phases == ref.phases
