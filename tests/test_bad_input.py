@@ -126,3 +126,22 @@ def test_non_finite_state_is_reported():
     sim.state_arrays.body_v.assign(np.array([[np.nan, 0.0, 0.0]]))
     with pytest.raises(wd.SimulationError, match="world 0, step 0, body 0: the state became non-finite"):
         sim.step(5)
+
+
+@pytest.mark.parametrize("scenes", [5, 2.5, None, "scene", {"a": 1}])
+def test_simulation_refuses_what_is_neither_a_scene_nor_a_list_of_scenes_by_name(scenes):
+    with pytest.raises(ValueError, match="^scenes must be a warpdem.Scene or a list of them"):
+        wd.Simulation(scenes, device=DEVICE)
+
+
+@pytest.mark.parametrize("span", [1e3, 1e6])
+def test_the_hash_grid_stays_within_its_cap_for_extreme_size_ratios(span):
+    """A 1 nm sphere and one 1 km (1000 km) away: 4e11 (3e16) cells a side, whose int64 product overflows."""
+    from warpdem.simulation import _MAX_CELLS
+
+    scene = ball_scene()
+    scene.add_particles(wd.MultiSphere([[0, 0, 0]], [1e-9]), "glass", positions=[[0, 0, 1e-3], [span, span, span]])
+    sim = wd.Simulation(scene, device=DEVICE)
+    dims = sim._grid_dims()
+    assert all(d >= 1 for d in dims)
+    assert math.prod(dims) <= _MAX_CELLS["cuda" if sim.device.is_cuda else "cpu"]

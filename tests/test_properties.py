@@ -2,29 +2,26 @@
 
 Every invalid input raises ValueError (or a warpdem error; the CLI exits with a message) naming
 the argument, at the call that received it; every valid input is accepted. The catalogue of entry
-points, the specification of valid values and the strategies are those of ``scripts/reliability.py``
-(the harness that writes the table in docs/reliability.md); here each entry point gets a few
-Hypothesis examples. Then properties of the shared validators, and one regression test per example
-of project issue 11, points 7 and 8. Nothing here simulates more than a few steps of one sphere.
+points, the specification of valid values and the strategies are the package ``tests/fuzz`` (the
+harness that ``scripts/reliability.py`` runs to write the table in docs/reliability.md); here each
+entry point gets a few Hypothesis examples. Then properties of the shared validators, and one
+regression test per example of project issue 11, points 7 and 8. Nothing here simulates more than a
+few steps of one sphere.
 """
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import fuzz
 import warpdem as wd
 from helpers import DEVICE, ball_scene
 from warpdem import _checks
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
-import reliability as rel  # noqa: E402
-
-ENTRIES = rel.catalogue()
+ENTRIES = fuzz.catalogue()
 FAST = settings(max_examples=25, deadline=None, database=None, suppress_health_check=list(HealthCheck))
 
 
@@ -34,8 +31,8 @@ FAST = settings(max_examples=25, deadline=None, database=None, suppress_health_c
 @given(data=st.data())
 def test_every_entry_point_accepts_valid_input_and_refuses_invalid_input_by_name(entry, data):
     case = data.draw(entry.cases(), label="case")
-    out = rel.run_case(entry, case, seconds=20.0)
-    assert out.cls in rel.GOOD, f"{out.cls}: {case!r} -> {out.detail}"
+    out = fuzz.run_case(entry, case, seconds=20.0)
+    assert out.cls in fuzz.GOOD, f"{out.cls}: {case!r} -> {out.detail}"
 
 
 # -- the shared validators ---------------------------------------------------------------------------------
@@ -204,7 +201,7 @@ def _env(**kw):
                                     np.array(["0.3", "0.5"]), np.array([True, False])])
 def test_a_complex_boolean_or_string_action_is_refused_not_cast(action):
     env = _env(params=["stem_stem_static_friction", "stem_stem_rolling_friction"])
-    env.unwrapped._vec._run = rel._fake_results
+    env.unwrapped._vec._run = fuzz.fake_results
     env.reset(seed=0)
     with pytest.raises(ValueError, match="^action must hold real numbers|^action must be an array"):
         env.step(action)

@@ -72,10 +72,10 @@ class Simulation:
             :class:`~warpdem.SimulationError` (checked every ``check_interval`` steps); None turns the
             check off.
         contact_capacity: initial neighbour-list slots per sphere (grows when full).
-        skin: neighbour-list skin as a multiple of the smallest sphere radius (>= 0): pairs closer
+        skin: neighbour-list skin as a multiple of the smallest sphere radius, in [0, 1000]: pairs closer
             than this are listed, and the list is rebuilt once a sphere has moved a quarter of it.
             The results do not depend on it (only the speed does).
-        cell_size_factor: broadphase cell size as a multiple of the smallest sphere radius (>= 1).
+        cell_size_factor: broadphase cell size as a multiple of the smallest sphere radius, in [1, 1000].
         max_speed: speed (m/s, of a body's centre or its farthest point) above which a run is
             declared exploding.
         overlap_limit: overlap, as a fraction of the smaller radius, above which a run is stopped.
@@ -89,7 +89,7 @@ class Simulation:
                  allow_large_dt=False, max_initial_overlap=0.1, energy_tolerance=0.05):
         if isinstance(scenes, Scene):
             scenes = [scenes]
-        scenes = list(scenes)
+        scenes = sequence("scenes", scenes, "a warpdem.Scene or a list of them")
         wp.init()
         self.device = warp_device("device", device if device is not None else default_device())
         self.rayleigh_fraction = real_in("rayleigh_fraction", rayleigh_fraction, 0.0, MAX_RAYLEIGH_FRACTION,
@@ -291,8 +291,9 @@ class Simulation:
                 lo, hi = np.minimum(lo, box[0]), np.maximum(hi, box[1])
         dims = np.ceil((hi - lo + 2.0 * m.max_radius) / self.cell_size).astype(np.int64) + 1
         cap = _MAX_CELLS["cuda" if self.device.is_cuda else "cpu"]
-        if np.prod(dims) > cap:
-            dims = np.maximum(1, np.floor(dims * (cap / np.prod(dims)) ** (1.0 / 3.0))).astype(np.int64)
+        cells = float(math.prod(int(d) for d in dims))  # a float64: an int64 product overflows for extreme ratios
+        if cells > cap:
+            dims = np.maximum(1, np.floor(dims * (cap / cells) ** (1.0 / 3.0))).astype(np.int64)
         return tuple(int(d) for d in dims)
 
     def _update_spheres(self) -> None:
