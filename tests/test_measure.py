@@ -40,7 +40,7 @@ def synthetic_cone(angle_deg, apex=(0.013, -0.008), base_radius=0.08, r=1e-3, n=
 @pytest.mark.parametrize("angle", [20.0, 30.82, 40.0])
 def test_synthetic_cone_with_off_centre_apex_and_rough_surface(angle):
     pts, radii = synthetic_cone(angle)
-    res = repose_angle(pts, radii)
+    res = repose_angle(pts, radii, method="flank")
     assert res.angle == pytest.approx(angle, abs=0.5)
     np.testing.assert_allclose(res.center, [0.013, -0.008], atol=4e-3)
     assert res.valid_sectors == 8
@@ -49,8 +49,8 @@ def test_synthetic_cone_with_off_centre_apex_and_rough_surface(angle):
 
 
 def test_strays_beyond_the_toe_do_not_move_the_answer():
-    with_strays = repose_angle(*synthetic_cone(30.0, strays=True), center=(0.013, -0.008))
-    without = repose_angle(*synthetic_cone(30.0, strays=False), center=(0.013, -0.008))
+    with_strays = repose_angle(*synthetic_cone(30.0, strays=True), center=(0.013, -0.008), method="flank")
+    without = repose_angle(*synthetic_cone(30.0, strays=False), center=(0.013, -0.008), method="flank")
     assert with_strays.angle == pytest.approx(without.angle, abs=1e-9)
 
 
@@ -59,7 +59,7 @@ def test_sector_with_too_few_points_is_reported_and_left_out():
     rel = pts[:, :2] - [0.013, -0.008]
     wedge = (np.arctan2(rel[:, 1], rel[:, 0]) > 0.05) & (np.arctan2(rel[:, 1], rel[:, 0]) < np.pi / 4 - 0.05) & (
         np.linalg.norm(rel, axis=1) > 0.01)
-    res = repose_angle(pts[~wedge], radii[~wedge], center=(0.013, -0.008))
+    res = repose_angle(pts[~wedge], radii[~wedge], center=(0.013, -0.008), method="flank")
     assert 0 in res.excluded and "fewer than min_points" in res.excluded[0]
     assert np.isnan(res.sector_angles[0])
     assert res.valid_sectors == 7
@@ -250,9 +250,9 @@ def test_an_elliptical_base_reads_the_mean_over_views_and_widens_the_interval():
 
 
 def test_the_flank_method_is_unchanged_by_the_new_methods():
-    """The default and method="flank" give the numbers of the method before the others were added."""
+    """method="flank" gives the numbers of the method before the others were added."""
     pts, radii = synthetic_cone(30.82)
-    res = repose_angle(pts, radii)
+    res = repose_angle(pts, radii, method="flank")
     assert res.method == "flank"
     assert res.angle == pytest.approx(30.670598700840536, rel=1e-12)
     np.testing.assert_allclose(res.sector_angles, [30.759963527434675, 30.361573912102386, 30.865195668153774,
@@ -270,7 +270,7 @@ def test_t_interval_is_the_students_t_interval_and_nan_below_two_values():
     lo, hi = t_interval([1.0, 2.0, 3.0, np.nan])  # mean 2, sd 1, n 3: t(0.975, 2) = 4.3027
     assert (lo, hi) == pytest.approx((2 - 4.302653 / math.sqrt(3), 2 + 4.302653 / math.sqrt(3)), abs=1e-5)
     assert all(math.isnan(v) for v in t_interval([30.0, np.nan]))
-    res = repose_angle(*synthetic_cone(30.0, strays=False), sectors=1)
+    res = repose_angle(*synthetic_cone(30.0, strays=False), sectors=1, method="flank")
     assert res.valid_sectors == 1 and all(math.isnan(v) for v in res.interval)
 
 
@@ -305,3 +305,12 @@ def test_method_arguments_are_checked():
         repose_angle(pts, radii, method="silhouette", views=0)
     with pytest.raises(ValueError, match="methods must be a non-empty sequence"):
         repose_angles(pts, radii, methods="cone")
+
+
+def test_the_default_method_is_the_cone():
+    """Chosen by replicate SD and bias (docs/precision.md); the scenario's results use it too."""
+    from warpdem.measure import DEFAULT_METHOD
+    from warpdem.scenarios import PileResult
+    pts, radii = synthetic_cone(30.82)
+    assert DEFAULT_METHOD == "cone" == PileResult.__dataclass_fields__["method"].default
+    assert repose_angle(pts, radii).angle == repose_angle(pts, radii, method="cone").angle

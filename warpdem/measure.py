@@ -10,8 +10,9 @@
 - ``"cone"``: one cone fitted robustly to the whole free surface (:mod:`warpdem.measure_cone`).
 
 Every result carries ``method``, ``interval`` (95 %, degrees, over the sectors or views) and
-``points`` (how many points the fits used). Which method should be the default is decided from
-replicate piles in docs/precision.md; docs/cylinder_lift.md compares them on synthetic piles.
+``points`` (how many points the fits used). The default, :data:`DEFAULT_METHOD` = "cone", was chosen
+from replicate piles (the smallest replicate SD at the paper geometry and the smallest bias on
+synthetic piles: docs/precision.md); docs/cylinder_lift.md compares the methods on synthetic piles.
 
 The "flank" method, in the order it runs; heights are sphere tops (z + r) above the floor, lengths
 in m, angles in degrees:
@@ -43,21 +44,23 @@ import math
 import numpy as np
 
 from ._checks import COORDINATE_LIMIT, LENGTH_RANGE, finite_array, integer, real_array, real_in, sequence, vector
-from .measure_base import ReposeAngle, pile_axis, surface_map, t_interval
+from .measure_base import ReposeAngle, pile_axis, sector_result, surface_map
 
-__all__ = ["METHODS", "ReposeAngle", "repose_angle", "repose_angles"]
+__all__ = ["DEFAULT_METHOD", "METHODS", "ReposeAngle", "repose_angle", "repose_angles"]
 
 _MAX_SECTORS = 3600  # most sectors or views
 _MAX_BINS = 1_000_000  # most bins across the pile
 
 #: The measurement methods; see the module docstring.
 METHODS = ("flank", "silhouette", "cone")
+#: the method used where none is named: the smallest replicate SD and bias measured (docs/precision.md)
+DEFAULT_METHOD = "cone"
 #: Default ``flank`` band (fractions of the pile height) of each method.
 DEFAULT_BAND = {"flank": (0.2, 0.8), "silhouette": (0.1, 0.8), "cone": (0.1, 0.8)}
 
 
 def repose_angle(sphere_positions, sphere_radii, floor_z: float = 0.0, center=None, sectors: int = 8,
-                 bin_width: float | None = None, flank=None, min_points: int = 4, method: str = "flank",
+                 bin_width: float | None = None, flank=None, min_points: int = 4, method: str = DEFAULT_METHOD,
                  views: int = 4) -> ReposeAngle:
     """Measure the angle of repose of the pile formed by spheres (see the module docstring).
 
@@ -73,8 +76,8 @@ def repose_angle(sphere_positions, sphere_radii, floor_z: float = 0.0, center=No
         min_points: fewest fitted points for a sector or half-view to count.
         method: "flank" (sector profiles of the free surface), "silhouette" (the outline seen from
             ``views`` horizontal directions, both flanks of each) or "cone" (one cone fitted to the
-            free surface). The default, "flank", is the method of earlier versions; which method
-            should be the default is decided from replicate piles in docs/precision.md.
+            free surface). The default is :data:`DEFAULT_METHOD` ("cone", chosen in docs/precision.md;
+            "flank" was the only method of earlier versions).
         views: number of silhouette views (>= 1), each giving two flanks.
 
     Returns:
@@ -175,17 +178,7 @@ def repose_angle(sphere_positions, sphere_radii, floor_z: float = 0.0, center=No
         used += int(keep.sum())
         angles[k] = math.degrees(math.atan(-b))
         toes.append(-a / b if b < 0 else np.nan)
-    valid = np.isfinite(angles)
-    return ReposeAngle(
-        angle=float(np.mean(angles[valid])) if valid.any() else float("nan"),
-        sector_angles=angles,
-        spread=float(np.std(angles[valid], ddof=1)) if valid.sum() > 1 else 0.0,
-        center=np.asarray(c, dtype=np.float64),
-        height=height,
-        radius=float(np.nanmean(toes)) if toes else float("nan"),
-        profiles=profiles, flanks=flanks, fits=fits, excluded=excluded,
-        method="flank", interval=t_interval(angles), points=used,
-    )
+    return sector_result("flank", angles, c, height, toes, profiles, flanks, fits, excluded, used)
 
 
 def repose_angles(sphere_positions, sphere_radii, methods=METHODS, **kwargs) -> dict[str, ReposeAngle]:

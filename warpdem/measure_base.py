@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["ReposeAngle", "fit_cone_axis", "pile_axis", "surface_map", "t_interval"]
+__all__ = ["ReposeAngle", "fit_cone_axis", "pile_axis", "sector_result", "surface_map", "t_interval"]
 
 
 @dataclass(frozen=True)
@@ -44,6 +44,25 @@ class ReposeAngle:
     @property
     def valid_sectors(self) -> int:
         return int(np.sum(np.isfinite(self.sector_angles)))
+
+
+def sector_result(method, angles, center, height, toes, profiles, flanks, fits, excluded, points, angle=None,
+                  interval=None) -> ReposeAngle:
+    """The :class:`ReposeAngle` of ``method`` from its per-sector (or per-half-view) ``angles`` (degrees,
+    NaN where left out): ``angle`` is their mean unless given, ``spread`` their standard deviation,
+    ``interval`` their :func:`t_interval` unless given, ``radius`` the mean of the ``toes`` that are not NaN
+    (where the fitted lines meet the floor, m; NaN if there are none)."""
+    valid = np.isfinite(angles)
+    if angle is None:
+        angle = float(np.mean(angles[valid])) if valid.any() else float("nan")
+    return ReposeAngle(
+        angle=angle, sector_angles=angles,
+        spread=float(np.std(angles[valid], ddof=1)) if valid.sum() > 1 else 0.0,
+        center=np.asarray(center, dtype=np.float64), height=float(height),
+        radius=float(np.nanmean(toes)) if toes and not np.all(np.isnan(toes)) else float("nan"),
+        profiles=profiles, flanks=flanks, fits=fits, excluded=excluded,
+        method=method, interval=t_interval(angles) if interval is None else interval, points=points,
+    )
 
 
 def t_interval(values, center: float | None = None, scale: float | None = None) -> tuple[float, float]:

@@ -31,7 +31,7 @@ import math
 import numpy as np
 from scipy.optimize import least_squares
 
-from .measure_base import ReposeAngle, t_interval
+from .measure_base import ReposeAngle, sector_result, t_interval
 
 __all__ = ["cone_angle"]
 
@@ -67,10 +67,8 @@ class _Cone:
 
 def _empty(c, height, sectors, reason, points) -> ReposeAngle:
     nothing = [np.zeros((0, 2)) for _ in range(sectors)]
-    return ReposeAngle(angle=float("nan"), sector_angles=np.full(sectors, np.nan), spread=0.0,
-                       center=np.asarray(c, dtype=np.float64), height=float(height), radius=float("nan"),
-                       profiles=nothing, flanks=list(nothing), fits=[None] * sectors,
-                       excluded={k: reason for k in range(sectors)}, method="cone", points=points)
+    return sector_result("cone", np.full(sectors, np.nan), c, height, [], nothing, list(nothing), [None] * sectors,
+                         {k: reason for k in range(sectors)}, points)
 
 
 def cone_angle(surf_xy, surf_h, c, fixed, height, lo, hi, sectors, min_points) -> ReposeAngle:
@@ -132,12 +130,5 @@ def cone_angle(surf_xy, surf_h, c, fixed, height, lo, hi, sectors, min_points) -
         a = np.array(jack)
         se = math.sqrt((len(a) - 1) / len(a) * float(np.sum((a - a.mean()) ** 2)))
         interval = t_interval(a, center=angle, scale=se)
-    valid = np.isfinite(angles)
-    return ReposeAngle(
-        angle=angle, sector_angles=angles,
-        spread=float(np.std(angles[valid], ddof=1)) if valid.sum() > 1 else 0.0,
-        center=np.asarray(apex, dtype=np.float64), height=float(height),
-        radius=float(top / t) if t > 0 else float("nan"),
-        profiles=profiles, flanks=flanks, fits=fits, excluded=excluded,
-        method="cone", interval=interval, points=len(h),
-    )
+    return sector_result("cone", angles, apex, height, [top / t] if t > 0 else [], profiles, flanks, fits, excluded,
+                         len(h), angle=angle, interval=interval)

@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from .measure_base import ReposeAngle, t_interval
+from .measure_base import ReposeAngle, sector_result
 
 __all__ = ["outline", "silhouette_angle"]
 
@@ -116,13 +116,4 @@ def silhouette_angle(x, r, top, c, height, width, lo, hi, views, min_points) -> 
             used += int(inl.sum())
             angles[j] = math.degrees(math.atan(-b))
             toes.append(-a / b if b < 0 else np.nan)
-    valid = np.isfinite(angles)
-    return ReposeAngle(
-        angle=float(np.mean(angles[valid])) if valid.any() else float("nan"),
-        sector_angles=angles,
-        spread=float(np.std(angles[valid], ddof=1)) if valid.sum() > 1 else 0.0,
-        center=np.asarray(c, dtype=np.float64), height=float(height),
-        radius=float(np.nanmean(toes)) if toes and np.isfinite(toes).any() else float("nan"),
-        profiles=profiles, flanks=flanks, fits=fits, excluded=excluded,
-        method="silhouette", interval=t_interval(angles), points=used,
-    )
+    return sector_result("silhouette", angles, c, height, toes, profiles, flanks, fits, excluded, used)

@@ -25,7 +25,7 @@ from ..checkpoint import read_checkpoint
 from ..errors import CheckpointError
 from ..factory import Disc, Factory
 from ..identity import describe, first_difference
-from ..measure import METHODS, repose_angles
+from ..measure import DEFAULT_METHOD, METHODS, repose_angles
 from ..progress import Progress
 from ..scene import Scene
 from ..shapes import hollow_stem
@@ -38,8 +38,6 @@ from .presets import PRESETS, Preset
 __all__ = ["PileResult", "RunPaused", "cylinder_lift", "cylinder_lift_batch", "resolve_parameters", "stem_template"]
 
 TUBE = 1  # the tube's index among a scene's walls (the floor is 0)
-#: the measurement a result's ``angle`` is (chosen from replicate SD and bias in docs/precision.md)
-DEFAULT_METHOD = "flank"
 #: s: the settle time over which a result's angle drift is measured
 DRIFT_WINDOW = 0.1
 
