@@ -111,18 +111,21 @@ def run_key(params: Mapping[str, float], preset, seed: int, conventions: Mapping
     return digest(run_description(params, preset, seed, conventions))
 
 
-def vector_env_factory(preset: str, device=None) -> Callable:
+def vector_env_factory(preset: str, device=None, rolling_arm: str | None = None) -> Callable:
     """The default env factory: ``(param_names, num_envs, fixed) -> gym.make_vec`` of
-    ``warpdem/CylinderLift-v0`` at ``preset`` on ``device``."""
+    ``warpdem/CylinderLift-v0`` at ``preset`` on ``device``; a ``rolling_arm`` other than None (the
+    preset's) is a convention of every run, so it joins the runs' keys and the store's settings."""
 
     def make(param_names, num_envs: int, fixed: dict):
         import gymnasium as gym
 
         import envs
         return gym.make_vec(envs.ENV_ID, num_envs=num_envs, preset=preset, device=device,
-                            params=list(param_names), fixed=fixed)
+                            params=list(param_names), fixed=fixed, rolling_arm=rolling_arm)
 
     make.preset = preset
+    if rolling_arm is not None:
+        make.settings = {"rolling_arm": rolling_arm}
     return make
 
 
@@ -197,11 +200,13 @@ class Campaign:
             claimed before raising ``TimeoutError`` (default None: until they finish or their claims
             are taken over).
         poll_interval: seconds between looks at the store while waiting.
+        rolling_arm: the default env's rolling-torque lever arm ("body" or "sphere"; None: the
+            preset's); when given it is a convention of every run (in its key and the store's settings).
     """
 
     def __init__(self, store, preset: str | None = None, device=None, batch_size: int = 16, fixed: dict | None = None,
                  progress: bool = True, env_factory: Callable | None = None, claim_timeout: float = 6 * 3600.0,
-                 wait_timeout: float | None = None, poll_interval: float = 0.5):
+                 wait_timeout: float | None = None, poll_interval: float = 0.5, rolling_arm: str | None = None):
         from warpdem.scenarios import PRESETS
 
         if not isinstance(batch_size, (int, np.integer)) or isinstance(batch_size, bool) or batch_size < 1:
@@ -224,10 +229,13 @@ class Campaign:
         if env_factory is None and preset not in PRESETS:
             raise ValueError(f"preset must be one of {', '.join(PRESETS)} (or give an env_factory), got {preset!r}")
         self.preset, self.device = preset, device
-        self.env_factory = env_factory if env_factory is not None else vector_env_factory(self.preset, device)
+        if rolling_arm is not None and env_factory is not None:
+            raise ValueError("rolling_arm is a setting of the default env factory: give it to your env_factory instead")
+        self.env_factory = env_factory if env_factory is not None else vector_env_factory(self.preset, device,
+                                                                                           rolling_arm)
         self.fixed = dict(fixed or {})
         self._fixed_all = STUDY_SPACE.resolve(self.fixed, where="fixed")
-        settings = getattr(env_factory, "settings", None) or {}
+        settings = getattr(self.env_factory, "settings", None) or {}
         try:
             self.conventions = describe(dict(settings))
         except (TypeError, ValueError):

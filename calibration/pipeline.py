@@ -42,6 +42,7 @@ class StudyOptions:
     bbd_center_points: int = 4
     verification_runs: int = 3
     replicates: int = 1
+    rolling_arm: str | None = None
     batch_size: int = 16
     min_factors: int = 3
     notes: list = field(default_factory=list)
@@ -66,7 +67,7 @@ def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     camp = Campaign(out / "campaign.sqlite", preset=opts.preset, device=opts.device, batch_size=opts.batch_size,
-                    env_factory=opts.env_factory)
+                    env_factory=opts.env_factory, rolling_arm=opts.rolling_arm)
     try:
         # 1. screening
         pb = designs.plackett_burman(8, n_runs=12, center_points=1, seed=opts.seed, factors=STUDY_SPACE.ranges)
@@ -139,7 +140,8 @@ def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
         "chosen_factors": chosen, "best_step": best, "bbd_ranges": ranges,
         "solution": {k: float(v) for k, v in solution["natural"].items()},
         "predicted": solution["predicted"], "prediction_interval": solution["prediction_interval"],
-        "replicates": opts.replicates, "steepest_ascent_angles": sa_nat["angle"].tolist(),
+        "replicates": opts.replicates, "rolling_arm": opts.rolling_arm or "preset's",
+        "steepest_ascent_angles": sa_nat["angle"].tolist(),
         "verification_angles": angles.tolist(), "verification_mean": float(np.mean(angles)),
         "verification_sd": verified.sd, "verification_ci95": list(verified.ci95),
         "target_in_verification_ci": bool(verified.ci95[0] <= opts.target <= verified.ci95[1]),
@@ -174,8 +176,8 @@ def _report(opts, screening, sa, best, data, full, reduced, model, solution, rid
     parts = [
         f"# Calibration campaign: target angle of repose {opts.target} deg", "",
         f"Preset `{opts.preset}`, device `{opts.device}`, seed {opts.seed}, {opts.replicates} replicate(s) of every "
-        "design point on distinct seeds. Every run went through the "
-        "`warpdem/CylinderLift-v0` vector env; all runs are in `campaign.sqlite` and `runs.csv`.", "",
+        f"design point on distinct seeds, rolling-torque lever arm {opts.rolling_arm or 'of the preset'}. "
+        "Every run went through the `warpdem/CylinderLift-v0` vector env; all runs are in `campaign.sqlite` and `runs.csv`.", "",
         "## 1. Plackett-Burman screening", "", _table(screening[["sum_sq", "df", "F", "p", "effect"]]), "",
         f"Chosen for the next stages: {', '.join(summary['chosen_factors'])}. ![Pareto](pareto.png)", "",
         "## 2. Steepest ascent (equal steps)", "", _table(sa.drop(columns=["std_order", "run_order", "point_type"])), "",

@@ -7,6 +7,7 @@ warpdem simulation (one set of kernel launches); :class:`CylinderLiftEnv` is the
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -19,6 +20,7 @@ from gymnasium.vector.utils import batch_space
 
 from warpdem._checks import integer, output_path, real_array, real_in, sequence, warp_device
 from warpdem.scenarios import cylinder_lift_batch
+from warpdem.materials import ROLLING_ARMS
 from warpdem.replicates import summarize
 from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
 
@@ -67,8 +69,13 @@ class CylinderLiftVectorEnv(VectorEnv):
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.DISABLED}
 
     def __init__(self, num_envs: int = 1, preset: str = "quick", device=None, params=None, fixed=None,
-                 target_angle: float = MEASURED_ANGLE, log=None, render_mode=None, replicates: int = 1):
+                 target_angle: float = MEASURED_ANGLE, log=None, render_mode=None, replicates: int = 1,
+                 rolling_arm: str | None = None):
         num_envs = integer("num_envs", num_envs, 1, MAX_ENVS)
+        if rolling_arm is not None and rolling_arm not in ROLLING_ARMS:
+            raise ValueError(f"rolling_arm must be one of {', '.join(ROLLING_ARMS)} or None (the preset's), "
+                             f"got {rolling_arm!r}")
+        self.rolling_arm = rolling_arm
         self.replicates = integer("replicates", replicates, 1, max(1, MAX_ENVS // num_envs))
         target_angle = real_in("target_angle", target_angle, 0.0, 90.0, low_open=False, high_open=False,
                                unit="degrees")
@@ -192,7 +199,12 @@ class CylinderLiftVectorEnv(VectorEnv):
     def _run(self, params: list[dict], seeds: list[int]) -> list:
         """One whole test per parameter set (all eight coefficients) and seed, as worlds of one simulation:
         the :class:`~warpdem.scenarios.cylinder_lift.PileResult` of each."""
-        return cylinder_lift_batch(params, preset=self.preset, seeds=seeds, device=self.device, log=self.log,
+        from warpdem.scenarios import PRESETS
+        preset = PRESETS[self.preset]
+        if self.rolling_arm is not None and self.rolling_arm != preset.rolling_arm:
+            preset = dataclasses.replace(preset, name=f"{preset.name}[rolling_arm={self.rolling_arm}]",
+                                         rolling_arm=self.rolling_arm)
+        return cylinder_lift_batch(params, preset=preset, seeds=seeds, device=self.device, log=self.log,
                                    progress=False)
 
 
@@ -238,7 +250,9 @@ class CylinderLiftEnv(gym.Env):
     ``preset`` ("paper", "quick", "tiny"), ``device`` (default CUDA if present), ``params`` (names of
     the action's coefficients), ``fixed`` (values of the others; default the middle of their range),
     ``target_angle`` (degrees, default the study's measured angle :data:`warpdem.study.MEASURED_ANGLE`),
-    ``log`` (a rerun .rrd path or "spawn"), ``replicates`` (piles per step, each a world, default 1).
+    ``log`` (a rerun .rrd path or "spawn"), ``replicates`` (piles per step, each a world, default 1),
+    ``rolling_arm`` ("body" or "sphere": the rolling torque's lever arm, :class:`warpdem.Interaction`;
+    default None, the preset's, "body").
 
     ## Seeding
     ``reset(seed=s)`` makes the particle generation use seed s (with ``replicates=k``, seeds s k .. s k +
@@ -252,10 +266,11 @@ class CylinderLiftEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, preset: str = "quick", device=None, params=None, fixed=None,
-                 target_angle: float = MEASURED_ANGLE, log=None, render_mode=None, replicates: int = 1):
+                 target_angle: float = MEASURED_ANGLE, log=None, render_mode=None, replicates: int = 1,
+                 rolling_arm: str | None = None):
         self._vec = CylinderLiftVectorEnv(1, preset=preset, device=device, params=params, fixed=fixed,
                                           target_angle=target_angle, log=log, render_mode=render_mode,
-                                          replicates=replicates)
+                                          replicates=replicates, rolling_arm=rolling_arm)
         self.render_mode = render_mode
         self.param_names = self._vec.param_names
         self.action_space = self._vec.single_action_space

@@ -53,12 +53,12 @@ def preset_variant(name: str, overrides: list[str]):
             raise SystemExit(f"noise_budget: --override {key} is given twice")
         kind = type(getattr(pr, key))
         try:
-            changes[key] = int(value) if kind is int else float(value)
+            changes[key] = value if kind is str else int(value) if kind is int else float(value)
         except ValueError:
             raise SystemExit(f"noise_budget: --override {key}: {value!r} is not a number") from None
     if not changes:
         return pr
-    label = ",".join(f"{k}={v:g}" for k, v in changes.items())
+    label = ",".join(f"{k}={v}" if isinstance(v, str) else f"{k}={v:g}" for k, v in changes.items())
     return dataclasses.replace(pr, name=f"{pr.name}[{label}]", **changes)
 
 

@@ -4,6 +4,7 @@ the parameters for the target angle -> verification runs -> a report in one fold
 
     python scripts/reproduce_study.py --preset quick|paper|tiny [--out study_out] [--device cuda]
         [--target 30.82] [--seed 0] [--batch-size 16] [--steps 6] [--bbd-center-points 4] [--verify 3] [--replicates 1]
+        [--rolling-arm body|sphere]
         [--stand-in]
 
 The output folder holds report.md, pareto.png, contours.png, ridge.png, verification.png,
@@ -55,6 +56,8 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=6, help="steepest-ascent steps")
     ap.add_argument("--bbd-center-points", type=int, default=4)
     ap.add_argument("--verify", type=int, default=3, help="verification runs")
+    ap.add_argument("--rolling-arm", choices=["body", "sphere"], default=None,
+                    help="the rolling torque's lever arm (default: the preset's, body)")
     ap.add_argument("--replicates", type=int, default=1,
                     help="runs of every design point on distinct seeds (the fits use every replicate)")
     ap.add_argument("--stand-in", action="store_true",
@@ -66,7 +69,7 @@ def main(argv=None) -> int:
     opts = StudyOptions(preset=standin.LABEL if args.stand_in else args.preset,
                         device=None if args.stand_in else args.device, target=args.target, seed=args.seed,
                         batch_size=args.batch_size, steps=args.steps, bbd_center_points=args.bbd_center_points,
-                        verification_runs=args.verify, replicates=args.replicates,
+                        verification_runs=args.verify, replicates=args.replicates, rolling_arm=args.rolling_arm,
                         env_factory=standin.env_factory() if args.stand_in else None)
     if args.stand_in:
         opts.notes.append(f"DRY RUN: every run is calibration.standin's known response plus seeded noise of SD "

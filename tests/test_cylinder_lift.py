@@ -76,6 +76,14 @@ def test_cli_runs_the_pile_through_its_entry_point(tmp_path, capsys):
     d = json.loads(out.read_text())
     assert d["params"]["stem_stem_rolling_friction"] == 0.12 and d["seed"] == 2
     assert 5.0 < d["angle"] < 50.0
+    # the default measurement, every method with its interval, and the preset's measured repeatability
+    assert d["method"] == "flank" and d["angle"] == d["methods"]["flank"]["angle"]  # tiny's measure_method
+    assert set(d["methods"]) == {"flank", "silhouette", "cone"}
+    for m in d["methods"].values():
+        assert m["interval"][0] <= m["angle"] <= m["interval"][1] and m["points"] > 0
+    assert "by the flank fit" in text and "every method: flank" in text
+    assert f"tiny: {wd.scenarios.REPEATABILITY['tiny']}" in text and "docs/precision.md" in text
+    assert d["energy_per_stem"] > 0 and d["drift_time"] > 0
 
 
 @pytest.mark.parametrize("args, message", [

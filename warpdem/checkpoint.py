@@ -15,8 +15,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import zipfile
-import zlib
 from pathlib import Path
 
 import numpy as np
@@ -73,7 +71,7 @@ def read_checkpoint(path) -> tuple[dict, dict]:
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError, zlib.error) as e:
+    except Exception as e:  # a damaged zip raises many types (BadZipFile, zlib.error, NotImplementedError, ...)
         raise CheckpointError(f"checkpoint {path} cannot be read as a warpdem checkpoint "
                               f"(not an .npz file, truncated or damaged: {type(e).__name__}: {e})") from None
     if "meta" not in arrays:

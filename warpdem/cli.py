@@ -16,6 +16,7 @@ simulated time and kinetic energy as it goes and the bed's height at the end.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -152,6 +153,9 @@ def _pile(args) -> int:
     try:
         params = scenarios.resolve_parameters(parse_set(args.set))
         preset = scenarios.PRESETS[args.preset]
+        if args.rolling_arm is not None and args.rolling_arm != preset.rolling_arm:
+            preset = dataclasses.replace(preset, name=f"{preset.name}[rolling_arm={args.rolling_arm}]",
+                                         rolling_arm=args.rolling_arm)
     except ValueError as e:
         raise SystemExit(f"warpdem pile: {e}") from None
     print(f"cylinder-lifting test, preset {preset.name!r}, seed {args.seed}"
@@ -170,9 +174,14 @@ def _pile(args) -> int:
     if result.limits_reached:
         print(f"  time limit reached in: {', '.join(result.limits_reached)}")
     sectors = ", ".join("-" if a != a else f"{a:.1f}" for a in result.sector_angles)
-    print(f"angle of repose: {result.angle:.2f} deg (sectors {sectors}; spread {result.spread:.2f} deg), "
-          f"pile {result.pile_height * 1e3:.1f} mm high, {result.pile_radius * 1e3:.1f} mm radius; "
-          f"{result.simulated_time:.3f} s simulated in {result.wall_time:.1f} s on {result.device}")
+    print(f"angle of repose: {result.angle:.2f} deg by the {result.method} fit (sectors {sectors}; spread "
+          f"{result.spread:.2f} deg), pile {result.pile_height * 1e3:.1f} mm high, {result.pile_radius * 1e3:.1f} mm "
+          f"radius; {result.simulated_time:.3f} s simulated in {result.wall_time:.1f} s on {result.device}")
+    print("  every method: " + ", ".join(
+        f"{name} {m['angle']:.2f} deg (95 % {m['interval'][0]:.1f}-{m['interval'][1]:.1f})" for name, m in
+        result.methods.items()) + f"; drift over the last {result.drift_time:.2f} s {result.drift:+.2f} deg")
+    print(f"  {args.preset}: {scenarios.REPEATABILITY[args.preset]}: one seed is one draw (see docs/precision.md; "
+          f"scripts/noise_budget.py runs replicates)")
     _write_atomically(args.out, result.to_json(indent=2))
     print(f"result written to {args.out}" + (f"; rerun recording {args.rerun}" if args.rerun else ""))
     return 0
@@ -187,6 +196,8 @@ def main(argv=None) -> int:
     p.add_argument("--preset", default="quick", choices=list(PRESETS))
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="a coefficient by its name (repeatable); the others take the middle of their range")
+    p.add_argument("--rolling-arm", choices=["body", "sphere"], default=None,
+                   help="the rolling torque's lever arm: body (EDEM's wording, the default) or sphere")
     p.add_argument("--seed", type=_seed, default=0, help="an integer >= 0 (default 0)")
     p.add_argument("--device", type=_device, default=None, help="cpu or cuda (default: cuda if present)")
     p.add_argument("--rerun", default=None, metavar="PATH|spawn", help="write a rerun recording (or spawn a viewer)")

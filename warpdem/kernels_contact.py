@@ -32,6 +32,15 @@ __all__ = ["launch_placement_overlaps", "launch_sphere_contacts", "placement_ove
 
 
 @wp.func
+def rolling_arm(convention: wp.int32, arm: wp.vec3f, radius: float, overlap: float):
+    """The rolling torque's lever arm R_i (m): convention 0 ("body") the distance from the contact point
+    to the body's centre of mass (|arm|), 1 ("sphere") to the centre of the contacting sphere, r - dn / 2."""
+    if convention == 1:
+        return radius - 0.5 * overlap
+    return wp.length(arm)
+
+
+@wp.func
 def pair_index(world: wp.int32, a: wp.int32, b: wp.int32, num_materials: wp.int32):
     return (world * num_materials + a) * num_materials + b
 
@@ -62,6 +71,7 @@ def sphere_contacts(
     pair_beta: wp.array(dtype=wp.float32),
     pair_mu_s: wp.array(dtype=wp.float32),
     pair_mu_r: wp.array(dtype=wp.float32),
+    pair_rolling_arm: wp.array(dtype=wp.int32),
     # walls
     world_wall_start: wp.array(dtype=wp.int32),
     wall_shape: wp.array(dtype=WallShape),
@@ -134,7 +144,7 @@ def sphere_contacts(
         arm = wp.vec3f(x_c - com_i)
         force += f_i
         torque += wp.cross(arm, f_i)
-        rolling += rolling_moment(pair_mu_r[k], fn, wp.length(arm))
+        rolling += rolling_moment(pair_mu_r[k], fn, rolling_arm(pair_rolling_arm[k], arm, r_i, overlap))
 
     wall_first = world_wall_start[world]
     for wall in range(wall_first, world_wall_start[world + 1]):
@@ -158,7 +168,7 @@ def sphere_contacts(
         arm = wp.vec3f(x_c - com_i)
         force += f
         torque += wp.cross(arm, f)
-        rolling += rolling_moment(pair_mu_r[k], fn, wp.length(arm))
+        rolling += rolling_moment(pair_mu_r[k], fn, rolling_arm(pair_rolling_arm[k], arm, r_i, overlap))
 
     sphere_force[i] = force
     sphere_torque[i] = torque
@@ -197,7 +207,7 @@ def launch_sphere_contacts(model: Model, state: State, dt: float, overlap_limit:
         s.status, s.step, float(dt), float(overlap_limit), int(m.num_materials),
         s.sphere_x, s.sphere_v, m.sphere_radius, m.sphere_body, m.sphere_world, m.sphere_material,
         s.body_x, s.body_w, m.body_mass, m.body_local, s.body_active,
-        m.pair_e_star, m.pair_g_star, m.pair_beta, m.pair_mu_s, m.pair_mu_r,
+        m.pair_e_star, m.pair_g_star, m.pair_beta, m.pair_mu_s, m.pair_mu_r, m.pair_rolling_arm,
         m.world_wall_start, m.wall_shape, s.wall_origin, s.wall_velocity, m.wall_material,
         nl.current, nl.order, nl.count, nl.nbr, nl.spring, nl.wall_spring,
     ], outputs=[s.sphere_force, s.sphere_torque, s.sphere_rolling, s.wall_work])

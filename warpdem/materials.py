@@ -17,8 +17,10 @@ MODULUS_RANGE = (1e-3, 1e15)
 DENSITY_RANGE = (1e-3, 1e6)
 #: largest static or rolling friction coefficient (the device stores them in float32)
 FRICTION_MAX = 1e6
+#: the rolling torque's lever-arm conventions (Interaction.rolling_arm), by their device code 0, 1
+ROLLING_ARMS = ("body", "sphere")
 
-__all__ = ["DENSITY_RANGE", "FRICTION_MAX", "Interaction", "MODULUS_RANGE", "Material", "damping_ratio",
+__all__ = ["DENSITY_RANGE", "FRICTION_MAX", "ROLLING_ARMS", "Interaction", "MODULUS_RANGE", "Material", "damping_ratio",
            "effective_shear_modulus", "effective_youngs_modulus"]
 
 
@@ -61,11 +63,16 @@ class Interaction:
         restitution: coefficient of restitution e, in (0, 1].
         static_friction: Coulomb coefficient mu_s, in [0, 1e6].
         rolling_friction: EDEM's dimensionless rolling-friction coefficient mu_r, in [0, 1e6].
+        rolling_arm: the lever arm R_i of the rolling torque mu_r F_n R_i: "body" (the distance from the
+            contact point to the body's centre of mass, EDEM's wording, the default) or "sphere" (to the
+            centre of the contacting sphere, what the formula gives for a single sphere and how
+            element-wise implementations apply it to a multi-sphere body). See docs/physics.md.
     """
 
     restitution: float
     static_friction: float
     rolling_friction: float
+    rolling_arm: str = "body"
 
     def __post_init__(self):
         object.__setattr__(self, "restitution", real_in("restitution", self.restitution, 0.0, 1.0, low_open=True, high_open=False))
@@ -79,6 +86,8 @@ class Interaction:
             "rolling_friction",
             real_in("rolling_friction", self.rolling_friction, 0.0, FRICTION_MAX, low_open=False, high_open=False),
         )
+        if self.rolling_arm not in ROLLING_ARMS:
+            raise ValueError(f"rolling_arm must be one of {', '.join(map(repr, ROLLING_ARMS))}, got {self.rolling_arm!r}")
 
 
 def effective_youngs_modulus(a: Material, b: Material) -> float:

@@ -12,7 +12,9 @@
 Every result carries ``method``, ``interval`` (95 %, degrees, over the sectors or views) and
 ``points`` (how many points the fits used). The default, :data:`DEFAULT_METHOD` = "cone", was chosen
 from replicate piles (the smallest replicate SD at the paper geometry and the smallest bias on
-synthetic piles: docs/precision.md); docs/cylinder_lift.md compares the methods on synthetic piles.
+synthetic piles: docs/precision.md); piles only a few stems high, which have no straight free
+surface, measure better by "flank" (the demonstration presets use it). docs/cylinder_lift.md
+compares the methods on synthetic piles.
 
 The "flank" method, in the order it runs; heights are sphere tops (z + r) above the floor, lengths
 in m, angles in degrees:

@@ -13,7 +13,7 @@ import numpy as np
 import warp as wp
 
 from ._quat import quat_from_matrix, quat_multiply, quat_rotate
-from .materials import damping_ratio, effective_shear_modulus, effective_youngs_modulus
+from .materials import ROLLING_ARMS, damping_ratio, effective_shear_modulus, effective_youngs_modulus
 from .scene import ParticleGroup, Scene
 from .identity import scene_identity
 from .kernels_walls import device_time, wall_table
@@ -73,8 +73,8 @@ class Model:
     sphere_body / sphere_world / sphere_material (i32), body_sphere_start (i32, B+1), body_world,
     body_local (i32), body_mass (f64, kg), body_inertia (vec3d, principal moments, kg m^2),
     body_extent (f64, m, farthest sphere surface from the centre of mass), world_gravity (vec3d, m/s^2),
-    pair_e_star / pair_g_star (f32, Pa), pair_beta, pair_mu_s, pair_mu_r (f32) flattened
-    (world, material, material), and the walls: ``wall_shape`` (one ``kernels_walls.WallShape`` row each), ``wall_origin0``,
+    pair_e_star / pair_g_star (f32, Pa), pair_beta, pair_mu_s, pair_mu_r (f32), pair_rolling_arm (i32,
+    the index of the pair's ``Interaction.rolling_arm`` in ``ROLLING_ARMS``) flattened (world, material, material), and the walls: ``wall_shape`` (one ``kernels_walls.WallShape`` row each), ``wall_origin0``,
     ``wall_velocity0``, ``wall_start`` / ``wall_stop`` (s), ``wall_material``, ``world_wall_start`` (i32, W+1).
     """
 
@@ -184,6 +184,7 @@ class Model:
     def _build_tables(self, scenes):
         W, M = self.num_worlds, self.num_materials
         tables = {k: np.full((W, M, M), np.nan) for k in ("e_star", "g_star", "beta", "mu_s", "mu_r")}
+        arm = np.zeros((W, M, M), dtype=np.int32)  # ROLLING_ARMS code of each pair
         for wi, scene in enumerate(scenes):
             names = self.world_materials[wi]
             for a, na in enumerate(names):
@@ -197,9 +198,11 @@ class Model:
                         tables["beta"][wi, a, b] = damping_ratio(it.restitution)
                         tables["mu_s"][wi, a, b] = it.static_friction
                         tables["mu_r"][wi, a, b] = it.rolling_friction
+                        arm[wi, a, b] = ROLLING_ARMS.index(it.rolling_arm)
         for k, v in tables.items():
             setattr(self, f"pair_{k}", wp.array(v.ravel(), dtype=wp.float32, device=self.device))
         self.pair_e_star_host = tables["e_star"]  # (W, M, M), Pa
+        self.pair_rolling_arm = wp.array(arm.ravel(), dtype=wp.int32, device=self.device)
 
     # -- walls -----------------------------------------------------------------------------------------
     def _build_walls(self, scenes):

@@ -159,11 +159,12 @@ TUBE_HEIGHT = 0.18
 
 
 def study_scene(params: Mapping[str, float] | None = None, gravity=(0.0, 0.0, -9.81),
-                stiffness_scale: float = 1.0) -> Scene:
+                stiffness_scale: float = 1.0, rolling_arm: str = "body") -> Scene:
     """A scene with the stem and steel materials and the stem-stem and stem-steel interactions.
 
     ``params`` sets any of :data:`STUDY_SPACE`'s coefficients by name, inside their ranges; the others
     take the middle. ``stiffness_scale`` multiplies the stem's shear modulus (a scaled-down demonstration).
+    ``rolling_arm`` is both interactions' rolling-torque lever arm (:class:`~warpdem.Interaction`).
     """
     p = STUDY_SPACE.resolve(params)
     scene = Scene(gravity=gravity)
@@ -171,9 +172,9 @@ def study_scene(params: Mapping[str, float] | None = None, gravity=(0.0, 0.0, -9
                                         shear_modulus=p["stem_shear_modulus"] * stiffness_scale, density=STEM_DENSITY))
     scene.add_material("steel", STEEL)
     scene.set_interaction("stem", "stem", Interaction(p["stem_stem_restitution"], p["stem_stem_static_friction"],
-                                                      p["stem_stem_rolling_friction"]))
+                                                      p["stem_stem_rolling_friction"], rolling_arm=rolling_arm))
     scene.set_interaction("stem", "steel", Interaction(p["stem_steel_restitution"], p["stem_steel_static_friction"],
-                                                       p["stem_steel_rolling_friction"]))
+                                                       p["stem_steel_rolling_friction"], rolling_arm=rolling_arm))
     return scene
 
 

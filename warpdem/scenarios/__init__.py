@@ -2,7 +2,7 @@
 
 from .cylinder_lift import (PileResult, RunPaused, build_scene, cylinder_lift, cylinder_lift_batch, resolve_parameters,
                             stem_template)
-from .presets import PRESETS, Preset
+from .presets import PRESETS, REPEATABILITY, Preset
 
-__all__ = ["PRESETS", "PileResult", "Preset", "RunPaused", "build_scene", "cylinder_lift", "cylinder_lift_batch",
+__all__ = ["PRESETS", "REPEATABILITY", "PileResult", "Preset", "RunPaused", "build_scene", "cylinder_lift", "cylinder_lift_batch",
            "resolve_parameters", "stem_template"]

@@ -58,7 +58,7 @@ def _preset(preset) -> Preset:
 
 def build_scene(preset: Preset, params: dict[str, float], seed: int) -> Scene:
     """The cylinder-lifting scene of one world: materials, floor, tube at rest, the stem factory."""
-    scene = study_scene(params, stiffness_scale=preset.stiffness_scale)
+    scene = study_scene(params, stiffness_scale=preset.stiffness_scale, rolling_arm=preset.rolling_arm)
     scene.add_wall(Plane(point=(0, 0, 0), normal=(0, 0, 1)), material="steel")
     scene.add_wall(Cylinder(center=(0, 0, 0), radius=preset.tube_radius, height=preset.tube_height,
                             thickness=preset.tube_thickness), material="steel",
@@ -82,7 +82,7 @@ class PileResult:
     """One cylinder-lifting run. Angles in degrees, lengths in m, times in s, energies in J.
 
     ``angle``, ``sector_angles``, ``spread`` and ``measurement`` are those of ``method`` (the default
-    measurement, :data:`DEFAULT_METHOD`); ``methods`` holds every method's angle, 95 % interval, points
+    measurement of the preset, ``Preset.measure_method``); ``methods`` holds every method's angle, 95 % interval, points
     and sector angles. ``energy_per_stem`` is the mean kinetic energy per stem when the pile was
     measured; ``drift`` is how much the angle changed over the last ``drift_time`` s of the settle
     (at least :data:`DRIFT_WINDOW`, where the settle lasted that long): a pile still creeping shows it.
@@ -167,13 +167,13 @@ class _Drift:
             shots.pop(0)
 
     def drift(self, w: WorldPhases, t: float, angle: float, pr: Preset) -> tuple[float, float]:
-        """(angle now - angle a window back, that time span) of the default method, or NaN without a snapshot."""
+        """(angle now - angle a window back, that time span) by the preset's method, or NaN without a snapshot."""
         shots = [s for s in self.snapshots.pop(w.index, []) if s[0] < t]
         if not shots:
             return math.nan, math.nan
         back = [s for s in shots if t - s[0] >= DRIFT_WINDOW]
         t0, x, r = back[-1] if back else shots[0]
-        then = _measure(x, r, pr, methods=(DEFAULT_METHOD,))[DEFAULT_METHOD].angle
+        then = _measure(x, r, pr, methods=(pr.measure_method,))[pr.measure_method].angle
         return angle - then, t - t0
 
 
@@ -383,9 +383,9 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
                     measurements[w.index] = _measure(fs.sphere_positions, fs.sphere_radii, pr)
                     placed = sum(r.placed for r in sim.factory_reports(w.index))
                     checkpoints.settled[w.index] = (float(energy[w.index]) / max(1, placed),
-                                        *drift.drift(w, t, measurements[w.index][DEFAULT_METHOD].angle, pr))
+                                        *drift.drift(w, t, measurements[w.index][pr.measure_method].angle, pr))
                     if recorder is not None and w.index == recorder.world:
-                        recorder.final(t, measurements[w.index][DEFAULT_METHOD])
+                        recorder.final(t, measurements[w.index][pr.measure_method])
             if recording:
                 recorder.check(sim, t, energy, states.get(recorder.world))
             lead = min(worlds, key=lambda w: (w.done, w.phase_start))
@@ -407,10 +407,10 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
 
 def _result(sim, w: WorldPhases, methods: dict, settled: tuple, final_state, params, seed, pr: Preset, device: str,
             wall: float, versions: dict) -> PileResult:
-    m = methods[DEFAULT_METHOD]
+    m = methods[pr.measure_method]
     energy, drift, drift_time = settled
     return PileResult(
-        method=DEFAULT_METHOD, energy_per_stem=energy, drift=drift, drift_time=drift_time,
+        method=pr.measure_method, energy_per_stem=energy, drift=drift, drift_time=drift_time,
         methods={k: {"angle": v.angle, "interval": list(v.interval), "points": v.points, "spread": v.spread,
                      "sector_angles": [float(a) for a in v.sector_angles]} for k, v in methods.items()},
         angle=m.angle, sector_angles=[float(a) for a in m.sector_angles], spread=m.spread,

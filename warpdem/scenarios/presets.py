@@ -4,7 +4,10 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-__all__ = ["PRESETS", "Preset"]
+from ..materials import ROLLING_ARMS
+from ..measure import METHODS
+
+__all__ = ["PRESETS", "REPEATABILITY", "Preset"]
 
 
 @dataclass(frozen=True)
@@ -16,6 +19,11 @@ class Preset:
     the factory fills a disc slab above the tube at ``fill_rate`` bodies/s with ``fill_velocity``
     downwards; a phase ends when the mean kinetic energy per stem falls below that of a stem moving
     at ``rest_speed`` (after ``min_phase_time``), or at its time limit (which is reported).
+    ``measure_method`` is the measurement a result's ``angle`` is (every method is recorded): the
+    one with the smallest replicate SD at the preset's scale in docs/precision.md, the cone fit at the
+    paper geometry and the flank fit for the small demonstration piles. ``rolling_arm`` is the
+    rolling-torque lever-arm convention of both interactions ("body", EDEM's wording, or "sphere":
+    :class:`~warpdem.Interaction`); a preset with another convention is another run.
     """
 
     name: str
@@ -46,6 +54,14 @@ class Preset:
     measure_bin_width: float
     measure_min_points: int
     demonstration: str | None
+    measure_method: str = "cone"
+    rolling_arm: str = "body"
+
+    def __post_init__(self):
+        if self.measure_method not in METHODS:
+            raise ValueError(f"measure_method must be one of {', '.join(METHODS)}, got {self.measure_method!r}")
+        if self.rolling_arm not in ROLLING_ARMS:
+            raise ValueError(f"rolling_arm must be one of {', '.join(ROLLING_ARMS)}, got {self.rolling_arm!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -66,7 +82,7 @@ PRESETS = {
         lift_speed=0.1, fill_height=0.063, fill_radius=0.012, fill_slab=0.05, fill_rate=2000.0, fill_velocity=0.2,
         rest_speed=0.01, min_phase_time=0.1, fill_time_limit=1.0, lift_time_limit=1.0, settle_time_limit=0.6,
         rayleigh_fraction=0.2, check_period=2e-3, frame_rate=30.0,
-        measure_sectors=8, measure_bin_width=4e-3, measure_min_points=4,
+        measure_sectors=8, measure_bin_width=4e-3, measure_min_points=4, measure_method="flank",
         demonstration=("demonstration scale: 60 stems instead of 500; coarse stems of 66 spheres (2 mm spheres, "
                        "6 per ring) instead of 308; stem shear modulus x 0.03; tube 50 mm x 60 mm instead of "
                        "100 mm x 180 mm, lifted at 0.1 m/s instead of 0.05 m/s"),
@@ -77,8 +93,19 @@ PRESETS = {
         lift_speed=0.1, fill_height=0.033, fill_radius=0.009, fill_slab=0.03, fill_rate=2000.0, fill_velocity=0.1,
         rest_speed=0.02, min_phase_time=0.05, fill_time_limit=0.6, lift_time_limit=0.6, settle_time_limit=0.4,
         rayleigh_fraction=0.2, check_period=2e-3, frame_rate=30.0,
-        measure_sectors=4, measure_bin_width=3e-3, measure_min_points=3,
+        measure_sectors=4, measure_bin_width=3e-3, measure_min_points=3, measure_method="flank",
         demonstration=("test scale: 40 short stems (10 mm, 24 spheres) instead of 500 stems of 308 spheres; stem "
                        "shear modulus x 0.01; tube 32 mm x 30 mm; lifted at 0.1 m/s instead of 0.05 m/s"),
     ),
+}
+
+#: each preset's measured repeatability (cone fit) and distance from the paper preset, from the tables of
+#: docs/precision.md (what ``warpdem pile`` prints); not part of what determines a run
+REPEATABILITY = {
+    "paper": ("replicate SD 1.4 deg at the study's optimum by the cone fit (3 seeds, H100; 8 seeds still to "
+              "run), 40.0 deg there"),
+    "quick": ("replicate SD 6.8 deg at the study's middle and 8.4 deg at its optimum by the flank fit (16 seeds "
+              "each); at the optimum 13 deg below the paper preset"),
+    "tiny": ("replicate SD 6.7 deg at the study's middle and 5.6 deg at its optimum by the flank fit (16 seeds "
+             "each); at the optimum 23 deg below the paper preset"),
 }
