@@ -199,3 +199,31 @@ def test_a_run_killed_while_checkpointing_resumes_to_the_same_pile(tmp_path):
                                          progress=False, checkpoint=path)
     if DEVICE == "cpu":
         assert resumed.angle == ref.angle and resumed.phases == ref.phases
+
+
+def test_a_finished_run_rerun_on_its_checkpoint_returns_each_worlds_own_final_pile(tmp_path):
+    """World 0 finishes first and goes on stepping while world 1 settles; the rerun returns the pile world
+    0 was measured on, not its state at the end of the batch."""
+    path = tmp_path / "done.npz"
+    params = [{"stem_stem_static_friction": 0.6}, {"stem_stem_static_friction": 0.2}]
+    first = wd.scenarios.cylinder_lift_batch(params, preset="tiny", seeds=[2, 5], device=DEVICE, progress=False,
+                                             checkpoint=path)
+    assert first[0].simulated_time != first[1].simulated_time
+    again = wd.scenarios.cylinder_lift_batch(params, preset="tiny", seeds=[2, 5], device=DEVICE, progress=False,
+                                             checkpoint=path)
+    for a, b in zip(first, again):
+        assert a.angle == b.angle and a.phases == b.phases
+        np.testing.assert_array_equal(a.final_state.sphere_positions, b.final_state.sphere_positions)
+        np.testing.assert_array_equal(a.final_state.orientations, b.final_state.orientations)
+
+
+def test_a_checkpoint_without_the_energy_check_resumes_with_it(tmp_path):
+    unchecked = wd.Simulation(_scenes(), device=DEVICE, energy_tolerance=None)
+    unchecked.step(300)
+    path = unchecked.save_checkpoint(tmp_path / "run.npz")
+    checked = wd.Simulation(_scenes(), device=DEVICE)
+    checked.load_checkpoint(path)
+    np.testing.assert_array_equal(checked.energy.given, unchecked.energy.given)
+    checked.step(300)
+    with pytest.raises(wd.CheckpointError, match="check_interval"):
+        wd.Simulation(_scenes(), device=DEVICE, check_interval=50).load_checkpoint(path)

@@ -141,3 +141,14 @@ def test_a_paused_run_resumes_from_its_checkpoint_to_the_same_pile(tiny_run, tmp
         assert resumed.angle == ref.angle and resumed.phases == ref.phases
     else:
         assert resumed.angle == pytest.approx(ref.angle, abs=5.0)
+
+
+def test_a_worlds_pile_does_not_depend_on_the_parameter_sets_batched_with_it():
+    """The step is the preset's (the stiffest stem the study's ranges allow), not the batch's smallest."""
+    stiff = {"stem_shear_modulus": 9e7, "stem_poisson": 0.5}
+    alone = wd.scenarios.cylinder_lift(preset="tiny", seed=3, device=DEVICE, progress=False)
+    batch = wd.scenarios.cylinder_lift_batch([stiff, {}], preset="tiny", seeds=[7, 3], device=DEVICE, progress=False)
+    if DEVICE == "cpu":
+        assert batch[1].angle == alone.angle and batch[1].phases == alone.phases
+    else:
+        assert batch[1].angle == pytest.approx(alone.angle, abs=5.0)

@@ -90,3 +90,14 @@ def test_shallow_initial_overlaps_count_as_given_elastic_energy():
     sim.step(2000)  # the pair springs apart with about that energy, and no error
     ke = sim.kinetic_energy()[0]
     assert 0.5 * expected < ke <= expected * 1.05
+
+
+def test_a_wall_cannot_be_stopped_before_it_starts():
+    scene = ball_scene(gravity=(0, 0, -9.81))
+    scene.add_particles(BALL, "glass", positions=[[0, 0, 0.01]])
+    sim = wd.Simulation(scene, device=DEVICE)
+    with pytest.raises(ValueError, match="stop_time must be >= start_time"):
+        sim.set_wall_motion(0, 0, start_time=0.2, stop_time=0.1)
+    sim.set_wall_motion(0, 0, start_time=0.1, stop_time=0.2)
+    with pytest.raises(ValueError, match="stop_time must be >= start_time"):
+        sim.set_wall_motion(0, 0, stop_time=0.05)  # before the start already set

@@ -25,7 +25,7 @@ import os
 import numpy as np
 
 __all__ = ["COORDINATE_LIMIT", "LENGTH_RANGE", "finite_array", "integer", "name_string", "output_path", "real",
-           "real_array", "real_in", "sequence", "time_or_never", "vector", "warp_device"]
+           "MAX_TIME", "real_array", "real_in", "sequence", "time_or_never", "vector", "warp_device"]
 
 #: smallest and largest size (sphere radius, wall size, length), m
 LENGTH_RANGE = (1e-9, 1e6)
@@ -89,13 +89,17 @@ def real_in(name: str, value, low: float, high: float, *, low_open: bool, high_o
     return x
 
 
+#: s: the longest finite time (math.inf means never; the device's "never" is a larger finite number)
+MAX_TIME = 1e200
+
+
 def time_or_never(name: str, value, low: float = 0.0, *, low_open: bool = False) -> float:
-    """A time (s) >= ``low`` (> ``low`` with ``low_open``), or ``math.inf`` for "never"; NaN and -inf are
-    refused."""
+    """A time (s) >= ``low`` (> ``low`` with ``low_open``) and <= :data:`MAX_TIME`, or ``math.inf`` for
+    "never"; NaN and -inf are refused."""
     x = _scalar(name, value, "a time in s (a real number, or math.inf for never)")
     if x == math.inf:
         return math.inf
-    return real_in(name, x, low, math.inf, low_open=low_open, high_open=True, unit="s")
+    return real_in(name, x, low, MAX_TIME, low_open=low_open, high_open=False, unit="s")
 
 
 def integer(name: str, value, low: int | None = None, high: int | None = None) -> int:

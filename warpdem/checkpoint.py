@@ -55,6 +55,7 @@ def save_checkpoint(sim, path, extra: dict | None = None, extra_arrays: dict | N
     for k, v in (extra_arrays or {}).items():
         arrays[f"extra_{k}"] = np.asarray(v)
     meta = {"format": FORMAT_VERSION, "identity": sim.model.identity, "steps": d["steps"], "dt": d["dt"],
+            "check_interval": sim.check_interval,
             "runs": d["spawner"]["runs"], "extra": extra or {}, "checksum": _checksum(arrays)}
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     path = Path(path)
@@ -101,6 +102,9 @@ def load_checkpoint(sim, path) -> tuple[dict, dict]:
         raise CheckpointError(f"checkpoint {path} is of another run: {diff}")
     if meta.get("dt") != sim.dt:
         raise CheckpointError(f"checkpoint {path} was run with dt {meta.get('dt')!r} s, this simulation has {sim.dt!r} s")
+    if meta.get("check_interval") != sim.check_interval:  # it sets when a factory that fell behind tries again
+        raise CheckpointError(f"checkpoint {path} was run with check_interval {meta.get('check_interval')!r}, this "
+                              f"simulation has {sim.check_interval!r}")
     state = _validated(sim, path, meta, arrays)
     sim.load_state_dict(state)
     extra_arrays = {k[len("extra_"):]: v for k, v in arrays.items() if k.startswith("extra_")}

@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._quat import quat_rotate
 from .errors import SimulationError
+from .state import body_kinetic_energies
 
 __all__ = ["EnergyBudget"]
 
@@ -28,8 +28,10 @@ __all__ = ["EnergyBudget"]
 class EnergyBudget:
     """The per-world energy check of a batch (host side, float64, J)."""
 
-    def __init__(self, model, initial_elastic: np.ndarray, tolerance: float):
-        self.model, self.tolerance = model, float(tolerance)
+    def __init__(self, model, initial_elastic: np.ndarray, tolerance: float | None):
+        self.model = model
+        #: the allowed excess as a fraction (None: the budget is kept, for a checkpoint, but not checked)
+        self.tolerance = None if tolerance is None else float(tolerance)
         gravity = model.world_gravity.numpy()
         self._g = gravity[model.body_world.numpy()]  # (B, 3) m/s^2: each body's world gravity
         self._world = model.body_world.numpy()
@@ -38,16 +40,14 @@ class EnergyBudget:
         v, w = model.initial["v"], model.initial["w"]
         #: m: where each body's potential energy is counted from (its start, or where it was created)
         self.x_ref = model.initial["x"].copy()
-        ke = 0.5 * self._mass * np.sum(v * v, axis=1) + self._rotational(model.initial["q"], w)
+        ke = self._kinetic(model.initial["q"], v, w)
         #: J: the energy put into each world so far (wall work excluded: that is on the device)
         self.given = self._per_world(np.where(active, ke, 0.0)) + np.asarray(initial_elastic, dtype=np.float64)
         self._lift = self._mass * np.linalg.norm(self._g, axis=1) * model.max_radius  # J per body
 
-    def _rotational(self, q, w) -> np.ndarray:
-        inertia = self.model.body_inertia.numpy()
-        conj = np.asarray(q, dtype=np.float64) * np.array([-1.0, -1.0, -1.0, 1.0])
-        wb = quat_rotate(conj, np.asarray(w, dtype=np.float64))
-        return 0.5 * np.sum(inertia * wb * wb, axis=1)
+    def _kinetic(self, q, v, w) -> np.ndarray:
+        return body_kinetic_energies(self._mass, self.model.body_inertia_host, np.asarray(q, dtype=np.float64),
+                                     np.asarray(v, dtype=np.float64), np.asarray(w, dtype=np.float64))
 
     def _per_world(self, per_body: np.ndarray) -> np.ndarray:
         return np.bincount(self._world, weights=per_body, minlength=self.model.num_worlds)
@@ -65,7 +65,7 @@ class EnergyBudget:
         """Each world's mechanical energy (kinetic + potential, J) and budget (given + wall work, J)."""
         active = state.body_active.numpy() == 1
         x, v = state.body_x.numpy(), state.body_v.numpy()
-        ke = 0.5 * self._mass * np.sum(v * v, axis=1) + self._rotational(state.body_q.numpy(), state.body_w.numpy())
+        ke = self._kinetic(state.body_q.numpy(), v, state.body_w.numpy())
         pe = -self._mass * np.sum(self._g * (x - self.x_ref), axis=1)
         mech = self._per_world(np.where(active, ke + pe, 0.0))
         return mech, self.given + state.wall_work.numpy()

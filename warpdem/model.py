@@ -174,7 +174,8 @@ class Model:
         self.body_local = wp.array(cat(h.local), dtype=wp.int32, device=d)
         self.body_mass_host = cat(h.mass)
         self.body_mass = wp.array(self.body_mass_host, dtype=wp.float64, device=d)
-        self.body_inertia = wp.array(cat(h.inertia), dtype=wp.vec3d, device=d)
+        self.body_inertia_host = cat(h.inertia)
+        self.body_inertia = wp.array(self.body_inertia_host, dtype=wp.vec3d, device=d)
         self.body_extent_host = cat(h.extent)
         self.body_sphere_start_host = body_sphere_start
         self.body_extent = wp.array(self.body_extent_host, dtype=wp.float64, device=d)

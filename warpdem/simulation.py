@@ -127,8 +127,7 @@ class Simulation:
                 raise ValueError(f"world {w}: {c.where} start overlapping by {c.depth:.3g} of the smaller sphere "
                                  f"radius, more than max_initial_overlap = {max_initial_overlap:g}: place them "
                                  f"apart (the stored elastic energy would throw them out)")
-        self.energy = None if energy_tolerance is None else EnergyBudget(
-            self.model, [c.elastic_energy for c in contacts], energy_tolerance)
+        self.energy = EnergyBudget(self.model, [c.elastic_energy for c in contacts], energy_tolerance)
         self.state_arrays = State(self.model, capacity)
         self.spawner = Spawner(self.model)
         self.skin = skin_factor * self.model.min_radius
@@ -214,7 +213,7 @@ class Simulation:
         ``steps`` and ``dt`` (s). :meth:`load_state_dict` on a simulation of the same scenes continues
         from it bit for bit on the same device."""
         return {"state": self.state_arrays.state_dict(), "spawner": self.spawner.state_dict(),
-                "energy": None if self.energy is None else self.energy.state_dict(), "steps": self._steps,
+                "energy": self.energy.state_dict(), "steps": self._steps,
                 "dt": self.dt}
 
     def load_state_dict(self, d: dict) -> None:
@@ -225,8 +224,7 @@ class Simulation:
         self._graphs.clear()  # the list arrays may be new
         self._steps = int(d["steps"])
         self.spawner.load_state_dict(d["spawner"])
-        if self.energy is not None and d.get("energy") is not None:
-            self.energy.load_state_dict(d["energy"])
+        self.energy.load_state_dict(d["energy"])
         wp.synchronize_device(self.device)
 
     def save_checkpoint(self, path, extra: dict | None = None, extra_arrays: dict | None = None):
@@ -262,12 +260,15 @@ class Simulation:
         times = {name: None if value is None else time_or_never(name, value)
                  for name, value in (("start_time", start_time), ("stop_time", stop_time))}
         k = int(first + wall)
-        for arr, name in ((s.wall_start, "start_time"), (s.wall_stop, "stop_time")):
-            v = times[name]
-            if v is not None:
-                host = arr.numpy()
-                host[k] = device_time(v)
-                arr.assign(host)
+        start = device_time(times["start_time"]) if times["start_time"] is not None else float(s.wall_start.numpy()[k])
+        stop = device_time(times["stop_time"]) if times["stop_time"] is not None else float(s.wall_stop.numpy()[k])
+        if stop < start:
+            raise ValueError(f"stop_time must be >= start_time for wall {wall} of world {world}: they would be "
+                             f"{stop:g} and {start:g} s")
+        for arr, v in ((s.wall_start, start), (s.wall_stop, stop)):
+            host = arr.numpy()
+            host[k] = v
+            arr.assign(host)
 
     def kinetic_energy(self) -> np.ndarray:
         """Kinetic energy (translation and rotation) of each world, J."""
@@ -307,8 +308,7 @@ class Simulation:
         self._update_spheres()
         ids, coms, velocities = self.spawner.create(self.time, self.state_arrays, self.grid, self.cell_size,
                                                     retry=self.check_interval * self.dt)
-        if self.energy is not None:
-            self.energy.created(ids, coms, velocities)
+        self.energy.created(ids, coms, velocities)
 
     def _run_steps(self, n: int) -> None:
         """Launch ``n`` steps in segments of ``self._segment`` steps (a shorter one last), each a
@@ -352,7 +352,7 @@ class Simulation:
         self._steps = int(s.step.numpy()[0])
         status = s.status.numpy()
         if status[0] == OK:
-            if self.energy is not None:
+            if self.energy.tolerance is not None:
                 self.energy.check(s, self._steps)
             self._clean_chunks += 1
             if self._clean_chunks >= 20 and self._segment < _SEGMENT_STEPS:

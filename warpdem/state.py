@@ -10,7 +10,8 @@ import warp as wp
 from ._quat import quat_inverse, quat_multiply, quat_rotate
 from .model import Model
 
-__all__ = ["MAX_CAPACITY", "RUN_ARRAYS", "NeighborList", "State", "WorldState", "kinetic_energies", "world_states"]
+__all__ = ["MAX_CAPACITY", "RUN_ARRAYS", "NeighborList", "State", "WorldState", "body_kinetic_energies",
+           "kinetic_energies", "world_states"]
 
 #: the most neighbour-list slots per sphere
 MAX_CAPACITY = 1024
@@ -222,13 +223,15 @@ def world_states(model: Model, state: State, worlds) -> list[WorldState]:
     return out
 
 
-def kinetic_energies(model: Model, state: State) -> np.ndarray:
-    """Kinetic energy of each world (J): 1/2 m v^2 + 1/2 w_b . I w_b summed over its bodies."""
-    v = state.body_v.numpy()
-    w = state.body_w.numpy()
-    q = state.body_q.numpy()
-    m = model.body_mass_host
-    inertia = model.body_inertia.numpy()
+def body_kinetic_energies(mass, inertia, q, v, w) -> np.ndarray:
+    """Each body's kinetic energy (J): 1/2 m v^2 + 1/2 w_b . I w_b, with w_b = w in the principal frame
+    of orientation q (x, y, z, w) and I its principal moments (kg m^2)."""
     w_body = quat_rotate(quat_inverse(q), w)
-    e = 0.5 * m * np.sum(v * v, axis=1) + 0.5 * np.sum(inertia * w_body * w_body, axis=1)
+    return 0.5 * mass * np.sum(v * v, axis=1) + 0.5 * np.sum(inertia * w_body * w_body, axis=1)
+
+
+def kinetic_energies(model: Model, state: State) -> np.ndarray:
+    """Kinetic energy of each world (J), summed over its bodies."""
+    e = body_kinetic_energies(model.body_mass_host, model.body_inertia_host, state.body_q.numpy(),
+                              state.body_v.numpy(), state.body_w.numpy())
     return np.add.reduceat(e, model.world_body_start[:-1]) if len(e) else np.zeros(model.num_worlds)

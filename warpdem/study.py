@@ -20,9 +20,10 @@ from .materials import Interaction, Material
 from .packing import layered_rods
 from .scene import Scene
 from .shapes import hollow_stem
+from .timestep import rayleigh_time_step
 from .walls import Cylinder, Plane
 
-__all__ = ["MEASURED_ANGLE", "SIMULATED_OPTIMUM_ANGLE", "STEEL", "STEM_DENSITY", "STUDY_OPTIMUM",
+__all__ = ["MEASURED_ANGLE", "SIMULATED_OPTIMUM_ANGLE", "STEEL", "STEM_DENSITY", "STUDY_OPTIMUM", "stiffest_rayleigh_step",
            "STUDY_SPACE", "ParameterSpace", "settling_bed_scene", "study_scene"]
 
 
@@ -156,6 +157,16 @@ STEEL = Material(poisson=0.30, shear_modulus=7.9e10, density=7800.0)
 
 TUBE_INNER_RADIUS = 0.05
 TUBE_HEIGHT = 0.18
+
+
+def stiffest_rayleigh_step(radius: float, stiffness_scale: float = 1.0) -> float:
+    """The smallest Rayleigh step (s) a stem sphere of ``radius`` (m) has anywhere in :data:`STUDY_SPACE`:
+    at its highest shear modulus (times ``stiffness_scale``) and highest Poisson's ratio. A time step
+    set from it is the same for every parameter set, so a world's run never depends on the others
+    batched with it."""
+    poisson = STUDY_SPACE.ranges["stem_poisson"][1]
+    shear = STUDY_SPACE.ranges["stem_shear_modulus"][1] * stiffness_scale
+    return rayleigh_time_step(Material(poisson=poisson, shear_modulus=shear, density=STEM_DENSITY), radius)
 
 
 def study_scene(params: Mapping[str, float] | None = None, gravity=(0.0, 0.0, -9.81),

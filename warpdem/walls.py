@@ -134,7 +134,8 @@ class Cylinder(WallGeometry):
         """A box holding the tube: the outer radius around the bottom centre, and the top centre."""
         reach = self.radius + self.thickness
         c = np.asarray(origin)
-        return c - reach, c + reach + np.asarray(self.axis) * self.height
+        top = c + np.asarray(self.axis) * self.height
+        return np.minimum(c, top) - reach, np.maximum(c, top) + reach
 
     def distance(self, points: np.ndarray, origin) -> np.ndarray:
         """Distance (m), negative inside the wall material (host twin of ``kernels_walls.cylinder_distance``)."""

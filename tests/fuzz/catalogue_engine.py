@@ -6,6 +6,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from warpdem._checks import MAX_TIME
 from hypothesis import strategies as st
 
 import warpdem as wd
@@ -221,7 +223,7 @@ def _scene_entries() -> list[Entry]:
 
     def wall_time_ok(name):
         def ok(v):
-            if not real_ok(v, 0, inf_ok=True):
+            if not real_ok(v, 0, MAX_TIME, inf_ok=True):
                 return False
             start, stop = (float(v), math.inf) if name == "start_time" else (0.0, float(v))
             return stop >= start

@@ -15,6 +15,7 @@ import numpy as np
 from hypothesis import strategies as st
 
 from warpdem.scenarios import PRESETS
+from warpdem._checks import MAX_TIME
 from warpdem.study import STUDY_SPACE
 
 from .fixtures import fixtures
@@ -65,7 +66,7 @@ def _scenario_entries() -> list[Entry]:
         return run
 
     keys_named = ("params", "unknown parameter")
-    positive_time = lambda v: real_ok(v, 0, lo_open=True, inf_ok=True)  # noqa: E731
+    positive_time = lambda v: real_ok(v, 0, MAX_TIME, lo_open=True, inf_ok=True)  # noqa: E731
     common = {
         "preset": Arg(lambda: choices(PRESETS), lambda v: isinstance(v, str) and v in PRESETS),
         "device": Arg(devices, device_ok),

@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from warpdem._checks import MAX_TIME
 from hypothesis import strategies as st
 
 import warpdem as wd
@@ -30,12 +32,22 @@ def _simulation_entries() -> list[Entry]:
             return getattr(fixtures().sim, name)(**kw)
         return call
 
+    def wall_call(arg, value):
+        """set_wall_motion with one argument varied, from walls that start at 0 and never stop (so that a
+        start or stop time alone is valid whenever it is a time: stop >= start is then always kept)."""
+        sim = fixtures().sim
+        for w in range(sim.num_worlds):
+            sim.set_wall_motion(w, 0, start_time=0.0, stop_time=math.inf)
+        kw = dict(world=0, wall=0, start_time=None)
+        kw[arg] = value
+        return sim.set_wall_motion(**kw)
+
     worlds = lambda: ints(0, 1)  # noqa: E731  (two worlds)
 
     def worlds_list_ok(v):
         return items_ok(v, lambda items: all(int_ok(w, 0, 1) for w in items))
 
-    time_ok = lambda v: v is None or real_ok(v, 0, inf_ok=True)  # noqa: E731
+    time_ok = lambda v: v is None or real_ok(v, 0, MAX_TIME, inf_ok=True)  # noqa: E731
     times = lambda: st.one_of(st.none(), reals(0, math.inf), st.just(math.inf))  # noqa: E731
     return [
         Entry("Simulation", construct, {
@@ -59,7 +71,7 @@ def _simulation_entries() -> list[Entry]:
         Entry("Simulation.wall_origins", method("wall_origins", {}), {"world": Arg(worlds, lambda v: int_ok(v, 0, 1))}),
         Entry("Simulation.factory_reports", method("factory_reports", {}),
               {"world": Arg(worlds, lambda v: int_ok(v, 0, 1))}),
-        Entry("Simulation.set_wall_motion", method("set_wall_motion", dict(world=0, wall=0, start_time=None)), {
+        Entry("Simulation.set_wall_motion", wall_call, {
             "world": Arg(worlds, lambda v: int_ok(v, 0, 1)),
             "wall": Arg(lambda: ints(0, 0), lambda v: int_ok(v, 0, 0)),
             "start_time": Arg(times, time_ok),

@@ -10,6 +10,7 @@ worlds of one simulation; each world goes through its phases on its own clock.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import platform
@@ -30,7 +31,8 @@ from ..progress import Progress
 from ..scene import Scene
 from ..shapes import hollow_stem
 from ..simulation import Simulation
-from ..study import STUDY_SPACE, study_scene
+from ..state import WorldState
+from ..study import STUDY_SPACE, stiffest_rayleigh_step, study_scene
 from ..walls import Cylinder, Plane
 from .phases import MEASURE, START_LIFT, STOP_LIFT, Observation, WorldPhases
 from .presets import PRESETS, Preset
@@ -195,7 +197,7 @@ class _Checkpoints:
                  wall_limit: float | None, wall0: float):
         self.sim, self.worlds, self.run, self.path = sim, worlds, run, path
         self.interval, self.wall_limit, self.wall0 = interval, wall_limit, wall0
-        self.finished: dict[int, tuple] = {}  # world -> (sphere positions, radii) of its final pile
+        self.finished: dict[int, WorldState] = {}  # world -> its final pile (existing bodies)
         self.settled: dict[int, tuple] = {}  # world -> (energy per stem, drift, drift time) at its measurement
         self.last_save = time.perf_counter()
 
@@ -216,14 +218,24 @@ class _Checkpoints:
             except (AttributeError, KeyError, TypeError, ValueError) as e:
                 raise CheckpointError(f"checkpoint {self.path}: world {w.index}'s phase record is damaged ({e})") from None
             if w.done:
-                x, r = arrays.get(f"{w.index}_x"), arrays.get(f"{w.index}_r")
-                if x is None or r is None or x.ndim != 2 or x.shape[1:] != (3,) or r.shape != x.shape[:1] \
-                        or not (np.all(np.isfinite(x)) and np.all(r > 0)):
-                    raise CheckpointError(f"checkpoint {self.path}: world {w.index} is done but its final pile is "
-                                          f"missing or damaged")
-                self.finished[w.index] = (x, r)
+                self.finished[w.index] = self._final_pile(w.index, arrays)
                 saved_settled = extra.get("settled", {}).get(str(w.index), [None] * 3)
                 self.settled[w.index] = tuple(math.nan if v is None else float(v) for v in saved_settled)
+
+    def _final_pile(self, i: int, arrays: dict) -> WorldState:
+        """World ``i``'s saved final pile, every field checked."""
+        d = {f.name: arrays.get(f"{i}_{f.name}") for f in dataclasses.fields(WorldState)}
+        x, r = d["sphere_positions"], d["sphere_radii"]
+        n = None if d["positions"] is None else len(d["positions"])
+        ok = (all(v is not None for v in d.values()) and x.ndim == 2 and x.shape[1:] == (3,)
+              and r.shape == x.shape[:1] and d["sphere_body"].shape == r.shape and n is not None
+              and all(d[k].shape[:1] == (n,) for k in ("orientations", "velocities", "angular_velocities",
+                                                         "centers_of_mass", "masses", "active"))
+              and all(np.all(np.isfinite(d[k])) for k in ("positions", "orientations", "sphere_positions"))
+              and np.all(r > 0) and (len(r) == 0 or (d["sphere_body"].min() >= 0 and d["sphere_body"].max() < n)))
+        if not ok:
+            raise CheckpointError(f"checkpoint {self.path}: world {i} is done but its final pile is missing or damaged")
+        return WorldState(**d)
 
     def tick(self) -> None:
         """Save if the interval has passed; save and pause at the wall-time limit."""
@@ -242,7 +254,8 @@ class _Checkpoints:
             return
         extra = {"run": self.run, "worlds": [w.state_dict() for w in self.worlds],
                  "settled": {str(i): [_finite_or_none(v) for v in vs] for i, vs in self.settled.items()}}
-        arrays = {f"{i}_{k}": v for i, (x, r) in self.finished.items() for k, v in (("x", x), ("r", r))}
+        arrays = {f"{i}_{f.name}": getattr(ws, f.name) for i, ws in self.finished.items()
+                  for f in dataclasses.fields(WorldState)}
         self.sim.save_checkpoint(self.path, extra, arrays)
 
 
@@ -339,8 +352,9 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
     else:
         seed_list = [int(seeds) + i for i in range(len(full))]
     wall0 = time.perf_counter()
-    sim = Simulation([build_scene(pr, p, s) for p, s in zip(full, seed_list)], device=device,
-                     rayleigh_fraction=pr.rayleigh_fraction)
+    # one step for the preset, whatever the coefficients: a world's run does not depend on its batch
+    dt = pr.rayleigh_fraction * stiffest_rayleigh_step(float(stem_template(pr).radii.min()), pr.stiffness_scale)
+    sim = Simulation([build_scene(pr, p, s) for p, s in zip(full, seed_list)], device=device, dt=dt)
     device_name = str(sim.device.alias)
     stem_mass = float(sim.state(0).masses[0])
     rest_energy = 0.5 * stem_mass * pr.rest_speed ** 2
@@ -379,7 +393,7 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
                 elif action == MEASURE:
                     final_states[w.index] = sim.state(w.index).existing()
                     fs = final_states[w.index]
-                    checkpoints.finished[w.index] = (fs.sphere_positions, fs.sphere_radii)
+                    checkpoints.finished[w.index] = fs
                     measurements[w.index] = _measure(fs.sphere_positions, fs.sphere_radii, pr)
                     placed = sum(r.placed for r in sim.factory_reports(w.index))
                     checkpoints.settled[w.index] = (float(energy[w.index]) / max(1, placed),
@@ -395,10 +409,10 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
         if recorder is not None:
             recorder.close()
     checkpoints.save()
-    for i, (x, r) in checkpoints.finished.items():  # worlds that finished before a resume
+    for i, fs in checkpoints.finished.items():  # worlds that finished before a resume: their saved pile
         if i not in measurements:
-            final_states[i] = sim.state(i).existing()
-            measurements[i] = _measure(x, r, pr)
+            final_states[i] = fs
+            measurements[i] = _measure(fs.sphere_positions, fs.sphere_radii, pr)
     wall = time.perf_counter() - wall0
     versions = _versions()
     return [_result(sim, w, measurements[w.index], checkpoints.settled.get(w.index, (math.nan,) * 3), final_states[w.index], p, s,
