@@ -83,11 +83,13 @@ def stem_template(preset: Preset):
 class PileResult:
     """One cylinder-lifting run. Angles in degrees, lengths in m, times in s, energies in J.
 
-    ``angle``, ``sector_angles``, ``spread`` and ``measurement`` are those of ``method`` (the default
-    measurement of the preset, ``Preset.measure_method``); ``methods`` holds every method's angle, 95 % interval, points
-    and sector angles. ``energy_per_stem`` is the mean kinetic energy per stem when the pile was
+    ``angle``, ``sector_angles``, ``spread`` and ``measurement`` are those of ``method`` (the preset's
+    measurement, ``Preset.measure_method``); ``methods`` holds every method's angle, 95 % interval,
+    points and sector angles. ``energy_per_stem`` is the mean kinetic energy per stem when the pile was
     measured; ``drift`` is how much the angle changed over the last ``drift_time`` s of the settle
     (at least :data:`DRIFT_WINDOW`, where the settle lasted that long): a pile still creeping shows it.
+    ``fill_offset`` is how far the filled bed's centre of mass lay off the tube's axis when the lift
+    began, and ``apex_offset`` how far the measured pile axis lies off it (m): a lopsided fill shows.
     """
 
     angle: float
@@ -112,6 +114,8 @@ class PileResult:
     energy_per_stem: float = math.nan
     drift: float = math.nan
     drift_time: float = math.nan
+    fill_offset: float = math.nan
+    apex_offset: float = math.nan
     final_state: object = field(default=None, repr=False, compare=False)  # WorldState of the final pile
     measurement: object = field(default=None, repr=False, compare=False)  # the full ReposeAngle
 
@@ -199,6 +203,7 @@ class _Checkpoints:
         self.interval, self.wall_limit, self.wall0 = interval, wall_limit, wall0
         self.finished: dict[int, WorldState] = {}  # world -> its final pile (existing bodies)
         self.settled: dict[int, tuple] = {}  # world -> (energy per stem, drift, drift time) at its measurement
+        self.fill_offsets: dict[int, float] = {}  # world -> its bed's centre of mass off the axis at the fill's end, m
         self.last_save = time.perf_counter()
 
     def resume(self) -> None:
@@ -210,6 +215,11 @@ class _Checkpoints:
             raise CheckpointError(f"checkpoint {self.path} is of another cylinder-lifting run: {diff}")
         extra, arrays = self.sim.load_checkpoint(self.path)
         saved_worlds = extra.get("worlds")
+        offsets = extra.get("fill_offsets", {})
+        if not isinstance(offsets, dict) or not all(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0
+                                                    for v in offsets.values()):
+            raise CheckpointError(f"checkpoint {self.path}: its fill offsets are damaged")
+        self.fill_offsets = {int(k): float(v) for k, v in offsets.items() if str(k).isdigit()}
         if not isinstance(saved_worlds, list) or len(saved_worlds) != len(self.worlds):
             raise CheckpointError(f"checkpoint {self.path}: its world records do not match the {len(self.worlds)} worlds")
         for w, saved in zip(self.worlds, saved_worlds):
@@ -253,6 +263,7 @@ class _Checkpoints:
         if self.path is None:
             return
         extra = {"run": self.run, "worlds": [w.state_dict() for w in self.worlds],
+                 "fill_offsets": {str(i): v for i, v in self.fill_offsets.items()},
                  "settled": {str(i): [_finite_or_none(v) for v in vs] for i, vs in self.settled.items()}}
         arrays = {f"{i}_{f.name}": getattr(ws, f.name) for i, ws in self.finished.items()
                   for f in dataclasses.fields(WorldState)}
@@ -388,6 +399,9 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
                 action = w.advance(_observe(sim, w, t, energy, states.get(w.index) if w.lifting else None))
                 if action == START_LIFT:
                     sim.set_wall_motion(w.index, TUBE, start_time=t)
+                    bed = sim.state(w.index).existing()  # how far the filled bed's centre of mass is off the axis
+                    com = np.average(bed.centers_of_mass[:, :2], axis=0, weights=bed.masses) if len(bed.masses) else 0
+                    checkpoints.fill_offsets[w.index] = float(np.linalg.norm(com))
                 elif action == STOP_LIFT:
                     sim.set_wall_motion(w.index, TUBE, stop_time=t)
                 elif action == MEASURE:
@@ -415,16 +429,18 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
             measurements[i] = _measure(fs.sphere_positions, fs.sphere_radii, pr)
     wall = time.perf_counter() - wall0
     versions = _versions()
-    return [_result(sim, w, measurements[w.index], checkpoints.settled.get(w.index, (math.nan,) * 3), final_states[w.index], p, s,
-                    pr, device_name, wall, versions) for w, p, s in zip(worlds, full, seed_list)]
+    return [_result(sim, w, measurements[w.index], checkpoints.settled.get(w.index, (math.nan,) * 3),
+                    checkpoints.fill_offsets.get(w.index, math.nan), final_states[w.index], p, s, pr, device_name, wall,
+                    versions) for w, p, s in zip(worlds, full, seed_list)]
 
 
-def _result(sim, w: WorldPhases, methods: dict, settled: tuple, final_state, params, seed, pr: Preset, device: str,
-            wall: float, versions: dict) -> PileResult:
+def _result(sim, w: WorldPhases, methods: dict, settled: tuple, fill_offset: float, final_state, params, seed,
+            pr: Preset, device: str, wall: float, versions: dict) -> PileResult:
     m = methods[pr.measure_method]
     energy, drift, drift_time = settled
     return PileResult(
         method=pr.measure_method, energy_per_stem=energy, drift=drift, drift_time=drift_time,
+        fill_offset=fill_offset, apex_offset=float(np.linalg.norm(m.center)),
         methods={k: {"angle": v.angle, "interval": list(v.interval), "points": v.points, "spread": v.spread,
                      "sector_angles": [float(a) for a in v.sector_angles]} for k, v in methods.items()},
         angle=m.angle, sector_angles=[float(a) for a in m.sector_angles], spread=m.spread,
