@@ -21,13 +21,12 @@ import numpy as np
 
 from .errors import CheckpointError
 from .identity import first_difference
-from .state import MAX_CAPACITY, RUN_ARRAYS
+from .state import MAX_CAPACITY, MAX_STEPS, RUN_ARRAYS
 
 __all__ = ["FORMAT_VERSION", "load_checkpoint", "read_checkpoint", "save_checkpoint"]
 
 #: version of the checkpoint format (1: before the run identity, the checksum and the validation)
 FORMAT_VERSION = 2
-_MAX_STEPS = 2**31 - 1  # the device step counter is int32
 _HISTORY = ("pair_i", "pair_j", "pair_spring", "wall_spring", "capacity")
 
 
@@ -92,11 +91,12 @@ def read_checkpoint(path) -> tuple[dict, dict]:
     return meta, arrays
 
 
-def load_checkpoint(sim, path) -> tuple[dict, dict]:
+def load_checkpoint(sim, path, read=None) -> tuple[dict, dict]:
     """Restore ``sim`` (built from the same scenes) to the state saved in ``path``; returns the caller's
     ``extra`` and ``extra_arrays``. Raises :class:`~warpdem.CheckpointError` for another run's
-    checkpoint (naming the difference) or a damaged one, before anything is changed."""
-    meta, arrays = read_checkpoint(path)
+    checkpoint (naming the difference) or a damaged one, before anything is changed. ``read``: the
+    (meta, arrays) :func:`read_checkpoint` already returned for ``path``, so the file is read once."""
+    meta, arrays = read_checkpoint(path) if read is None else read
     diff = first_difference(meta.get("identity"), sim.model.identity, "")
     if diff:
         raise CheckpointError(f"checkpoint {path} is of another run: {diff}")
@@ -134,9 +134,9 @@ def _validated(sim, path, meta: dict, arrays: dict) -> dict:
     if np.any(arrays["wall_start"] < 0) or np.any(arrays["wall_stop"] < arrays["wall_start"]):
         raise bad("wall_start / wall_stop hold negative or reversed times")
     steps = meta.get("steps")
-    if not isinstance(steps, int) or isinstance(steps, bool) or not 0 <= steps <= _MAX_STEPS \
+    if not isinstance(steps, int) or isinstance(steps, bool) or not 0 <= steps <= MAX_STEPS \
             or int(arrays["step"][0]) != steps:
-        raise bad(f"steps {steps!r} is not a step count in [0, {_MAX_STEPS}] matching the step array")
+        raise bad(f"steps {steps!r} is not a step count in [0, {MAX_STEPS}] matching the step array")
     i, j, spring = arrays["pair_i"], arrays["pair_j"], arrays["pair_spring"]
     n = len(i)
     if i.shape != (n,) or j.shape != (n,) or spring.shape != (n, 3) or i.dtype.kind != "i" or j.dtype.kind != "i" \

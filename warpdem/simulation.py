@@ -30,7 +30,7 @@ from .model import Model
 from .overlaps import initial_contacts
 from .scene import Scene
 from .spawner import Spawner
-from .state import MAX_CAPACITY, State, WorldState, kinetic_energies, world_states
+from .state import MAX_CAPACITY, MAX_STEPS, State, WorldState, kinetic_energies, world_states
 
 __all__ = ["MAX_RAYLEIGH_FRACTION", "Simulation", "default_device"]
 
@@ -43,7 +43,6 @@ _CAUSES = {
 MAX_RAYLEIGH_FRACTION = 0.4
 _SEGMENT_STEPS = 10  # steps per segment (one grid build, at most one list rebuild, one captured graph)
 _MAX_CELLS = {"cpu": 1 << 21, "cuda": 1 << 23}
-_MAX_STEPS = 2**31 - 1  # the device's step counter is int32
 _MAX_FACTOR = 1000.0  # largest skin and cell_size_factor, in smallest sphere radii
 
 
@@ -104,7 +103,7 @@ class Simulation:
                                         high_open=False)
         self.max_speed = real_in("max_speed", max_speed, 0.0, math.inf, low_open=True, high_open=True)
         self.overlap_limit = real_in("overlap_limit", overlap_limit, 0.0, 1.0, low_open=True, high_open=False)
-        self.check_interval = integer("check_interval", check_interval, 1, _MAX_STEPS)
+        self.check_interval = integer("check_interval", check_interval, 1, MAX_STEPS)
         capacity = integer("contact_capacity", contact_capacity, 1, MAX_CAPACITY)
         if not isinstance(use_graphs, (bool, np.bool_)):
             raise ValueError(f"use_graphs must be True or False, got {use_graphs!r}")
@@ -170,7 +169,7 @@ class Simulation:
     def step(self, n: int = 1) -> None:
         """Advance every world by ``n`` steps of ``dt`` (an integer >= 0: 2.5 is refused, not truncated;
         at most 2^31 - 1 steps in all)."""
-        n = integer("n", n, 0, _MAX_STEPS - self._steps)
+        n = integer("n", n, 0, MAX_STEPS - self._steps)
         target = self._steps + n
         while self._steps < target:
             chunk = min(self.check_interval, target - self._steps)

@@ -10,11 +10,13 @@ import warp as wp
 from ._quat import quat_inverse, quat_multiply, quat_rotate
 from .model import Model
 
-__all__ = ["MAX_CAPACITY", "RUN_ARRAYS", "NeighborList", "State", "WorldState", "body_kinetic_energies",
+__all__ = ["MAX_CAPACITY", "MAX_STEPS", "RUN_ARRAYS", "NeighborList", "State", "WorldState", "body_kinetic_energies",
            "kinetic_energies", "world_states"]
 
 #: the most neighbour-list slots per sphere
 MAX_CAPACITY = 1024
+#: the most steps of a run (the device's step counter is int32)
+MAX_STEPS = 2**31 - 1
 
 #: the State arrays that a run's continuation depends on, beside the contact history
 RUN_ARRAYS = ("body_x", "body_q", "body_v", "body_w", "body_active", "sphere_group", "wall_start", "wall_stop", "step",

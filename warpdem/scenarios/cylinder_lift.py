@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .._checks import integer, output_path, time_or_never, warp_device
-from ..checkpoint import read_checkpoint
+from ..checkpoint import load_checkpoint, read_checkpoint
 from ..errors import CheckpointError
 from ..factory import Disc, Factory
 from ..identity import describe, first_difference
@@ -209,11 +209,12 @@ class _Checkpoints:
     def resume(self) -> None:
         if self.path is None or not Path(self.path).exists():
             return
-        meta, _ = read_checkpoint(self.path)
+        read = read_checkpoint(self.path)
+        meta = read[0]
         diff = first_difference(meta.get("extra", {}).get("run"), self.run)
         if diff:
             raise CheckpointError(f"checkpoint {self.path} is of another cylinder-lifting run: {diff}")
-        extra, arrays = self.sim.load_checkpoint(self.path)
+        extra, arrays = load_checkpoint(self.sim, self.path, read)
         saved_worlds = extra.get("worlds")
         offsets = extra.get("fill_offsets", {})
         if not isinstance(offsets, dict) or not all(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0
