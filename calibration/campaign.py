@@ -69,6 +69,32 @@ SCHEMA_VERSION = 2
 BUSY_TIMEOUT = 120.0
 _CHUNK = 500  # keys per "IN (...)" query
 
+
+
+def _is_lock_error(e: BaseException) -> bool:
+    return isinstance(e, sqlite3.OperationalError) and ("locked" in str(e) or "busy" in str(e))
+
+
+def _when_unlocked(action: Callable, timeout: float, path) -> object:
+    """``action()``, retried while SQLite answers "database is locked" at once, for up to ``timeout`` s.
+
+    SQLite skips its busy handler where waiting could deadlock: a connection switching a new file to
+    WAL holds a read lock while it asks for the write lock, so two runners opening one new store
+    together can get SQLITE_BUSY immediately instead of after ``BUSY_TIMEOUT``. Retried here.
+    """
+    deadline, pause = time.monotonic() + timeout, 0.005
+    while True:
+        try:
+            return action()
+        except sqlite3.OperationalError as e:
+            if not _is_lock_error(e):
+                raise
+            if time.monotonic() > deadline:
+                raise sqlite3.OperationalError(f"store {path} stayed locked for {timeout:g} s: {e}") from None
+        time.sleep(pause)
+        pause = min(2 * pause, 0.25)
+
+
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS settings (name TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS runs (
@@ -277,9 +303,11 @@ class Campaign:
 
     def _open(self) -> None:
         try:
-            self.db.execute("PRAGMA journal_mode=WAL")
+            _when_unlocked(lambda: self.db.execute("PRAGMA journal_mode=WAL"), BUSY_TIMEOUT, self.path)
             tables = {n for (n,) in self.db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
         except sqlite3.DatabaseError as e:
+            if _is_lock_error(e):
+                raise
             raise StoreSettingsError(f"store {self.path} is not a campaign store (SQLite says: {e})") from None
         if "runs" in tables and "settings" not in tables:
             raise StoreSettingsError(

@@ -12,6 +12,7 @@ import socket
 import sqlite3
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -20,7 +21,7 @@ import pandas as pd
 import pytest
 
 from calibration import designs, standin
-from calibration.campaign import RUN_FORMAT, Campaign, StoreSettingsError, run_key, vector_env_factory
+from calibration.campaign import RUN_FORMAT, SCHEMA_VERSION, Campaign, StoreSettingsError, run_key, vector_env_factory
 from helpers import DEVICE
 from warpdem.scenarios import PRESETS
 from warpdem.study import STUDY_SPACE
@@ -381,3 +382,24 @@ def test_campaign_bad_input_names_the_argument(tmp_path):
     with pytest.raises(ValueError, match="design must carry its factor ranges"):
         camp.run(pd.DataFrame({"stem_poisson": [0.0]}), "bare")
     camp.close()
+
+
+def test_opening_a_new_store_waits_for_another_runner_creating_it(tmp_path):
+    """SQLite answers "database is locked" at once (no busy wait) to a connection that switches a new
+    file to WAL while another holds the write lock: the campaign retries until the lock is gone."""
+    store = tmp_path / "c.sqlite"
+    other = sqlite3.connect(store, isolation_level=None, check_same_thread=False)
+    other.execute("BEGIN IMMEDIATE")  # another runner creating the store
+    with pytest.raises(sqlite3.OperationalError, match="locked"):
+        sqlite3.connect(store, isolation_level=None, timeout=30).execute("PRAGMA journal_mode=WAL")
+    timer = threading.Timer(0.5, lambda: other.execute("COMMIT"))
+    timer.start()
+    try:
+        t0 = time.monotonic()
+        camp, _ = _stand_in(store)
+        assert time.monotonic() - t0 >= 0.4
+        assert camp.settings()["schema"] == SCHEMA_VERSION
+        camp.close()
+    finally:
+        timer.join()
+        other.close()
