@@ -33,6 +33,16 @@ claims. A claim whose owner is dead (same host, its pid gone) or older than ``cl
 progress) and returns the complete results. A killed runner loses at most its batch in flight, and
 a rerun computes only what is missing. SQLite waits for locks (``timeout``) and runs in WAL mode,
 so concurrent writers wait rather than fail; a run is inserted once (its key is the primary key).
+
+**In pieces.** With ``wall_limit`` (s from the campaign's construction) a campaign stops when its
+time is up and raises :class:`CampaignPaused`: between batches it starts no batch once the time is
+spent (but its first batch, so that every call makes progress); inside a batch (given at least half
+the limit), with ``checkpoint_dir`` and an env that checkpoints (the real env's
+``checkpoint_dir`` and ``wall_limit``), the batch saves its state there and stops. Its claims are
+released, every finished run stays in the store, and the same command run again continues: it
+claims the same batch (the first missing runs, in the design's order), whose env resumes from the
+saved state. A store (a few kB per run) can travel with results; checkpoints (whole simulations)
+stay on the machine that wrote them.
 """
 
 from __future__ import annotations
@@ -58,8 +68,8 @@ from warpdem.study import STUDY_SPACE
 
 from .designs import to_natural
 
-__all__ = ["RUN_FORMAT", "SCHEMA_VERSION", "Campaign", "StoreSettingsError", "preset_settings", "run_description",
-           "run_key", "vector_env_factory"]
+__all__ = ["RUN_FORMAT", "SCHEMA_VERSION", "Campaign", "CampaignPaused", "StoreSettingsError", "preset_settings",
+           "run_description", "run_key", "vector_env_factory"]
 
 #: version of what a stored run means; part of every run key (bump it when that meaning changes)
 RUN_FORMAT = 1
@@ -117,10 +127,24 @@ class StoreSettingsError(ValueError):
     """A campaign store opened with settings other than those it was filled with (or of an old schema)."""
 
 
-def preset_settings(preset: str):
-    """What a preset contributes to a run's key: ``PRESETS[preset].to_dict()``, or the label itself for
-    a name that is no preset (an env that runs none, such as the stand-in's "stand-in")."""
-    from warpdem.scenarios import PRESETS
+class CampaignPaused(Exception):
+    """The campaign's ``wall_limit`` was reached: its finished runs are stored and the batch in flight
+    (if any) saved to ``checkpoint_dir``; run the same campaign again to continue."""
+
+    def __init__(self, design: str, stored: int, total: int, elapsed: float, checkpoint=None):
+        self.design, self.stored, self.total, self.elapsed, self.checkpoint = design, stored, total, elapsed, checkpoint
+        where = f"; the batch in flight was saved to {checkpoint}" if checkpoint is not None else ""
+        super().__init__(f"wall-time limit reached after {elapsed:.0f} s in design {design!r} ({stored}/{total} runs "
+                         f"stored){where}: run the same campaign again to continue")
+
+
+def preset_settings(preset):
+    """What a preset contributes to a run's key: ``PRESETS[preset].to_dict()`` (or a
+    :class:`~warpdem.scenarios.Preset`'s own ``to_dict()``), or the label itself for a name that is no
+    preset (an env that runs none, such as the stand-in's "stand-in")."""
+    from warpdem.scenarios import PRESETS, Preset
+    if isinstance(preset, Preset):
+        return preset.to_dict()
     return PRESETS[preset].to_dict() if preset in PRESETS else str(preset)
 
 
@@ -137,10 +161,11 @@ def run_key(params: Mapping[str, float], preset, seed: int, conventions: Mapping
     return digest(run_description(params, preset, seed, conventions))
 
 
-def vector_env_factory(preset: str, device=None, rolling_arm: str | None = None) -> Callable:
+def vector_env_factory(preset, device=None, rolling_arm: str | None = None) -> Callable:
     """The default env factory: ``(param_names, num_envs, fixed) -> gym.make_vec`` of
-    ``warpdem/CylinderLift-v0`` at ``preset`` on ``device``; a ``rolling_arm`` other than None (the
-    preset's) is a convention of every run, so it joins the runs' keys and the store's settings."""
+    ``warpdem/CylinderLift-v0`` at ``preset`` (a name or a :class:`~warpdem.scenarios.Preset`) on
+    ``device``; a ``rolling_arm`` other than None (the preset's) is a convention of every run, so it
+    joins the runs' keys and the store's settings."""
 
     def make(param_names, num_envs: int, fixed: dict):
         import gymnasium as gym
@@ -149,7 +174,8 @@ def vector_env_factory(preset: str, device=None, rolling_arm: str | None = None)
         return gym.make_vec(envs.ENV_ID, num_envs=num_envs, preset=preset, device=device,
                             params=list(param_names), fixed=fixed, rolling_arm=rolling_arm)
 
-    make.preset = preset
+    make.preset = getattr(preset, "name", preset)
+    make.preset_config = preset
     if rolling_arm is not None:
         make.settings = {"rolling_arm": rolling_arm}
     return make
@@ -228,13 +254,31 @@ class Campaign:
         poll_interval: seconds between looks at the store while waiting.
         rolling_arm: the default env's rolling-torque lever arm ("body" or "sphere"; None: the
             preset's); when given it is a convention of every run (in its key and the store's settings).
+        wall_limit: seconds (from construction) after which the campaign stops with
+            :class:`CampaignPaused` (see "In pieces" in the module's docstring); None: never.
+        checkpoint_dir: where a batch cut off by ``wall_limit`` saves its state, for an env with
+            ``checkpoint_dir`` and ``wall_limit`` attributes (the real env); without it a batch in
+            flight runs to its end and the campaign stops before the next.
+
+    ``preset`` may also be a :class:`~warpdem.scenarios.Preset` (a variant, such as a cheaper scale:
+    :func:`~warpdem.scenarios.preset_variant`); its name labels the runs and its settings key them.
     """
 
     def __init__(self, store, preset: str | None = None, device=None, batch_size: int = 16, fixed: dict | None = None,
                  progress: bool = True, env_factory: Callable | None = None, claim_timeout: float = 6 * 3600.0,
-                 wait_timeout: float | None = None, poll_interval: float = 0.5, rolling_arm: str | None = None):
-        from warpdem.scenarios import PRESETS
+                 wait_timeout: float | None = None, poll_interval: float = 0.5, rolling_arm: str | None = None,
+                 wall_limit: float | None = None, checkpoint_dir=None):
+        from warpdem.scenarios import PRESETS, Preset
 
+        self._started = time.monotonic()
+        self._batches_started = 0
+        self.wall_limit = _positive("wall_limit", wall_limit, allow_none=True)
+        if checkpoint_dir is not None and (not isinstance(checkpoint_dir, (str, os.PathLike)) or not str(checkpoint_dir)):
+            raise ValueError(f"checkpoint_dir must be a folder path or None, got {checkpoint_dir!r}")
+        self.checkpoint_dir = checkpoint_dir
+        config = preset if isinstance(preset, Preset) else None
+        if config is not None:
+            preset = config.name
         if not isinstance(batch_size, (int, np.integer)) or isinstance(batch_size, bool) or batch_size < 1:
             raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
         self.batch_size = int(batch_size)
@@ -245,20 +289,23 @@ class Campaign:
             raise ValueError(f"env_factory must be a callable (param_names, num_envs, fixed) -> vector env or None, "
                              f"got {env_factory!r}")
         if preset is not None and (not isinstance(preset, str) or not preset):
-            raise ValueError(f"preset must be a preset name (a non-empty string) or None, got {preset!r}")
+            raise ValueError(f"preset must be a preset name (a non-empty string), a Preset or None, got {preset!r}")
         if fixed is not None and not isinstance(fixed, Mapping):
             raise ValueError(f"fixed must be a dict of coefficient values by name or None, got {fixed!r}")
         own = getattr(env_factory, "preset", None)
         if preset is not None and own is not None and preset != own:
             raise ValueError(f"preset {preset!r} differs from the env_factory's preset {own!r}")
         preset = preset if preset is not None else own if own is not None else "quick"
-        if env_factory is None and preset not in PRESETS:
-            raise ValueError(f"preset must be one of {', '.join(PRESETS)} (or give an env_factory), got {preset!r}")
+        if config is None:
+            config = getattr(env_factory, "preset_config", None)
+        if config is None and env_factory is None and preset not in PRESETS:
+            raise ValueError(f"preset must be one of {', '.join(PRESETS)} or a Preset (or give an env_factory), "
+                             f"got {preset!r}")
         self.preset, self.device = preset, device
         if rolling_arm is not None and env_factory is not None:
             raise ValueError("rolling_arm is a setting of the default env factory: give it to your env_factory instead")
-        self.env_factory = env_factory if env_factory is not None else vector_env_factory(self.preset, device,
-                                                                                           rolling_arm)
+        self.env_factory = env_factory if env_factory is not None else vector_env_factory(
+            config if config is not None else self.preset, device, rolling_arm)
         self.fixed = dict(fixed or {})
         self._fixed_all = STUDY_SPACE.resolve(self.fixed, where="fixed")
         settings = getattr(self.env_factory, "settings", None) or {}
@@ -267,7 +314,7 @@ class Campaign:
         except (TypeError, ValueError):
             raise ValueError(f"env_factory.settings must be a dict of numbers, strings and lists, got {settings!r}") \
                 from None
-        self.preset_settings = preset_settings(self.preset)
+        self.preset_settings = preset_settings(config if config is not None else self.preset)
         self.progress = progress
         self.path = Path(store)
         self.host = socket.gethostname()
@@ -477,15 +524,34 @@ class Campaign:
                 self.db.execute(f"DELETE FROM claims WHERE owner = ? AND key IN ({','.join('?' * len(chunk))})",
                                 [self.owner, *chunk])
 
-    def _compute(self, names: tuple, batch: list[_Planned]) -> None:
-        """Run a claimed batch and store it, releasing the claims however it ends."""
+    def _elapsed(self) -> float:
+        return time.monotonic() - self._started
+
+    def time_left(self) -> float | None:
+        """Seconds left of ``wall_limit`` (negative once spent), or None without a limit."""
+        return None if self.wall_limit is None else self.wall_limit - self._elapsed()
+
+    def _compute(self, names: tuple, batch: list[_Planned], design: str = "", stored_before: int = 0,
+                 total: int = 0) -> None:
+        """Run a claimed batch and store it, releasing the claims however it ends (a batch cut off by
+        the wall-time limit: :class:`CampaignPaused`, its state saved by the env)."""
+        from warpdem.scenarios import RunPaused
+
         stored = False
         try:
             env = self._env(names, len(batch))
             cols = list(env.param_names)
             actions = np.array([[p.params[c] for c in cols] for p in batch], dtype=np.float64)
+            base = getattr(env, "unwrapped", env)
+            if self.checkpoint_dir is not None and hasattr(base, "checkpoint_dir") and hasattr(base, "wall_limit"):
+                base.checkpoint_dir = self.checkpoint_dir
+                left = self.time_left()
+                base.wall_limit = None if left is None else max(left, 0.5 * self.wall_limit)
             env.reset(seed=[p.seed for p in batch])
-            obs, _, _, _, info = env.step(actions)
+            try:
+                obs, _, _, _, info = env.step(actions)
+            except RunPaused as paused:
+                raise CampaignPaused(design, stored_before, total, self._elapsed(), paused.checkpoint) from None
             if self._versions is None:
                 self._versions = json.dumps(_versions())
             rows = []
@@ -546,8 +612,12 @@ class Campaign:
             if not missing:
                 break
             if batch:
+                if self.time_left() is not None and self.time_left() <= 0 and self._batches_started:
+                    self._release(batch)
+                    raise CampaignPaused(name, len(keys) - len(missing), len(keys), self._elapsed())
                 t0 = time.perf_counter()
-                self._compute(names, [by_key[k] for k in batch])
+                self._batches_started += 1
+                self._compute(names, [by_key[k] for k in batch], name, len(keys) - len(missing), len(keys))
                 waiting_since = None
                 if self.progress:
                     print(f"  {name}: {len(keys) - len(missing) + len(batch)}/{len(keys)} runs stored "

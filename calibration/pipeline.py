@@ -4,7 +4,13 @@ Plackett-Burman (8 factors + 3 dummies, 12 runs + centre) -> screening -> steepe
 significant factors (the study's equal-step path) -> Box-Behnken around the best step -> full and
 reduced quadratic models -> the setting for the target angle -> verification runs -> a report
 (markdown and PNGs) in one folder. Every simulation goes through a :class:`Campaign`, so a killed
-run resumes where it stopped.
+run resumes where it stopped, and a campaign given a ``wall_limit`` stops with
+:class:`~calibration.campaign.CampaignPaused` when its time is up (the batch in flight saved to
+``checkpoint_dir``): run it again, as often as needed, and it continues without rerunning anything.
+
+The verification runs (and the transfer check: the study's own optimum) may use another preset than
+the design stages (``verify_preset``: e.g. the full paper preset after designs at a cheaper scale);
+they then live in a second store, ``campaign_verify.sqlite``.
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from warpdem.replicates import summarize
-from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
+from warpdem.study import MEASURED_ANGLE, SIMULATED_OPTIMUM_ANGLE, STUDY_OPTIMUM, STUDY_SPACE
 
 from . import designs, plots
 from .analysis import main_effects_anova, response_surface
@@ -31,9 +37,13 @@ __all__ = ["StudyOptions", "reproduce_study"]
 class StudyOptions:
     """Settings of a campaign (the defaults are the study's). ``env_factory``: passed to the
     :class:`Campaign` (None: the real env at ``preset`` on ``device``; the stand-in's
-    ``calibration.standin.env_factory()`` with ``preset`` "stand-in" for a dry run)."""
+    ``calibration.standin.env_factory()`` with ``preset`` "stand-in" for a dry run). ``preset`` and
+    ``verify_preset`` are names or :class:`~warpdem.scenarios.Preset` variants; ``verify_preset``
+    (None: ``preset``) runs the verification and ``transfer_runs`` runs of the study's own optimum
+    (:data:`~warpdem.study.STUDY_OPTIMUM`; 0: none). ``wall_limit`` (s for the whole call) and
+    ``checkpoint_dir`` (None: ``checkpoints`` in the output folder) run the campaign in pieces."""
 
-    preset: str = "quick"
+    preset: object = "quick"
     device: str | None = None
     target: float = MEASURED_ANGLE
     seed: int = 0
@@ -47,6 +57,14 @@ class StudyOptions:
     min_factors: int = 3
     notes: list = field(default_factory=list)
     env_factory: Callable | None = None
+    verify_preset: object = None
+    transfer_runs: int = 0
+    wall_limit: float | None = None
+    checkpoint_dir: str | None = None
+
+
+def _label(preset) -> str:
+    return str(getattr(preset, "name", preset))
 
 
 def _choose_factors(anova: pd.DataFrame, opts: StudyOptions) -> list[str]:
@@ -64,10 +82,18 @@ def _choose_factors(anova: pd.DataFrame, opts: StudyOptions) -> list[str]:
 def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
     """Run the whole campaign; write ``report.md``, the figures and ``campaign.sqlite`` into ``out_dir``."""
     opts = opts or StudyOptions()
+    if not isinstance(opts.transfer_runs, int) or isinstance(opts.transfer_runs, bool) or opts.transfer_runs < 0:
+        raise ValueError(f"transfer_runs must be an integer >= 0, got {opts.transfer_runs!r}")
+    separate = opts.verify_preset is not None and _label(opts.verify_preset) != _label(opts.preset)
+    if separate and opts.env_factory is not None:
+        raise ValueError("verify_preset needs the real env: an env_factory runs one preset")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    checkpoints = opts.checkpoint_dir if opts.checkpoint_dir is not None else out / "checkpoints"
     camp = Campaign(out / "campaign.sqlite", preset=opts.preset, device=opts.device, batch_size=opts.batch_size,
-                    env_factory=opts.env_factory, rolling_arm=opts.rolling_arm)
+                    env_factory=opts.env_factory, rolling_arm=opts.rolling_arm, wall_limit=opts.wall_limit,
+                    checkpoint_dir=checkpoints)
+    vcamp = camp
     try:
         # 1. screening
         pb = designs.plackett_burman(8, n_runs=12, center_points=1, seed=opts.seed, factors=STUDY_SPACE.ranges)
@@ -127,16 +153,35 @@ def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
         # 5. verification
         verify = pd.DataFrame([solution["coded"]] * opts.verification_runs, columns=chosen)
         verify.attrs["factors"] = ranges
-        print(f"verification ({opts.verification_runs} runs)", flush=True)
-        ver = camp.run(verify, "verification", seed=opts.seed + 30_000)
+        if separate:
+            left = None if opts.wall_limit is None else max(camp.time_left(), 1e-9)
+            vcamp = Campaign(out / "campaign_verify.sqlite", preset=opts.verify_preset, device=opts.device,
+                             batch_size=opts.batch_size, rolling_arm=opts.rolling_arm, wall_limit=left,
+                             checkpoint_dir=checkpoints)
+        print(f"verification ({opts.verification_runs} runs at preset {_label(vcamp.preset)})", flush=True)
+        ver = vcamp.run(verify, "verification", seed=opts.seed + 30_000)
         angles = ver.sort_values("row")["angle"].to_numpy()
         verified = summarize(angles)
+        transfer = None
+        if opts.transfer_runs:
+            own = pd.DataFrame([STUDY_SPACE.subset(list(STUDY_OPTIMUM)).to_coded(
+                [STUDY_OPTIMUM[n] for n in STUDY_OPTIMUM])] * opts.transfer_runs, columns=list(STUDY_OPTIMUM))
+            own.attrs["factors"] = {n: STUDY_SPACE.ranges[n] for n in STUDY_OPTIMUM}
+            print(f"transfer check: the study's optimum ({opts.transfer_runs} runs at preset {_label(vcamp.preset)})",
+                  flush=True)
+            tr = vcamp.run(own, "study_optimum", seed=opts.seed + 40_000)
+            transfer = summarize(tr.sort_values("row")["angle"].to_numpy())
         plots.verification_plot(angles, opts.target, solution["prediction_interval"], out / "verification.png")
         camp.export_csv(out / "runs.csv")
+        if vcamp is not camp:
+            vcamp.export_csv(out / "runs_verify.csv")
     finally:
         camp.close()
+        if vcamp is not camp:
+            vcamp.close()
     summary = {
-        "preset": opts.preset, "device": str(opts.device), "target": opts.target, "seed": opts.seed,
+        "preset": _label(opts.preset), "verify_preset": _label(vcamp.preset), "device": str(opts.device),
+        "target": opts.target, "seed": opts.seed,
         "chosen_factors": chosen, "best_step": best, "bbd_ranges": ranges,
         "solution": {k: float(v) for k, v in solution["natural"].items()},
         "predicted": solution["predicted"], "prediction_interval": solution["prediction_interval"],
@@ -147,6 +192,8 @@ def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
         "target_in_verification_ci": bool(verified.ci95[0] <= opts.target <= verified.ci95[1]),
         "relative_error": float(abs(np.mean(angles) - opts.target) / opts.target),
         "model_terms": [t for t in model.coefficients.index if t != "intercept"], "notes": opts.notes,
+        "study_optimum": None if transfer is None else {"angles": list(transfer.angles), "mean": transfer.mean,
+                                                        "sd": transfer.sd, "ci95": list(transfer.ci95)},
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     (out / "report.md").write_text(_report(opts, screening, sa_nat, best, data, full, reduced, model, solution, ridge,
@@ -175,7 +222,7 @@ def _report(opts, screening, sa, best, data, full, reduced, model, solution, rid
     lof = full.lack_of_fit
     parts = [
         f"# Calibration campaign: target angle of repose {opts.target} deg", "",
-        f"Preset `{opts.preset}`, device `{opts.device}`, seed {opts.seed}, {opts.replicates} replicate(s) of every "
+        f"Preset `{_label(opts.preset)}` (verification at `{summary['verify_preset']}`), device `{opts.device}`, seed {opts.seed}, {opts.replicates} replicate(s) of every "
         f"design point on distinct seeds, rolling-torque lever arm {opts.rolling_arm or 'of the preset'}. "
         "Every run went through the `warpdem/CylinderLift-v0` vector env; all runs are in `campaign.sqlite` and `runs.csv`.", "",
         "## 1. Plackett-Burman screening", "", _table(screening[["sum_sq", "df", "F", "p", "effect"]]), "",
@@ -203,6 +250,14 @@ def _report(opts, screening, sa, best, data, full, reduced, model, solution, rid
         f"{'inside' if summary['target_in_verification_ci'] else 'outside'} that interval. "
         "![verification](verification.png)", "",
     ]
+    if summary["study_optimum"] is not None:
+        t = summary["study_optimum"]
+        parts += ["## 6. Transfer check: the study's own optimum", "",
+                  "The study's optimum (" + ", ".join(f"{k} = {v:g}" for k, v in STUDY_OPTIMUM.items()) +
+                  f") at preset `{summary['verify_preset']}`: " + ", ".join(f"{a:.2f}" for a in t["angles"]) +
+                  f" deg, mean {t['mean']:.2f} deg, SD {t['sd']:.2f} deg, 95 % CI of the mean {t['ci95'][0]:.2f} - "
+                  f"{t['ci95'][1]:.2f} deg ({len(t['angles'])} seeds); the study's simulations gave "
+                  f"{SIMULATED_OPTIMUM_ANGLE} deg there.", ""]
     if summary["notes"]:
         parts += ["## Notes", ""] + [f"- {n}" for n in summary["notes"]] + [""]
     return "\n".join(parts)

@@ -100,7 +100,8 @@ class StandInVectorEnv(CylinderLiftVectorEnv):
 
     @staticmethod
     def _check_preset(preset) -> None:
-        """The stand-in runs no preset: it accepts any name (its runs are labelled :data:`LABEL`)."""
+        """The stand-in runs no preset: it accepts any name (its runs are labelled :data:`LABEL`), and
+        has no preset configuration (``preset_config`` None)."""
 
     def _run(self, params: list[dict], seeds: list[int]) -> list:
         t0 = time.perf_counter()

@@ -18,8 +18,11 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from pathlib import Path
+
 from warpdem._checks import integer, output_path, real_array, real_in, sequence, warp_device
-from warpdem.scenarios import cylinder_lift_batch
+from warpdem.identity import digest
+from warpdem.scenarios import Preset, cylinder_lift_batch
 from warpdem.materials import ROLLING_ARMS
 from warpdem.replicates import summarize
 from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
@@ -68,9 +71,9 @@ class CylinderLiftVectorEnv(VectorEnv):
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.DISABLED}
 
-    def __init__(self, num_envs: int = 1, preset: str = "quick", device=None, params=None, fixed=None,
+    def __init__(self, num_envs: int = 1, preset: str | Preset = "quick", device=None, params=None, fixed=None,
                  target_angle: float = MEASURED_ANGLE, log=None, render_mode=None, replicates: int = 1,
-                 rolling_arm: str | None = None):
+                 rolling_arm: str | None = None, checkpoint_dir=None, wall_limit: float | None = None):
         num_envs = integer("num_envs", num_envs, 1, MAX_ENVS)
         if rolling_arm is not None and rolling_arm not in ROLLING_ARMS:
             raise ValueError(f"rolling_arm must be one of {', '.join(ROLLING_ARMS)} or None (the preset's), "
@@ -79,8 +82,13 @@ class CylinderLiftVectorEnv(VectorEnv):
         self.replicates = integer("replicates", replicates, 1, max(1, MAX_ENVS // num_envs))
         target_angle = real_in("target_angle", target_angle, 0.0, 90.0, low_open=False, high_open=False,
                                unit="degrees")
-        self._check_preset(preset)
+        self.preset_config = self._check_preset(preset)
         warp_device("device", device)
+        if checkpoint_dir is not None and (not isinstance(checkpoint_dir, (str, Path)) or not str(checkpoint_dir)):
+            raise ValueError(f"checkpoint_dir must be a folder path, got {checkpoint_dir!r}")
+        if wall_limit is not None:
+            wall_limit = real_in("wall_limit", wall_limit, 0.0, math.inf, low_open=True, high_open=False, unit="s")
+        self.checkpoint_dir, self.wall_limit = checkpoint_dir, wall_limit
         if log is not None:
             output_path("log", log, allow_spawn=True)
         if render_mode is not None:
@@ -92,7 +100,8 @@ class CylinderLiftVectorEnv(VectorEnv):
         if fixed is not None and not isinstance(fixed, Mapping):
             raise ValueError(f"fixed must be a dict of coefficient values by name, got {fixed!r}")
         self.num_envs = int(num_envs)
-        self.preset, self.device, self.log, self.render_mode = preset, device, log, render_mode
+        self.preset = preset if self.preset_config is None else self.preset_config.name  # None: an env of no preset
+        self.device, self.log, self.render_mode = device, log, render_mode
         self.target_angle = float(target_angle)
         self.space = STUDY_SPACE if params is None else STUDY_SPACE.subset(params, where="params")
         for n in fixed or {}:
@@ -191,21 +200,32 @@ class CylinderLiftVectorEnv(VectorEnv):
         return obs, reward, np.ones(self.num_envs, dtype=bool), np.zeros(self.num_envs, dtype=bool), info
 
     @staticmethod
-    def _check_preset(preset) -> None:
+    def _check_preset(preset) -> Preset:
         from warpdem.scenarios import PRESETS
+        if isinstance(preset, Preset):
+            return preset
         if not isinstance(preset, str) or preset not in PRESETS:
-            raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {preset!r}")
+            raise ValueError(f"preset must be one of {', '.join(PRESETS)} or a Preset, got {preset!r}")
+        return PRESETS[preset]
 
     def _run(self, params: list[dict], seeds: list[int]) -> list:
         """One whole test per parameter set (all eight coefficients) and seed, as worlds of one simulation:
         the :class:`~warpdem.scenarios.cylinder_lift.PileResult` of each."""
-        from warpdem.scenarios import PRESETS
-        preset = PRESETS[self.preset]
+        preset = self.preset_config
         if self.rolling_arm is not None and self.rolling_arm != preset.rolling_arm:
             preset = dataclasses.replace(preset, name=f"{preset.name}[rolling_arm={self.rolling_arm}]",
                                          rolling_arm=self.rolling_arm)
-        return cylinder_lift_batch(params, preset=preset, seeds=seeds, device=self.device, log=self.log,
-                                   progress=False)
+        path = None
+        if self.checkpoint_dir is not None:
+            Path(self.checkpoint_dir).mkdir(parents=True, exist_ok=True)
+            batch = digest({"preset": preset.to_dict(), "params": params, "seeds": seeds})
+            path = Path(self.checkpoint_dir) / f"batch-{batch[:20]}.npz"
+        results = cylinder_lift_batch(params, preset=preset, seeds=seeds, device=self.device, log=self.log,
+                                      progress=False, checkpoint=path,
+                                      wall_limit=self.wall_limit if path is not None else None)
+        if path is not None:
+            path.unlink(missing_ok=True)
+        return results
 
 
 class CylinderLiftEnv(gym.Env):
@@ -252,7 +272,12 @@ class CylinderLiftEnv(gym.Env):
     ``target_angle`` (degrees, default the study's measured angle :data:`warpdem.study.MEASURED_ANGLE`),
     ``log`` (a rerun .rrd path or "spawn"), ``replicates`` (piles per step, each a world, default 1),
     ``rolling_arm`` ("body" or "sphere": the rolling torque's lever arm, :class:`warpdem.Interaction`;
-    default None, the preset's, "body").
+    default None, the preset's, "body"). ``preset`` may also be a :class:`~warpdem.scenarios.Preset`
+    (a variant: :func:`~warpdem.scenarios.preset_variant`). ``checkpoint_dir`` and ``wall_limit`` (s)
+    let a long step stop and resume: with both, a step that runs ``wall_limit`` s saves its batch to
+    ``checkpoint_dir`` and raises :class:`~warpdem.scenarios.RunPaused`; ``reset`` with the same seeds
+    and the same action then resume it (the file is named by the batch's identity and removed when the
+    step completes). Both are attributes a caller may change between steps.
 
     ## Seeding
     ``reset(seed=s)`` makes the particle generation use seed s (with ``replicates=k``, seeds s k .. s k +
@@ -265,12 +290,13 @@ class CylinderLiftEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, preset: str = "quick", device=None, params=None, fixed=None,
+    def __init__(self, preset: str | Preset = "quick", device=None, params=None, fixed=None,
                  target_angle: float = MEASURED_ANGLE, log=None, render_mode=None, replicates: int = 1,
-                 rolling_arm: str | None = None):
+                 rolling_arm: str | None = None, checkpoint_dir=None, wall_limit: float | None = None):
         self._vec = CylinderLiftVectorEnv(1, preset=preset, device=device, params=params, fixed=fixed,
                                           target_angle=target_angle, log=log, render_mode=render_mode,
-                                          replicates=replicates, rolling_arm=rolling_arm)
+                                          replicates=replicates, rolling_arm=rolling_arm,
+                                          checkpoint_dir=checkpoint_dir, wall_limit=wall_limit)
         self.render_mode = render_mode
         self.param_names = self._vec.param_names
         self.action_space = self._vec.single_action_space

@@ -22,7 +22,6 @@ Tiny mode on a CPU (a few seconds):
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import datetime
 import json
 import sys
@@ -34,32 +33,8 @@ import warpdem as wd
 from warpdem.cli import parse_set
 from warpdem.piles import save_piles
 from warpdem.replicates import summarize
-from warpdem.scenarios import PRESETS, RunPaused, cylinder_lift_batch, stem_template
+from warpdem.scenarios import PRESETS, RunPaused, cylinder_lift_batch, preset_variant, stem_template
 from warpdem.study import STUDY_OPTIMUM, STUDY_SPACE
-
-
-def preset_variant(name: str, overrides: list[str]):
-    """The preset ``name`` with ``overrides`` ("FIELD=VALUE") applied, named after them."""
-    pr = PRESETS[name]
-    fields = {f.name: f for f in dataclasses.fields(pr)}
-    changes = {}
-    for item in overrides:
-        key, sep, value = item.partition("=")
-        key = key.strip()
-        if not sep or key not in fields or key == "name":
-            raise SystemExit(f"noise_budget: --override takes FIELD=VALUE with FIELD a preset field "
-                             f"({', '.join(k for k in fields if k != 'name')}), got {item!r}")
-        if key in changes:
-            raise SystemExit(f"noise_budget: --override {key} is given twice")
-        kind = type(getattr(pr, key))
-        try:
-            changes[key] = value if kind is str else int(value) if kind is int else float(value)
-        except ValueError:
-            raise SystemExit(f"noise_budget: --override {key}: {value!r} is not a number") from None
-    if not changes:
-        return pr
-    label = ",".join(f"{k}={v}" if isinstance(v, str) else f"{k}={v:g}" for k, v in changes.items())
-    return dataclasses.replace(pr, name=f"{pr.name}[{label}]", **changes)
 
 
 def main(argv=None) -> int:
@@ -82,7 +57,10 @@ def main(argv=None) -> int:
     params = dict(STUDY_OPTIMUM) if args.optimum else {}
     params.update(parse_set(args.set, prog="noise_budget"))
     params = STUDY_SPACE.resolve(params)
-    pr = preset_variant(args.preset, args.override)
+    try:
+        pr = preset_variant(args.preset, args.override)
+    except ValueError as e:
+        raise SystemExit(f"noise_budget: --override: {e}") from None
     seeds = list(range(args.seed, args.seed + args.replicates))
     print(f"noise budget: preset {pr.name!r}, {args.replicates} seeds ({seeds[0]}..{seeds[-1]}), "
           + ", ".join(f"{k}={v:g}" for k, v in params.items()), flush=True)

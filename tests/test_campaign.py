@@ -361,12 +361,14 @@ def test_campaign_bad_input_names_the_argument(tmp_path):
                     ({"wait_timeout": -1}, r"wait_timeout must be a finite number > 0 or None, got -1"),
                     ({"claim_timeout": 0}, "claim_timeout must be a finite number > 0, got 0"),
                     ({"poll_interval": "x"}, "poll_interval must be a finite number > 0, got 'x'"),
-                    ({"preset": "huge"}, r"preset must be one of paper, quick, tiny \(or give an env_factory\), got 'huge'"),
+                    ({"preset": "huge"}, r"preset must be one of paper, quick, tiny or a Preset \(or give an env_factory\), got 'huge'"),
                     ({"preset": "tiny", "env_factory": standin.env_factory()},
                      "preset 'tiny' differs from the env_factory's preset 'stand-in'"),
                     ({"fixed": {"stem_poisson": 0.9}}, r"fixed\['stem_poisson'\] must lie in \[0.2, 0.5\], got 0.9"),
                     ({"env_factory": 3}, "env_factory must be a callable"),
-                    ({"preset": ["tiny"]}, r"preset must be a preset name \(a non-empty string\) or None, got \['tiny'\]"),
+                    ({"preset": ["tiny"]}, r"preset must be a preset name \(a non-empty string\), a Preset or None, got \['tiny'\]"),
+                    ({"wall_limit": 0}, "wall_limit must be a finite number > 0 or None, got 0"),
+                    ({"checkpoint_dir": 3}, "checkpoint_dir must be a folder path or None, got 3"),
                     ({"fixed": [0.3]}, r"fixed must be a dict of coefficient values by name or None, got \[0.3\]")]:
         with pytest.raises(ValueError, match=msg):
             Campaign(store, progress=False, **kw)
@@ -403,3 +405,37 @@ def test_opening_a_new_store_waits_for_another_runner_creating_it(tmp_path):
     finally:
         timer.join()
         other.close()
+
+
+def test_a_campaign_in_pieces_resumes_its_cut_off_batch_and_matches_one_run(tmp_path):
+    """A preset variant (8 stems), two runs in one batch: a campaign whose wall limit cuts the batch
+    off stores nothing and saves the batch; the same campaign run again resumes it (the same piles,
+    bit for bit on the CPU, as a campaign run at once)."""
+    from calibration.campaign import CampaignPaused
+    from warpdem.scenarios import preset_variant
+
+    pr = preset_variant("tiny", ["stems=8"])
+    design = _design(2, start=-0.5, stop=0.5)
+    whole = Campaign(tmp_path / "whole.sqlite", preset=pr, device=DEVICE, batch_size=2, progress=False)
+    t0 = time.monotonic()
+    ref = whole.run(design, "path", seed=5)
+    took = time.monotonic() - t0
+    whole.close()
+
+    store, ck = tmp_path / "pieces.sqlite", tmp_path / "ck"
+    first = Campaign(store, preset=pr, device=DEVICE, batch_size=2, progress=False, wall_limit=0.3 * took,
+                     checkpoint_dir=ck)
+    with pytest.raises(CampaignPaused, match=r"design 'path' \(0/2 runs stored\); the batch in flight was saved"):
+        first.run(design, "path", seed=5)
+    first.close()
+    assert _count(store, "runs") == 0 and _count(store, "claims") == 0 and len(list(ck.glob("batch-*.npz"))) == 1
+    second = Campaign(store, preset=pr, device=DEVICE, batch_size=2, progress=False, checkpoint_dir=ck)
+    res = second.run(design, "path", seed=5)
+    assert second.settings()["preset"] == "tiny[stems=8]" and second.settings()["preset_settings"]["stems"] == 8
+    second.close()
+    assert list(ck.glob("batch-*.npz")) == []  # removed once the batch completed
+    assert list(res["key"]) == list(ref["key"])
+    if DEVICE == "cpu":
+        assert list(res["angle"]) == list(ref["angle"])
+    with pytest.raises(StoreSettingsError, match="preset 'tiny\\[stems=8\\]', this campaign has preset 'tiny'"):
+        Campaign(store, preset="tiny", device=DEVICE, progress=False)

@@ -152,3 +152,16 @@ def test_a_worlds_pile_does_not_depend_on_the_parameter_sets_batched_with_it():
         assert batch[1].angle == alone.angle and batch[1].phases == alone.phases
     else:
         assert batch[1].angle == pytest.approx(alone.angle, abs=5.0)
+
+
+def test_settle_until_ends_the_settle_at_the_studys_total_time():
+    """``settle_until`` ends the settle at that simulated time, at rest or not, past its time limit."""
+    pr = wd.scenarios.preset_variant("tiny", ["stems=12", "settle_until=1.25"])
+    r = wd.scenarios.cylinder_lift(preset=pr, seed=2, device=DEVICE, progress=False)
+    settle = r.phases[-1]
+    assert [p["name"] for p in r.phases] == ["fill", "lift", "settle"] and settle["reason"] == "total time"
+    assert 1.25 <= settle["end"] < 1.25 + pr.check_period + 1e-9 and r.simulated_time == pytest.approx(settle["end"])
+    assert settle["end"] - settle["start"] > pr.settle_time_limit  # the rest/limit rule is off
+    assert np.isfinite(r.angle) and r.limits_reached == []
+    with pytest.raises(ValueError, match=r"settle_until must lie in \(0, 10000\] s"):
+        wd.scenarios.preset_variant("tiny", ["settle_until=-1"])

@@ -7,12 +7,13 @@ tiny preset takes about 16 minutes on the CPU, too long for the suite.
 """
 
 import json
+import time
 
 import numpy as np
 import pytest
 
 from calibration import pipeline, standin
-from calibration.campaign import Campaign
+from calibration.campaign import Campaign, CampaignPaused
 from calibration.standin import LABEL, SIGNIFICANT, known_response
 
 
@@ -106,3 +107,43 @@ def test_a_store_never_mixes_stand_in_and_simulated_runs(tmp_path):
         Campaign(real, env_factory=standin.env_factory(), progress=False)
     with pytest.raises(ValueError, match=rf"preset 'tiny' differs from the env_factory's preset '{LABEL}'"):
         pipeline.reproduce_study(tmp_path / "out", pipeline.StudyOptions(preset="tiny", env_factory=standin.env_factory()))
+
+
+class _SlowEnv(standin.StandInVectorEnv):
+    def _run(self, params, seeds):
+        time.sleep(0.3)
+        return super()._run(params, seeds)
+
+
+class _SlowFactory(standin.StandInFactory):
+    def make(self, param_names, num_envs, fixed):
+        return _SlowEnv(num_envs, params=list(param_names), fixed=fixed, noise_sd=self.noise_sd)
+
+
+def test_a_campaign_run_in_pieces_ends_as_one_run_and_runs_nothing_twice(tmp_path):
+    """Each call stops at its wall limit (CampaignPaused); calls repeated until the campaign ends give
+    the summary of one uninterrupted campaign, every run computed once; the transfer check runs the
+    study's own optimum."""
+    one = pipeline.reproduce_study(tmp_path / "one", pipeline.StudyOptions(
+        preset=LABEL, batch_size=8, env_factory=standin.env_factory(), transfer_runs=2))
+    factory = _SlowFactory()
+    opts = dict(preset=LABEL, batch_size=8, env_factory=factory, transfer_runs=2, wall_limit=0.4)
+    pauses = 0
+    while True:
+        try:
+            pieces = pipeline.reproduce_study(tmp_path / "pieces", pipeline.StudyOptions(**opts))
+            break
+        except CampaignPaused as paused:
+            assert paused.stored < paused.total
+            pauses += 1
+            assert pauses < 20
+    assert pauses >= 2
+    assert sum(e.runs for e in factory.made) == 13 + 6 + 16 + 3 + 2  # nothing run twice
+    assert {k: v for k, v in pieces.items() if k != "notes"} == {k: v for k, v in one.items() if k != "notes"}
+    t = one["study_optimum"]
+    from warpdem.study import STUDY_OPTIMUM
+    assert len(t["angles"]) == 2 and t["mean"] == pytest.approx(known_response(dict(STUDY_OPTIMUM)), abs=0.5)
+    assert "## 6. Transfer check: the study's own optimum" in (tmp_path / "one" / "report.md").read_text()
+    with pytest.raises(ValueError, match="verify_preset needs the real env"):
+        pipeline.reproduce_study(tmp_path / "x", pipeline.StudyOptions(preset=LABEL, env_factory=factory,
+                                                                       verify_preset="paper"))

@@ -288,7 +288,7 @@ def test_noise_budget_tiny(script, tmp_path, capsys):
     x, r = load_piles(piles)[1]
     np.testing.assert_allclose(x, alone.final_state.sphere_positions, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(r, alone.final_state.sphere_radii)
-    with pytest.raises(SystemExit, match="--override takes FIELD=VALUE"):
+    with pytest.raises(SystemExit, match="override is FIELD=VALUE"):
         script("noise_budget").main(["--preset", "tiny", "--override", "colour=3"])
 
 

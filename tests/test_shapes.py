@@ -1,5 +1,6 @@
 """Multi-sphere templates: geometry of the hollow stem and mass properties of sphere unions."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -102,3 +103,31 @@ def test_explicit_mass_properties_override_the_union():
     np.testing.assert_allclose(inertia, tube.inertia)
     with pytest.raises(ValueError, match="inertia must be positive definite"):
         stem.with_mass_properties(1.0, [0, 0, 0], np.diag([1.0, 1.0, -1.0]))
+
+
+def test_preset_variants_set_the_stem_template():
+    """A preset's template fields reach the template: rings, spheres per ring and stagger, each read
+    from text by its field's type; a template that cannot be built is refused with the field named."""
+    from warpdem.scenarios import PRESETS, preset_variant, stem_template
+
+    base = stem_template(PRESETS["paper"])
+    assert len(base.radii) == 22 * 14
+    touching = preset_variant("paper", ["stem_rings=25"])
+    assert touching.name == "paper[stem_rings=25]" and len(stem_template(touching).radii) == 25 * 14
+    z = np.unique(np.round(stem_template(touching).centers[:, 2], 12))
+    assert np.allclose(np.diff(z), 1e-3)  # touching rings: pitch = one sphere diameter
+    plain = stem_template(preset_variant("paper", ["stem_stagger=false", "stem_spheres_per_ring=16"]))
+    ring0, ring1 = plain.centers[:16], plain.centers[16:32]
+    np.testing.assert_allclose(ring0[:, :2], ring1[:, :2], atol=1e-15)  # no stagger: rings aligned
+    staggered = stem_template(PRESETS["paper"]).centers
+    assert not np.allclose(staggered[:14, :2], staggered[14:28, :2])
+    assert preset_variant("paper", ["stem_rings=none"]) == dataclasses.replace(PRESETS["paper"],
+                                                                               name="paper[stem_rings=None]")
+    assert preset_variant("tiny", []) is PRESETS["tiny"]
+    for bad, match in [(["stem_stagger=maybe"], "stem_stagger takes true or false"),
+                       (["stem_rings=2.5"], "stem_rings takes an integer or none"),
+                       (["stems=ten"], "stems takes an integer"), (["colour=3"], "FIELD a preset field"),
+                       (["stems=3", "stems=4"], "overridden twice"),
+                       (["stem_spheres_per_ring=2"], "stem template cannot be built: spheres_per_ring must lie in \\[3")]:
+        with pytest.raises(ValueError, match=match):
+            preset_variant("paper", bad)

@@ -76,7 +76,8 @@ def build_scene(preset: Preset, params: dict[str, float], seed: int) -> Scene:
 def stem_template(preset: Preset):
     """The preset's stem as a :class:`~warpdem.MultiSphere` (its hollow-stem template)."""
     return hollow_stem(preset.stem_outer_diameter, preset.stem_wall_thickness, preset.stem_length,
-                       rings=preset.stem_rings)
+                       rings=preset.stem_rings, spheres_per_ring=preset.stem_spheres_per_ring,
+                       stagger=preset.stem_stagger)
 
 
 @dataclass
@@ -375,6 +376,8 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
     final_states: dict[int, object] = {}
     drift = _Drift()
     limit = pr.fill_time_limit + pr.lift_time_limit + pr.settle_time_limit
+    if pr.settle_until is not None:
+        limit = max(pr.fill_time_limit + pr.lift_time_limit, pr.settle_until)
     bar = Progress(limit, enabled=progress)
     recorder = None if log is None else _Recorder(log, log_world, pr, full[log_world], seed_list[log_world],
                                                      device_name)

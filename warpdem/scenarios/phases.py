@@ -39,8 +39,9 @@ class Observation:
 class WorldPhases:
     """The phases of one world. A phase ends at rest (the mean kinetic energy per stem below that of a
     stem at ``preset.rest_speed``, after ``preset.min_phase_time``), for the lift when the tube's bottom
-    clears the pile's top by ``clearance`` (m), or at the phase's time limit; ``phases`` records each
-    phase's start, end and reason."""
+    clears the pile's top by ``clearance`` (m), or at the phase's time limit; the settle of a preset
+    with ``settle_until`` ends at that time instead ("total time"). ``phases`` records each phase's
+    start, end and reason."""
 
     def __init__(self, index: int, preset: Preset, rest_energy: float, clearance: float):
         self.index = index
@@ -74,8 +75,12 @@ class WorldPhases:
                 self._end(t, "tube clear" if clear else "time limit", "settle")
                 return STOP_LIFT
         elif self.phase == "settle":
-            if at_rest or elapsed >= pr.settle_time_limit:
-                self._end(t, "at rest" if at_rest else "time limit", "done")
+            if pr.settle_until is not None:
+                reason = "total time" if t >= pr.settle_until else None
+            else:
+                reason = "at rest" if at_rest else "time limit" if elapsed >= pr.settle_time_limit else None
+            if reason is not None:
+                self._end(t, reason, "done")
                 self.end_time = t
                 return MEASURE
         return None

@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 
+from .._checks import real_in
 from ..materials import ROLLING_ARMS
 from ..measure import METHODS
 
-__all__ = ["PRESETS", "REPEATABILITY", "Preset"]
+__all__ = ["PRESETS", "REPEATABILITY", "Preset", "preset_variant"]
+
+#: s: the latest ``Preset.settle_until`` accepted
+MAX_SETTLE_UNTIL = 1e4
 
 
 @dataclass(frozen=True)
@@ -15,10 +21,13 @@ class Preset:
     """Everything that sets the size and length of a cylinder-lifting run (SI units).
 
     The stem template is ``hollow_stem(stem_outer_diameter, stem_wall_thickness, stem_length,
-    rings=stem_rings)``; ``stiffness_scale`` multiplies the stem's shear modulus (1 = as given);
+    rings=stem_rings, spheres_per_ring=stem_spheres_per_ring, stagger=stem_stagger)`` (None: the
+    template's defaults, rings gapped by 0.15 sphere diameters and the fewest spheres that close a ring); ``stiffness_scale`` multiplies the stem's shear modulus (1 = as given);
     the factory fills a disc slab above the tube at ``fill_rate`` bodies/s with ``fill_velocity``
     downwards; a phase ends when the mean kinetic energy per stem falls below that of a stem moving
-    at ``rest_speed`` (after ``min_phase_time``), or at its time limit (which is reported).
+    at ``rest_speed`` (after ``min_phase_time``), or at its time limit (which is reported); with
+    ``settle_until`` (s of simulated time from the start of the fill; the study simulated 6 s in all)
+    the settle ends at that time instead, whether or not the pile is at rest.
     ``measure_method`` is the measurement a result's ``angle`` is (every method is recorded): the
     one with the smallest replicate SD at the preset's scale in docs/precision.md, the cone fit at the
     paper geometry and the flank fit for the small demonstration piles. ``rolling_arm`` is the
@@ -56,15 +65,72 @@ class Preset:
     demonstration: str | None
     measure_method: str = "cone"
     rolling_arm: str = "body"
+    stem_spheres_per_ring: int | None = None
+    stem_stagger: bool = True
+    settle_until: float | None = None
 
     def __post_init__(self):
         if self.measure_method not in METHODS:
             raise ValueError(f"measure_method must be one of {', '.join(METHODS)}, got {self.measure_method!r}")
         if self.rolling_arm not in ROLLING_ARMS:
             raise ValueError(f"rolling_arm must be one of {', '.join(ROLLING_ARMS)}, got {self.rolling_arm!r}")
+        if self.settle_until is not None:
+            real_in("settle_until", self.settle_until, 0.0, MAX_SETTLE_UNTIL, low_open=True, high_open=False, unit="s")
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def _parse_field(field: dataclasses.Field, text: str):
+    """``text`` read as the value of the preset field ``field`` (by its annotation)."""
+    kind = str(field.type).replace(" ", "")
+    optional = kind.endswith("|None")
+    base = kind[:-len("|None")] if optional else kind
+    value = text.strip()
+    if optional and value.lower() == "none":
+        return None
+    if base == "str":
+        return value
+    if base == "bool":
+        flags = {"true": True, "1": True, "yes": True, "on": True, "false": False, "0": False, "no": False,
+                 "off": False}
+        if value.lower() not in flags:
+            raise ValueError(f"{field.name} takes true or false, got {text!r}")
+        return flags[value.lower()]
+    try:
+        return int(value) if base == "int" else float(value)
+    except ValueError:
+        raise ValueError(f"{field.name} takes {'an integer' if base == 'int' else 'a number'}"
+                         f"{' or none' if optional else ''}, got {text!r}") from None
+
+
+def preset_variant(preset: str | Preset, overrides: Iterable[str]) -> Preset:
+    """The preset (a name of :data:`PRESETS` or a :class:`Preset`) with ``overrides`` ("FIELD=VALUE",
+    each value read by the field's type: ``stems=250``, ``stem_stagger=false``, ``stem_rings=none``)
+    applied and named after them, e.g. ``paper[stiffness_scale=0.1]``. The stem template is built
+    once, so a template the overrides make impossible is refused here."""
+    pr = PRESETS[preset] if isinstance(preset, str) else preset
+    fields = {f.name: f for f in dataclasses.fields(pr) if f.name != "name"}
+    changes = {}
+    for item in overrides:
+        key, sep, value = str(item).partition("=")
+        key = key.strip()
+        if not sep or key not in fields:
+            raise ValueError(f"an override is FIELD=VALUE with FIELD a preset field ({', '.join(fields)}), "
+                             f"got {item!r}")
+        if key in changes:
+            raise ValueError(f"the preset field {key} is overridden twice")
+        changes[key] = _parse_field(fields[key], value)
+    if not changes:
+        return pr
+    label = ",".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in changes.items())
+    variant = dataclasses.replace(pr, name=f"{pr.name}[{label}]", **changes)
+    from .cylinder_lift import stem_template
+    try:
+        stem_template(variant)
+    except ValueError as e:
+        raise ValueError(f"preset {variant.name}: its stem template cannot be built: {e}") from None
+    return variant
 
 
 PRESETS = {
