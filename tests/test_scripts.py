@@ -28,7 +28,7 @@ from warpdem.study import MEASURED_ANGLE
 
 SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
 NAMES = ["bench", "noise_budget", "optimize_angle", "profile_step", "reanalyse_study_tables", "reliability",
-         "reproduce_study", "scaling"]
+         "reproduce_study", "scaling", "study_path"]
 SPHERES_PER_STEM = hollow_stem().sphere_count  # the bench's bed: study stems of 308 spheres
 
 
@@ -308,3 +308,30 @@ def test_reliability_tiny(script, tmp_path, capsys):
         tried, good, refused, *bad = (int(c.strip()) for c in r[1:])
         assert tried == 5 and good + refused == tried and not any(bad), r
 
+
+
+def test_study_path_tiny(script, tmp_path, capsys):
+    """Two points of the study's path, two replicates each, through a campaign store; a second call
+    finds every run stored; a variant of the preset is refused by the store of another."""
+    out = tmp_path / "path"
+    args = ["--preset", "tiny", "--override", "stems=12", "--replicates", "2", "--points", "centre,1", "--device",
+            DEVICE, "--out", str(out), "--quiet"]
+    assert script("study_path").main(args) == 0
+    text = capsys.readouterr().out
+    d = json.loads((out / "path.json").read_text())
+    cmp = d["comparison"]
+    assert d["preset"] == "tiny[stems=12]" and [r["point"] for r in cmp["table"]] == ["centre", "1"]
+    assert [r["study"] for r in cmp["table"]] == [38.29, 29.16]
+    runs = d["runs"]
+    assert sorted(r["seed"] for r in runs) == [0, 1, 2, 3]  # seed + replicate * points + point
+    for row in cmp["table"]:
+        mine = [r["angle"] for r in runs if r["row"] == ["centre", "1"].index(row["point"])]
+        assert row["mean"] == pytest.approx(np.mean(mine)) and row["offset"] == pytest.approx(np.mean(mine) - row["study"])
+    assert "| centre | 0.4 | 0.1 | 0.3 | 38.29 |" in text and "RMS difference" in (out / "path.md").read_text()
+    assert script("study_path").main(args) == 0  # all stored: nothing simulated again
+    assert json.loads((out / "path.json").read_text())["runs"] == runs
+    capsys.readouterr()
+    assert script("study_path").main(args[:3] + ["stems=16"] + args[4:]) == 2
+    assert "was filled with preset 'tiny[stems=12]', this campaign has preset 'tiny[stems=16]'" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match="points must be distinct labels among centre, 1, 2"):
+        script("study_path").main(["--points", "centre,9"])
