@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-__all__ = ["contour_plot", "pareto_plot", "ridge_plot", "verification_plot"]
+__all__ = ["consistent_set_plot", "contour_plot", "pareto_plot", "ridge_plot", "verification_plot"]
 
 
 def _plt():
@@ -97,5 +97,38 @@ def verification_plot(angles, target: float, interval, path):
     ax.set_ylabel("angle of repose (deg)")
     ax.legend(fontsize=8)
     fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def consistent_set_plot(samples: pd.DataFrame, names, path, runs: pd.DataFrame | None = None, target=None):
+    """Pairwise scatter of posterior samples (the settings consistent with the measurement), coloured
+    by their predicted angle, with the histogram of each coefficient on the diagonal and the runs
+    made (black dots) where given."""
+    plt = _plt()
+    names = list(names)
+    d = len(names)
+    fig, axes = plt.subplots(d, d, figsize=(2.6 * d + 1.2, 2.6 * d), squeeze=False)
+    sc = None
+    for i, yi in enumerate(names):
+        for j, xj in enumerate(names):
+            ax = axes[i, j]
+            if i == j:
+                ax.hist(samples[xj], bins=30, color="#7f8c8d")
+            elif i > j:
+                sc = ax.scatter(samples[xj], samples[yi], c=samples["angle"], s=4, cmap="viridis", alpha=0.6)
+                if runs is not None:
+                    ax.scatter(runs[xj], runs[yi], c="k", s=8, marker="o")
+            else:
+                ax.axis("off")
+            if i == d - 1:
+                ax.set_xlabel(xj, fontsize=7)
+            if j == 0 and i > 0:
+                ax.set_ylabel(yi, fontsize=7)
+            ax.tick_params(labelsize=6)
+    if sc is not None:
+        cb = fig.colorbar(sc, ax=axes, shrink=0.6)
+        cb.set_label("predicted angle (deg)" + (f"; target {target:g}" if target is not None else ""))
+    fig.suptitle("settings consistent with the measurement (posterior samples)")
     fig.savefig(path, dpi=110)
     plt.close(fig)

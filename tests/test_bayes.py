@@ -81,3 +81,31 @@ def test_bayes_refuses_bad_input(tmp_path):
         with pytest.raises(ValueError, match=msg):
             bayes.calibrate(camp, progress=False, **kw)
     camp.close()
+
+
+def test_the_command_line_calibrates_by_either_path(tmp_path, capsys):
+    """``warpdem calibrate bayes|doe --stand-in``: a report, figures and summary; run again, it resumes
+    from the store (the same answer, nothing simulated: the stored runs are found)."""
+    import json
+
+    from warpdem import cli
+    out = tmp_path / "bayes"
+    assert cli.main(["calibrate", "bayes", "--stand-in", "--out", str(out), "--max-runs", "40"]) == 0
+    text = capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["converged"] and summary["runs"] <= 40 and "Bayesian calibration: converged" in text
+    for f in ("report.md", "consistent_set.png", "posterior_samples.csv", "campaign.sqlite"):
+        assert (out / f).stat().st_size > 0, f
+    report = (out / "report.md").read_text()
+    assert "DRY RUN" in report and "## What the data identify" in report
+    assert cli.main(["calibrate", "bayes", "--stand-in", "--out", str(out), "--max-runs", "40"]) == 0
+    assert json.loads((out / "summary.json").read_text())["best"] == summary["best"]
+    assert "batch of" not in capsys.readouterr().out  # every batch found in the store
+    doe = tmp_path / "doe"
+    assert cli.main(["calibrate", "doe", "--stand-in", "--out", str(doe)]) == 0
+    assert "DOE path: setting" in capsys.readouterr().out and (doe / "report.md").exists()
+    for argv, msg in [(["--target", "95"], r"--target must lie in \(0, 90\) deg"),
+                      (["--replicates", "0"], "--replicates must be >= 1"),
+                      (["--override", "stems=x"], "stems takes an integer")]:
+        with pytest.raises(SystemExit, match=msg):
+            cli.main(["calibrate", "bayes", "--out", str(tmp_path / "x")] + argv)

@@ -27,7 +27,7 @@ from warpdem.shapes import hollow_stem
 from warpdem.study import MEASURED_ANGLE
 
 SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
-NAMES = ["bench", "noise_budget", "optimize_angle", "profile_step", "reanalyse_study_tables", "reliability",
+NAMES = ["bench", "compare_calibration", "noise_budget", "optimize_angle", "profile_step", "reanalyse_study_tables", "reliability",
          "reproduce_study", "scaling", "study_path"]
 SPHERES_PER_STEM = hollow_stem().sphere_count  # the bench's bed: study stems of 308 spheres
 
@@ -335,3 +335,23 @@ def test_study_path_tiny(script, tmp_path, capsys):
     assert "was filled with preset 'tiny[stems=12]', this campaign has preset 'tiny[stems=16]'" in capsys.readouterr().err
     with pytest.raises(SystemExit, match="points must be distinct labels among centre, 1, 2"):
         script("study_path").main(["--points", "centre,9"])
+
+
+def test_compare_calibration_tiny(script, tmp_path, capsys):
+    """One seed of the DOE path and of the Bayesian calibration on the stand-in: the counts and errors
+    the table shows are those of the runs in each method's store."""
+    out = tmp_path / "cmp"
+    assert script("compare_calibration").main(["--stand-in", "--seeds", "1", "--methods", "doe,bayes",
+                                               "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    d = json.loads((out / "compare.json").read_text())
+    doe, bay = d["runs"]
+    assert doe["method"] == "doe" and doe["runs"] == 38 and d["tolerance"] == 0.1
+    assert doe["reached"] == (doe["error"] <= 0.1)
+    stored = sqlite3.connect(out / "bayes_0" / "campaign.sqlite").execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+    assert bay["runs"] == stored and bay["reached"] == (bay["error"] <= 0.1)
+    assert "| bayes | " in text and "| doe | " in text
+    with pytest.raises(SystemExit, match="--methods takes some of doe, bayes, optuna"):
+        script("compare_calibration").main(["--stand-in", "--methods", "grid"])
+    with pytest.raises(SystemExit, match="give --tolerance"):
+        script("compare_calibration").main(["--preset", "tiny"])

@@ -216,10 +216,15 @@ def main(argv=None) -> int:
     s.add_argument("--seed", type=_seed, default=0, help="an integer >= 0 (default 0)")
     s.add_argument("--device", type=_device, default=None, help="cpu or cuda (default: cuda if present)")
     s.add_argument("--out", default=None, help="write the result as JSON here")
+    c = sub.add_parser("calibrate", help="calibrate to a measured angle: the study's DOE path or Bayesian")
+    from calibration.cli import add_arguments, calibrate_command
+    add_arguments(c, PRESETS)
     argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] not in ("pile", "settle", "-h", "--help"):
+    if not argv or argv[0] not in ("pile", "settle", "calibrate", "-h", "--help"):
         argv = ["pile"] + argv
     args = ap.parse_args(argv)
+    if args.command == "calibrate":
+        return calibrate_command(args)
     return _pile(args) if args.command == "pile" else _settle(args)
 
 

@@ -1,0 +1,167 @@
+"""Simulations needed to calibrate: the study's DOE path against Bayesian calibration (and Optuna's
+TPE sampler, the library alternative), on the same target and env, over several seeds.
+
+    python scripts/compare_calibration.py [--stand-in | --preset tiny --device cpu] [--seeds 10]
+        [--methods doe,bayes,optuna] [--tolerance 0.1] [--batch 8] [--max-runs 96] [--replicates 1]
+        [--target 30.82] [--noise-sd 0.1] [--out compare_out]
+
+A method has *reached* the target when a run at the setting it recommends lies within
+``--tolerance`` (deg; default the stand-in's noise SD, or give the preset's replicate SD) of the
+target; the count is the simulations spent until then:
+
+- ``doe``: the whole study path (Plackett-Burman, steepest ascent, Box-Behnken, verification:
+  38 runs by default); reached if the verification mean is within the tolerance.
+- ``bayes``: :func:`calibration.bayes.calibrate` with that tolerance; the runs until its best
+  guess's mean was within it (or the budget ``--max-runs``).
+- ``optuna``: batches of ``--batch`` settings from Optuna's TPE sampler (``study.ask``) minimising
+  |angle - target|; the runs until any run lay within the tolerance (optimistic: a lucky run
+  counts). Needs ``pip install optuna``.
+
+Every run goes through a campaign store (one per method and seed under ``--out``). Prints a table
+(per method: how often it reached the target, mean and median runs, mean |error| of its final
+recommendation) and writes ``OUT/compare.json``.
+
+Tiny mode on a CPU (a few seconds):
+
+    python scripts/compare_calibration.py --stand-in --seeds 1 --methods doe,bayes --out compare_tiny
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from calibration import bayes, designs, standin
+from calibration.campaign import Campaign
+from calibration.pipeline import StudyOptions, reproduce_study
+from warpdem.scenarios import PRESETS
+from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
+
+
+def _campaign(path, args, batch):
+    if args.stand_in:
+        return Campaign(path, env_factory=standin.env_factory(args.noise_sd), batch_size=batch, progress=False)
+    return Campaign(path, preset=args.preset, device=args.device, batch_size=batch, progress=False)
+
+
+def _doe(args, seed, out):
+    opts = StudyOptions(preset=standin.LABEL if args.stand_in else args.preset,
+                        device=None if args.stand_in else args.device, target=args.target, seed=seed,
+                        batch_size=args.batch, replicates=args.replicates,
+                        env_factory=standin.env_factory(args.noise_sd) if args.stand_in else None)
+    s = reproduce_study(out, opts)
+    runs = (13 + 6 + 16) * args.replicates + 3
+    err = abs(s["verification_mean"] - args.target)
+    return {"reached": err <= args.tolerance, "runs": runs, "error": err, "setting": s["solution"]}
+
+
+def _bayes(args, seed, out):
+    camp = _campaign(out / "campaign.sqlite", args, args.batch * args.replicates)
+    try:
+        r = bayes.calibrate(camp, target=args.target, target_sd=args.tolerance, batch=args.batch,
+                            replicates=args.replicates, max_runs=args.max_runs, tolerance=args.tolerance, seed=seed,
+                            progress=False)
+    finally:
+        camp.close()
+    return {"reached": r.converged, "runs": r.runs, "error": abs(r.best_mean - args.target), "setting": r.best}
+
+
+def _optuna(args, seed, out):
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    names = list(bayes.DEFAULT_PARAMS)
+    space = STUDY_SPACE.subset(names)
+    study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=seed))
+    camp = _campaign(out / "campaign.sqlite", args, args.batch * args.replicates)
+    spent, i, best = 0, 0, (math.inf, None)
+    try:
+        while spent + args.batch * args.replicates <= args.max_runs:
+            trials = [study.ask({n: optuna.distributions.FloatDistribution(*STUDY_SPACE.ranges[n]) for n in names})
+                      for _ in range(args.batch)]
+            natural = pd.DataFrame([[t.params[n] for n in names] for t in trials], columns=names)
+            coded = pd.DataFrame(np.round(space.to_coded(natural.to_numpy()), 12), columns=names)
+            coded.attrs["factors"] = {n: STUDY_SPACE.ranges[n] for n in names}
+            runs = camp.run(coded, f"optuna/{i}", replicates=args.replicates, seed=seed + i * args.batch * args.replicates)
+            spent += len(runs)
+            for row, t in enumerate(trials):
+                err = abs(float(runs.loc[runs["row"] == row, "angle"].mean()) - args.target)
+                study.tell(t, err)
+                if err < best[0]:
+                    best = (err, t.params)
+            i += 1
+            if best[0] <= args.tolerance:
+                break
+    finally:
+        camp.close()
+    return {"reached": best[0] <= args.tolerance, "runs": spent, "error": best[0], "setting": best[1]}
+
+
+METHODS = {"doe": _doe, "bayes": _bayes, "optuna": _optuna}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--stand-in", action="store_true")
+    ap.add_argument("--noise-sd", type=float, default=standin.NOISE_SD, help="the stand-in's noise SD, deg")
+    ap.add_argument("--preset", default="tiny", choices=list(PRESETS))
+    ap.add_argument("--device", default=None)
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--methods", default="doe,bayes,optuna")
+    ap.add_argument("--tolerance", type=float, default=None)
+    ap.add_argument("--batch", type=int, default=8)
+    ap.add_argument("--max-runs", type=int, default=96)
+    ap.add_argument("--replicates", type=int, default=1)
+    ap.add_argument("--target", type=float, default=MEASURED_ANGLE)
+    ap.add_argument("--out", default="compare_out")
+    args = ap.parse_args(argv)
+    methods = [m.strip() for m in args.methods.split(",")]
+    if not methods or any(m not in METHODS for m in methods):
+        raise SystemExit(f"compare_calibration.py: --methods takes some of {', '.join(METHODS)}, got {args.methods!r}")
+    if args.tolerance is None:
+        if not args.stand_in:
+            raise SystemExit("compare_calibration.py: give --tolerance (the preset's replicate SD, docs/precision.md)")
+        args.tolerance = args.noise_sd
+    if not (args.tolerance > 0 and args.seeds >= 1):
+        raise SystemExit("compare_calibration.py: --tolerance must be > 0 and --seeds >= 1")
+    import warp as wp
+    wp.config.log_level = wp.LOG_WARNING
+    out = Path(args.out)
+    rows = []
+    for m in methods:
+        for seed in range(args.seeds):
+            where = out / f"{m}_{seed}"
+            where.mkdir(parents=True, exist_ok=True)
+            r = METHODS[m](args, seed, where)
+            rows.append({"method": m, "seed": seed, **r})
+            print(f"  {m} seed {seed}: {'reached' if r['reached'] else 'not reached'} after {r['runs']} runs "
+                  f"(|error| {r['error']:.3f} deg)", flush=True)
+    df = pd.DataFrame(rows)
+    label = "the stand-in (noise SD %g deg)" % args.noise_sd if args.stand_in else f"preset {args.preset}"
+    print(f"\ntarget {args.target} deg, tolerance {args.tolerance:g} deg, {label}, {args.seeds} seed(s), batches of "
+          f"{args.batch}, {args.replicates} replicate(s)")
+    print("| method | reached | mean runs | median runs | mean abs error of the recommendation (deg) |")
+    print("|---|---|---|---|---|")
+    table = []
+    for m in methods:
+        d = df[df["method"] == m]
+        table.append({"method": m, "reached": int(d["reached"].sum()), "of": len(d), "mean_runs": float(d["runs"].mean()),
+                      "median_runs": float(d["runs"].median()), "mean_error": float(d["error"].mean())})
+        t = table[-1]
+        print(f"| {m} | {t['reached']}/{t['of']} | {t['mean_runs']:.1f} | {t['median_runs']:.0f} | {t['mean_error']:.3f} |")
+    record = {"target": args.target, "tolerance": args.tolerance, "env": label, "batch": args.batch,
+              "replicates": args.replicates, "max_runs": args.max_runs, "table": table,
+              "runs": json.loads(df.to_json(orient="records"))}
+    (out / "compare.json").write_text(json.dumps(record, indent=2))
+    print(f"written to {out}/compare.json")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
