@@ -228,6 +228,71 @@ class _Planned:
     key: str
 
 
+def run_batch(env, params: list[dict], seeds: list[int], checkpoint_dir=None, wall_limit=None) -> list[dict]:
+    """One vector-env step of a batch (``env`` has ``len(params)`` envs): per run the eight
+    coefficients the env ran (``params``), its ``seed``, ``angle`` and the ``result`` the store keeps.
+    With ``checkpoint_dir`` and an env that checkpoints, the step saves and raises
+    :class:`~warpdem.scenarios.RunPaused` after ``wall_limit`` s. Used by the campaign in-process
+    and inside a :class:`~calibration.ray_runner.RayRunner` task."""
+    cols = list(env.param_names)
+    actions = np.array([[p[c] for c in cols] for p in params], dtype=np.float64)
+    base = getattr(env, "unwrapped", env)
+    if checkpoint_dir is not None and hasattr(base, "checkpoint_dir") and hasattr(base, "wall_limit"):
+        base.checkpoint_dir, base.wall_limit = checkpoint_dir, wall_limit
+    env.reset(seed=list(seeds))
+    obs, _, _, _, info = env.step(actions)
+    out = []
+    for k in range(len(params)):
+        result = {"angle": float(obs[k, 0]), "spread": float(info["spread"][k]),
+                  "sector_angles": [None if not np.isfinite(a) else float(a) for a in info["sector_angles"][k]],
+                  "pile_height": float(info["pile_height"][k]), "pile_radius": float(info["pile_radius"][k]),
+                  "simulated_time": float(info["simulated_time"][k]), "wall_time": float(info["wall_time"])}
+        out.append({"params": {n: float(info[n][k]) for n in STUDY_SPACE.names}, "seed": int(info["seed"][k]),
+                    "angle": float(obs[k, 0]), "result": result, "preset": getattr(base, "preset", None)})
+    return out
+
+
+@dataclass(frozen=True)
+class _Paused:
+    """A batch that stopped at its wall limit, its state saved in ``checkpoint``."""
+
+    checkpoint: object
+
+
+class _Done:
+    """A local batch's outcome (a ticket, hashable by identity)."""
+
+    def __init__(self, outcome):
+        self.outcome = outcome
+
+
+class _LocalRunner:
+    """Runs a campaign's batches in this process, one at a time (the campaign's own envs)."""
+
+    capacity = 1
+
+    def __init__(self, campaign: Campaign):
+        self.campaign = campaign
+
+    def submit(self, factory, names, n, fixed, params, seeds, checkpoint_dir, wall_limit):
+        from warpdem.scenarios import RunPaused
+
+        try:
+            done = run_batch(self.campaign._env(names, n), params, seeds, checkpoint_dir, wall_limit)
+        except RunPaused as paused:
+            done = _Paused(paused.checkpoint)
+        return _Done(done)
+
+    def wait(self, tickets):
+        return tickets[0]
+
+    def get(self, ticket):
+        return ticket.outcome
+
+    def cancel(self, tickets) -> None:
+        pass
+
+
 class Campaign:
     """A store of runs of the cylinder-lifting env (see the module's docstring for keys, settings
     and concurrency).
@@ -259,6 +324,9 @@ class Campaign:
         checkpoint_dir: where a batch cut off by ``wall_limit`` saves its state, for an env with
             ``checkpoint_dir`` and ``wall_limit`` attributes (the real env); without it a batch in
             flight runs to its end and the campaign stops before the next.
+        executor: where batches run: None (this process, one at a time) or a
+            :class:`calibration.ray_runner.RayRunner` (Ray tasks, several at once, each stored as it
+            finishes; the store stays this process's alone).
 
     ``preset`` may also be a :class:`~warpdem.scenarios.Preset` (a variant, such as a cheaper scale:
     :func:`~warpdem.scenarios.preset_variant`); its name labels the runs and its settings key them.
@@ -267,9 +335,13 @@ class Campaign:
     def __init__(self, store, preset: str | None = None, device=None, batch_size: int = 16, fixed: dict | None = None,
                  progress: bool = True, env_factory: Callable | None = None, claim_timeout: float = 6 * 3600.0,
                  wait_timeout: float | None = None, poll_interval: float = 0.5, rolling_arm: str | None = None,
-                 wall_limit: float | None = None, checkpoint_dir=None):
+                 wall_limit: float | None = None, checkpoint_dir=None, executor=None):
         from warpdem.scenarios import PRESETS, Preset
 
+        for attr in ("capacity", "submit", "wait", "get", "cancel"):
+            if executor is not None and not hasattr(executor, attr):
+                raise ValueError(f"executor must be None or a runner (calibration.ray_runner.RayRunner), got {executor!r}")
+        self.executor = executor
         self._started = time.monotonic()
         self._batches_started = 0
         self.wall_limit = _positive("wall_limit", wall_limit, allow_none=True)
@@ -531,70 +603,60 @@ class Campaign:
         """Seconds left of ``wall_limit`` (negative once spent), or None without a limit."""
         return None if self.wall_limit is None else self.wall_limit - self._elapsed()
 
-    def _compute(self, names: tuple, batch: list[_Planned], design: str = "", stored_before: int = 0,
-                 total: int = 0) -> None:
-        """Run a claimed batch and store it, releasing the claims however it ends (a batch cut off by
-        the wall-time limit: :class:`CampaignPaused`, its state saved by the env)."""
-        from warpdem.scenarios import RunPaused
+    def _limits(self) -> tuple:
+        """(checkpoint_dir, wall_limit) for the next batch's env."""
+        if self.checkpoint_dir is None:
+            return None, None
+        left = self.time_left()
+        return self.checkpoint_dir, None if left is None else max(left, 0.5 * self.wall_limit)
 
-        stored = False
+    def _store(self, batch: list[_Planned], outcomes: list[dict]) -> None:
+        """Store a computed batch and remove its claims, in one transaction; a batch that is not the
+        runs it was asked for is refused whole."""
+        if self._versions is None:
+            self._versions = json.dumps(_versions())
+        if len(outcomes) != len(batch):
+            raise RuntimeError(f"the env returned {len(outcomes)} runs for a batch of {len(batch)}; nothing stored")
+        rows = []
+        for p, o in zip(batch, outcomes):
+            if o.get("preset") is not None and o["preset"] != self.preset:
+                raise RuntimeError(f"the env ran preset {o['preset']!r}, this campaign has preset {self.preset!r}; "
+                                   "nothing of this batch was stored")
+            if o["params"] != p.params or o["seed"] != p.seed:
+                raise RuntimeError(f"the env ran {o['params']} on seed {o['seed']}, not the run it was asked "
+                                   f"for ({p.params} on seed {p.seed}); nothing of this batch was stored")
+            description = run_description(p.params, self.preset_settings, p.seed, self.conventions)
+            rows.append((p.key, json.dumps(description, sort_keys=True), p.seed, self.preset, str(self.device),
+                         json.dumps(p.params), o["angle"], json.dumps(o["result"]), self._versions, self.owner,
+                         time.time()))
+        twice = []
+        with self._write():
+            for row in rows:
+                if self.db.execute("INSERT OR IGNORE INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                                   row).rowcount == 0:
+                    (angle,) = self.db.execute("SELECT angle FROM runs WHERE key = ?", (row[0],)).fetchone()
+                    if angle != row[6]:
+                        twice.append((row[0], angle, row[6]))
+            for chunk in _chunks([p.key for p in batch]):
+                self.db.execute(f"DELETE FROM claims WHERE owner = ? AND key IN ({','.join('?' * len(chunk))})",
+                                [self.owner, *chunk])
+        for key, kept, new in twice:
+            warnings.warn(f"run {key[:12]} was computed twice (a claim taken over from a runner still running?): "
+                          f"kept the first angle {kept:.4f}, this one gave {new:.4f}", stacklevel=4)
+
+    def _release_quietly(self, keys: list[str]) -> None:
         try:
-            env = self._env(names, len(batch))
-            cols = list(env.param_names)
-            actions = np.array([[p.params[c] for c in cols] for p in batch], dtype=np.float64)
-            base = getattr(env, "unwrapped", env)
-            if self.checkpoint_dir is not None and hasattr(base, "checkpoint_dir") and hasattr(base, "wall_limit"):
-                base.checkpoint_dir = self.checkpoint_dir
-                left = self.time_left()
-                base.wall_limit = None if left is None else max(left, 0.5 * self.wall_limit)
-            env.reset(seed=[p.seed for p in batch])
-            try:
-                obs, _, _, _, info = env.step(actions)
-            except RunPaused as paused:
-                raise CampaignPaused(design, stored_before, total, self._elapsed(), paused.checkpoint) from None
-            if self._versions is None:
-                self._versions = json.dumps(_versions())
-            rows = []
-            for k, p in enumerate(batch):
-                ran = {n: float(info[n][k]) for n in STUDY_SPACE.names}
-                if ran != p.params or int(info["seed"][k]) != p.seed:
-                    raise RuntimeError(f"the env ran {ran} on seed {int(info['seed'][k])}, not the run it was asked "
-                                       f"for ({p.params} on seed {p.seed}); nothing of this batch was stored")
-                result = {"angle": float(obs[k, 0]), "spread": float(info["spread"][k]),
-                          "sector_angles": [None if not np.isfinite(a) else float(a) for a in info["sector_angles"][k]],
-                          "pile_height": float(info["pile_height"][k]), "pile_radius": float(info["pile_radius"][k]),
-                          "simulated_time": float(info["simulated_time"][k]), "wall_time": float(info["wall_time"])}
-                description = run_description(p.params, self.preset_settings, p.seed, self.conventions)
-                rows.append((p.key, json.dumps(description, sort_keys=True), p.seed, self.preset, str(self.device),
-                             json.dumps(p.params), float(obs[k, 0]), json.dumps(result), self._versions, self.owner,
-                             time.time()))
-            twice = []
-            with self._write():
-                for row in rows:
-                    if self.db.execute("INSERT OR IGNORE INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                                       row).rowcount == 0:
-                        (angle,) = self.db.execute("SELECT angle FROM runs WHERE key = ?", (row[0],)).fetchone()
-                        if angle != row[6]:
-                            twice.append((row[0], angle, row[6]))
-                for chunk in _chunks([p.key for p in batch]):
-                    self.db.execute(f"DELETE FROM claims WHERE owner = ? AND key IN ({','.join('?' * len(chunk))})",
-                                    [self.owner, *chunk])
-            stored = True
-            for key, kept, new in twice:
-                warnings.warn(f"run {key[:12]} was computed twice (a claim taken over from a runner still running?): "
-                              f"kept the first angle {kept:.4f}, this one gave {new:.4f}", stacklevel=3)
-        finally:
-            if not stored:
-                try:
-                    self._release([p.key for p in batch])
-                except sqlite3.Error as e:  # the claims stay until their owner is seen dead
-                    warnings.warn(f"could not release the claims of a failed batch in {self.path}: {e}", stacklevel=3)
+            self._release(keys)
+        except sqlite3.Error as e:  # the claims stay until their owner is seen dead
+            warnings.warn(f"could not release the claims of a failed batch in {self.path}: {e}", stacklevel=4)
 
     def run(self, design: pd.DataFrame, name: str, replicates: int = 1, seed: int = 0) -> pd.DataFrame:
         """Run every row of ``design`` ``replicates`` times (row i, replicate r on seed
         ``seed + r * len(design) + i``), computing only the runs the store lacks (found by key, never
         by name) and waiting for those other live runners are computing; returns the design's
-        ``len(design) * replicates`` runs, ordered by replicate and row (the columns of :meth:`results`)."""
+        ``len(design) * replicates`` runs, ordered by replicate and row (the columns of :meth:`results`).
+        With an ``executor`` (:class:`calibration.ray_runner.RayRunner`) up to its capacity of batches
+        run at once, each stored as it finishes."""
         if not isinstance(name, str) or not name:
             raise ValueError(f"name must be a non-empty string, got {name!r}")
         if not isinstance(replicates, (int, np.integer)) or isinstance(replicates, bool) or replicates < 1:
@@ -606,33 +668,70 @@ class Campaign:
         self._register(design, name, names, plan, replicates, seed)
         by_key = {p.key: p for p in plan}
         keys = list(by_key)
+        runner = self.executor if self.executor is not None else _LocalRunner(self)
+        fixed = {k: v for k, v in self.fixed.items() if k not in names}
+        inflight: dict = {}  # ticket -> (batch, start time)
+        paused: list = []
         waiting_since, awaited = None, None
-        while True:
-            batch, missing, busy = self._claim(keys)
-            if not missing:
-                break
-            if batch:
-                if self.time_left() is not None and self.time_left() <= 0 and self._batches_started:
-                    self._release(batch)
-                    raise CampaignPaused(name, len(keys) - len(missing), len(keys), self._elapsed())
-                t0 = time.perf_counter()
-                self._batches_started += 1
-                self._compute(names, [by_key[k] for k in batch], name, len(keys) - len(missing), len(keys))
-                waiting_since = None
-                if self.progress:
-                    print(f"  {name}: {len(keys) - len(missing) + len(batch)}/{len(keys)} runs stored "
-                          f"(batch of {len(batch)} worlds in {time.perf_counter() - t0:.1f} s)", flush=True)
-                continue
-            if waiting_since is None or len(missing) < awaited:
-                waiting_since, awaited = time.monotonic(), len(missing)
-                if self.progress:
-                    print(f"  {name}: waiting for {len(busy)} run(s) claimed by "
-                          f"{', '.join(sorted(set(busy.values())))}", flush=True)
-            elif self.wait_timeout is not None and time.monotonic() - waiting_since > self.wait_timeout:
-                raise TimeoutError(f"{len(busy)} run(s) of design {name!r} in {self.path} are claimed by runners "
-                                   f"still running ({', '.join(sorted(set(busy.values())))}) and none finished in "
-                                   f"wait_timeout = {self.wait_timeout:g} s")
-            time.sleep(self.poll_interval)
+        try:
+            while True:
+                out_of_time = self.time_left() is not None and self.time_left() <= 0 and self._batches_started > 0
+                missing, busy = [], {}
+                while len(inflight) < runner.capacity and not out_of_time and not paused:
+                    flying = {p.key for b, _ in inflight.values() for p in b}
+                    batch, missing, busy = self._claim([k for k in keys if k not in flying])
+                    if not batch:
+                        break
+                    planned = [by_key[k] for k in batch]
+                    self._batches_started += 1
+                    try:
+                        ticket = runner.submit(self.env_factory, names, len(planned), fixed, [p.params for p in planned],
+                                               [p.seed for p in planned], *self._limits())
+                    except BaseException:
+                        self._release_quietly(batch)
+                        raise
+                    inflight[ticket] = (planned, time.perf_counter())
+                    out_of_time = self.time_left() is not None and self.time_left() <= 0
+                if inflight:
+                    ticket = runner.wait(list(inflight))
+                    planned, t0 = inflight.pop(ticket)
+                    try:
+                        outcome = runner.get(ticket)
+                    except BaseException:
+                        self._release_quietly([p.key for p in planned])
+                        raise
+                    if isinstance(outcome, _Paused):
+                        self._release_quietly([p.key for p in planned])
+                        paused.append(outcome.checkpoint)
+                        continue
+                    self._store(planned, outcome)
+                    waiting_since = None
+                    if self.progress:
+                        done = len(self._present(keys))
+                        print(f"  {name}: {done}/{len(keys)} runs stored (batch of {len(planned)} worlds in "
+                              f"{time.perf_counter() - t0:.1f} s)", flush=True)
+                    continue
+                present = self._present(keys)
+                if len(present) == len(keys):
+                    break
+                if paused or out_of_time:
+                    raise CampaignPaused(name, len(present), len(keys), self._elapsed(),
+                                         paused[0] if paused else None)
+                if waiting_since is None or len(missing) < awaited:
+                    waiting_since, awaited = time.monotonic(), len(missing)
+                    if self.progress:
+                        print(f"  {name}: waiting for {len(busy)} run(s) claimed by "
+                              f"{', '.join(sorted(set(busy.values())))}", flush=True)
+                elif self.wait_timeout is not None and time.monotonic() - waiting_since > self.wait_timeout:
+                    raise TimeoutError(f"{len(busy)} run(s) of design {name!r} in {self.path} are claimed by runners "
+                                       f"still running ({', '.join(sorted(set(busy.values())))}) and none finished in "
+                                       f"wait_timeout = {self.wait_timeout:g} s")
+                time.sleep(self.poll_interval)
+        except BaseException:
+            for planned, _ in inflight.values():
+                self._release_quietly([p.key for p in planned])
+            runner.cancel(list(inflight))
+            raise
         return self._frame([(p.row, p.replicate, p.key) for p in plan])
 
     # -- reading ---------------------------------------------------------------------------------

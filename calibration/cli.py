@@ -5,7 +5,8 @@ steepest ascent -> Box-Behnken -> response surface -> verification); ``bayes`` r
 :func:`calibration.bayes.calibrate`. Both keep every run in ``OUT/campaign.sqlite``, so the same
 command run again resumes (``--wall-limit S`` stops after S seconds with exit status 3, the batch in
 flight saved to ``OUT/checkpoints``), and write a report, figures and a JSON summary to ``OUT``.
-``--stand-in`` runs the known-response stand-in instead of simulations (a dry run in seconds).
+``--stand-in`` runs the known-response stand-in instead of simulations (a dry run in seconds);
+``--ray [ADDRESS]`` runs the batches as Ray tasks (:class:`calibration.ray_runner.RayRunner`).
 """
 
 from __future__ import annotations
@@ -34,6 +35,9 @@ def add_arguments(parser, presets) -> None:
     parser.add_argument("--out", default="calibration_out", help="the output folder (and its campaign store)")
     parser.add_argument("--wall-limit", type=float, default=None, metavar="S",
                         help="stop after S s (exit status 3); run again to continue")
+    parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                        help="run batches as Ray tasks: a local Ray (no ADDRESS), 'auto' or a cluster address")
+    parser.add_argument("--ray-gpus", type=float, default=0.0, help="with --ray: GPUs per task (1: a batch per GPU)")
     parser.add_argument("--stand-in", action="store_true", help="a dry run on the known-response stand-in")
 
 
@@ -63,6 +67,14 @@ def calibrate_command(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     factory = standin.env_factory() if args.stand_in else None
     label = standin.LABEL if args.stand_in else preset.name
+    executor = None
+    if args.ray is not None:
+        from .ray_runner import RayRunner
+        try:
+            executor = RayRunner(address=None if args.ray == "local" else args.ray, num_gpus=args.ray_gpus)
+        except ValueError as e:
+            raise SystemExit(f"warpdem calibrate: --ray: {e}") from None
+        print(f"Ray: {executor.capacity} batch(es) at once", flush=True)
     print(f"warpdem calibrate {args.method}: target {target:g} deg, preset {label!r}, {args.replicates} "
           f"replicate(s), output {out}", flush=True)
     try:
@@ -71,30 +83,36 @@ def calibrate_command(args) -> int:
             opts = StudyOptions(preset=standin.LABEL if args.stand_in else preset,
                                 device=None if args.stand_in else args.device, target=target, seed=args.seed,
                                 batch_size=args.batch, replicates=args.replicates, env_factory=factory,
-                                wall_limit=args.wall_limit)
+                                wall_limit=args.wall_limit, executor=executor)
             summary = reproduce_study(out, opts)
             print(f"DOE path: setting {summary['solution']}; verification {summary['verification_mean']:.2f} deg "
                   f"(SD {summary['verification_sd']:.2f}, {len(summary['verification_angles'])} runs) against "
                   f"{target:g} deg")
         else:
-            summary = _bayes(args, out, target, factory, preset, Campaign)
+            summary = _bayes(args, out, target, factory, preset, Campaign, executor)
     except StoreSettingsError as e:
         print(f"warpdem calibrate: {e}", file=sys.stderr)
         return 2
     except CampaignPaused as e:
         print(f"warpdem calibrate: paused: {e}")
         return 3
+    finally:
+        if executor is not None:
+            executor.shutdown()
     print(f"report written to {out}/report.md")
     return 0
 
 
-def _bayes(args, out: Path, target: float, factory, preset, Campaign) -> dict:
+def _bayes(args, out: Path, target: float, factory, preset, Campaign, executor=None) -> dict:
     from . import bayes
     from .plots import consistent_set_plot
 
+    per_batch = args.batch * args.replicates  # one design per iteration: split over the Ray tasks
+    size = per_batch if executor is None else max(1, math.ceil(per_batch / executor.capacity))
     camp = Campaign(out / "campaign.sqlite", preset=None if factory is not None else preset,
-                    device=None if factory is not None else args.device, batch_size=args.batch * args.replicates,
-                    env_factory=factory, wall_limit=args.wall_limit, checkpoint_dir=out / "checkpoints")
+                    device=None if factory is not None else args.device, batch_size=size,
+                    env_factory=factory, wall_limit=args.wall_limit, checkpoint_dir=out / "checkpoints",
+                    executor=executor)
     try:
         res = bayes.calibrate(camp, target=target, target_sd=args.target_sd, batch=max(2, args.batch),
                               replicates=args.replicates, max_runs=args.max_runs, seed=args.seed)

@@ -41,7 +41,8 @@ class StudyOptions:
     ``verify_preset`` are names or :class:`~warpdem.scenarios.Preset` variants; ``verify_preset``
     (None: ``preset``) runs the verification and ``transfer_runs`` runs of the study's own optimum
     (:data:`~warpdem.study.STUDY_OPTIMUM`; 0: none). ``wall_limit`` (s for the whole call) and
-    ``checkpoint_dir`` (None: ``checkpoints`` in the output folder) run the campaign in pieces."""
+    ``checkpoint_dir`` (None: ``checkpoints`` in the output folder) run the campaign in pieces;
+    ``executor`` (a :class:`~calibration.ray_runner.RayRunner`) runs its batches as Ray tasks."""
 
     preset: object = "quick"
     device: str | None = None
@@ -61,6 +62,7 @@ class StudyOptions:
     transfer_runs: int = 0
     wall_limit: float | None = None
     checkpoint_dir: str | None = None
+    executor: object = None
 
 
 def _label(preset) -> str:
@@ -92,7 +94,7 @@ def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
     checkpoints = opts.checkpoint_dir if opts.checkpoint_dir is not None else out / "checkpoints"
     camp = Campaign(out / "campaign.sqlite", preset=opts.preset, device=opts.device, batch_size=opts.batch_size,
                     env_factory=opts.env_factory, rolling_arm=opts.rolling_arm, wall_limit=opts.wall_limit,
-                    checkpoint_dir=checkpoints)
+                    checkpoint_dir=checkpoints, executor=opts.executor)
     vcamp = camp
     try:
         # 1. screening
@@ -157,7 +159,7 @@ def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
             left = None if opts.wall_limit is None else max(camp.time_left(), 1e-9)
             vcamp = Campaign(out / "campaign_verify.sqlite", preset=opts.verify_preset, device=opts.device,
                              batch_size=opts.batch_size, rolling_arm=opts.rolling_arm, wall_limit=left,
-                             checkpoint_dir=checkpoints)
+                             checkpoint_dir=checkpoints, executor=opts.executor)
         print(f"verification ({opts.verification_runs} runs at preset {_label(vcamp.preset)})", flush=True)
         ver = vcamp.run(verify, "verification", seed=opts.seed + 30_000)
         angles = ver.sort_values("row")["angle"].to_numpy()
