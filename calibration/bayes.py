@@ -177,7 +177,7 @@ def calibrate(campaign, target: float = MEASURED_ANGLE, target_sd: float = 0.5, 
         best_mean = math.nan
         if best_unit is not None:  # the best guess ran as row 0 of this batch
             mine = runs.loc[runs["row"] == 0, "angle"].to_numpy()
-            best_mean, best_sd = float(mine.mean()), float(mine.std(ddof=1)) if len(mine) > 1 else math.nan
+            best_mean = float(mine.mean())
             history.append(Iteration(f"{name}/{i}", dict(zip(names, map(float, lo + best_unit * (hi - lo)))),
                                      predicted, predicted_sd, best_mean, spent))
         else:

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from calibration import bayes, designs, standin
+from calibration import bayes, standin
 from calibration.campaign import Campaign
 from calibration.pipeline import StudyOptions, reproduce_study
 from warpdem.scenarios import PRESETS
