@@ -75,6 +75,8 @@ class RayRunner:
             per = resources.get("GPU", 0.0) / num_gpus if num_gpus > 0 else resources.get("CPU", 1.0) / num_cpus
             capacity = max(1, int(per))
         if num_gpus > 0 and resources.get("GPU", 0.0) < num_gpus:
+            if self._started:
+                ray.shutdown()
             raise ValueError(f"num_gpus={num_gpus:g} a task, but the Ray cluster has {resources.get('GPU', 0.0):g} GPUs")
         self.capacity = int(capacity)
         self._remote = ray.remote(_task).options(num_cpus=self.num_cpus, num_gpus=self.num_gpus,

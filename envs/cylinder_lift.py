@@ -110,7 +110,8 @@ class CylinderLiftVectorEnv(VectorEnv):
         self._defaults = STUDY_SPACE.resolve(fixed, where="fixed")  # all eight; a step sets the action's
         self.param_names = self.space.names
         self.single_action_space = spaces.Box(self.space.low, self.space.high, dtype=np.float64)
-        self.single_observation_space = spaces.Box(0.0, 90.0, (1,), dtype=np.float32)
+        # a flank fit of a bed that is no pile (a handful of stems) can slope the other way: negative
+        self.single_observation_space = spaces.Box(-90.0, 90.0, (1,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._seeds: list[int] | None = None
@@ -250,7 +251,9 @@ class CylinderLiftEnv(gym.Env):
     ``to_physical`` convert to and from coded levels -1..+1; ``param_names`` lists the action's names.
 
     ## Observation
-    The pile angle in degrees (the mean over the replicates), ``Box(0, 90, (1,), float32)``; ``reset``
+    The pile angle in degrees (the mean over the replicates), ``Box(-90, 90, (1,), float32)``: a
+    negative angle is a free surface that rises outwards, a bed of too few stems to form a pile (the
+    measurement reports it as it is, unclipped); ``reset``
     returns 0 (a placeholder).
 
     ## Reward and episode end
@@ -285,7 +288,8 @@ class CylinderLiftEnv(gym.Env):
     seed and action give the same angle.
 
     ## Version history
-    v0: initial version (``replicates`` added without changing what k = 1 does).
+    v0: initial version (``replicates`` added without changing what k = 1 does; the observation's
+    lower bound widened from 0 to -90 deg, since the flank fit of a handful of stems can be negative).
     """
 
     metadata = {"render_modes": []}

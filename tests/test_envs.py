@@ -24,7 +24,7 @@ def test_registration_and_spaces():
     assert env.unwrapped.param_names == PARAMETER_NAMES
     np.testing.assert_allclose(env.action_space.low, [0.2, 50e6, 0.1, 0.2, 0.05, 0.4, 0.3, 0.2])
     np.testing.assert_allclose(env.action_space.high, [0.5, 90e6, 0.6, 0.6, 0.15, 0.8, 0.6, 0.4])
-    assert env.observation_space == gym.spaces.Box(0.0, 90.0, (1,), np.float32)
+    assert env.observation_space == gym.spaces.Box(-90.0, 90.0, (1,), np.float32)
     sub = _make(params=PARAMS, fixed={"stem_steel_rolling_friction": 0.26})
     assert sub.unwrapped.param_names == ("stem_stem_static_friction", "stem_stem_rolling_friction")
     np.testing.assert_allclose(sub.unwrapped.to_coded([0.4, 0.1]), [0.0, 0.0])
@@ -154,3 +154,17 @@ def test_a_replicate_is_the_run_of_its_seed_alone():
     single = alone.step(np.array([0.3, 0.08]))
     if DEVICE == "cpu":
         assert single[0][0] == np.float32(info["replicate_angles"][1])
+
+
+def test_a_bed_too_small_for_a_pile_gives_a_negative_angle_inside_the_observation_space():
+    """12 short stems (a tiny variant) at the study's first path step, seed 1: the flank fit slopes
+    the other way; the observation reports it unclipped, and it lies in the observation space."""
+    from warpdem.scenarios import preset_variant
+
+    env = CylinderLiftEnv(preset=preset_variant("tiny", ["stems=12"]), device=DEVICE, params=PARAMS + [
+        "stem_steel_rolling_friction"])
+    env.reset(seed=1)
+    obs, *_ = env.step(np.array([0.2, 0.05, 0.2]))
+    assert env.observation_space.contains(obs)
+    if DEVICE == "cpu":
+        assert obs[0] < 0  # -4.24 deg on the CPU (deterministic)
