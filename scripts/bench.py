@@ -60,6 +60,37 @@ def run_warpdem(device, worlds: int, stems: int, steps: int, warmup: int, seed: 
     return sim, spheres, elapsed, builds, used
 
 
+def bed_contacts(sim) -> dict:
+    """How much of the bed is in contact (all worlds, on the host): stems touching another stem,
+    stems touching a wall (floor or tube), stems touching nothing, and distinct stem-stem contacts
+    (touching body pairs) per stem. A bed still falling shows as many stems touching nothing."""
+    from scipy.spatial import cKDTree
+
+    model = sim.model
+    touching_stem = touching_wall = touching_nothing = stems = pairs = 0
+    for w, st in enumerate(sim.states(range(model.num_worlds))):
+        x, r, body = st.sphere_positions, st.sphere_radii, st.sphere_body
+        n = len(st.positions)
+        stems += n
+        with_stem = np.zeros(n, dtype=bool)
+        found = cKDTree(x).query_pairs(2.0 * float(r.max()), output_type="ndarray")
+        if len(found):
+            i, j = found[:, 0], found[:, 1]
+            hit = (body[i] != body[j]) & (np.linalg.norm(x[i] - x[j], axis=1) < r[i] + r[j])
+            bi, bj = body[i[hit]], body[j[hit]]
+            with_stem[bi] = with_stem[bj] = True
+            pairs += len({(min(a, b), max(a, b)) for a, b in zip(bi.tolist(), bj.tolist())})
+        with_wall = np.zeros(n, dtype=bool)
+        w0, w1 = model.world_wall_start_host[w], model.world_wall_start_host[w + 1]
+        for spec, origin in zip(model.wall_specs[w0:w1], sim.wall_origins(w)):
+            with_wall[body[spec.geometry.distance(x, origin) < r]] = True
+        touching_stem += int(with_stem.sum())
+        touching_wall += int(with_wall.sum())
+        touching_nothing += int((~with_stem & ~with_wall).sum())
+    return {"stems": stems, "touching_a_stem": touching_stem, "touching_a_wall": touching_wall,
+            "touching_nothing": touching_nothing, "stem_contacts_per_stem": 2.0 * pairs / max(stems, 1)}
+
+
 def run_example_dem(device, count: int, frames: int):
     """example_dem's kernels and frame loop at ``count`` spheres; returns sphere-steps/s."""
     from warp.examples.core import example_dem as ed
@@ -142,8 +173,16 @@ def main(argv=None) -> int:
     x = sim.state_arrays.sphere_x.numpy()
     r = sim.model.sphere_radius_host
     touching = int(np.count_nonzero(np.linalg.norm(x[i] - x[j], axis=1) < r[i] + r[j]))
-    print(f"contacts: {len(i) / spheres:.2f} listed neighbours and {touching / spheres:.2f} touching per sphere "
+    print(f"contacts: {len(i) / spheres:.2f} listed neighbours and {touching / spheres:.3f} touching per sphere "
           f"at the end")
+    bed = bed_contacts(sim)
+    free = bed["touching_nothing"] / bed["stems"]
+    print(f"bed: {bed['touching_a_stem']}/{bed['stems']} stems touch another stem, {bed['touching_a_wall']} a wall, "
+          f"{bed['touching_nothing']} ({free:.0%}) nothing; {bed['stem_contacts_per_stem']:.2f} stem-stem contacts per "
+          f"stem")
+    if free > 0.1:
+        print(f"warning: {free:.0%} of the stems touch nothing: the bed is still falling, so the timed steps see "
+              f"fewer contacts than a settled bed (raise --warmup, or resume a settled bed with --checkpoint)")
     if used is not None:
         print(f"device memory held by the run: {used / 2**20:.1f} MiB = {used / spheres:.0f} B/sphere")
     print(f"baseline: warp.examples.core.example_dem kernels, {spheres} spheres, {frames} frame(s) x 64 substeps, "

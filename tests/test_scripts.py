@@ -83,6 +83,8 @@ def test_bench_tiny(script, capsys):
     assert f"baseline: warp.examples.core.example_dem kernels, {spheres} spheres, 1 frame(s) x 64 substeps" in out
     listed, touching = map(float, re.search(r"contacts: ([\d.]+) listed neighbours and ([\d.]+) touching", out).groups())
     assert 0 <= touching <= listed
+    assert "bed: 0/3 stems touch another stem, 0 a wall, 3 (100%) nothing" in out  # one step: still in the air
+    assert "warning: 100% of the stems touch nothing: the bed is still falling" in out
     last = out.strip().splitlines()[-1]
     m = re.fullmatch(r"sphere-steps/s: (\S+)  baseline: (\S+)  ratio: (\S+)", last)
     assert m, last
@@ -91,6 +93,19 @@ def test_bench_tiny(script, capsys):
     assert ratio == pytest.approx(ours / base, rel=6e-3)  # printed to 4, 4 and 3 digits
     # the throughput is spheres x steps / time: the printed ms/step (3 decimals) brackets it
     assert spheres / ((ms + 5e-4) * 1e-3) * (1 - 6e-4) <= ours <= spheres / ((ms - 5e-4) * 1e-3) * (1 + 6e-4)
+
+
+def test_the_bench_tells_a_falling_bed_from_a_settled_one(script):
+    """bed_contacts against the bed's own geometry: laid 20 um above the floor, three stems touch
+    nothing; 4 ms later (free fall over 20 um takes 2.0 ms, the first bounce is over by 3 ms) each
+    touches the floor."""
+    bench = script("bench")
+    sim, *_ = bench.run_warpdem(DEVICE, 1, 3, 1, 0, 0)
+    assert bench.bed_contacts(sim) == {"stems": 3, "touching_a_stem": 0, "touching_a_wall": 0, "touching_nothing": 3,
+                                       "stem_contacts_per_stem": 0.0}
+    sim.step(int(4e-3 / sim.dt))
+    bed = bench.bed_contacts(sim)
+    assert bed["touching_a_wall"] == 3 and bed["touching_nothing"] == 0
 
 
 def test_scaling_tiny(script, tmp_path, capsys):
