@@ -365,6 +365,7 @@ def test_compare_calibration_tiny(script, tmp_path, capsys):
     assert doe["reached"] == (doe["error"] <= 0.1)
     stored = sqlite3.connect(out / "bayes_0" / "campaign.sqlite").execute("SELECT COUNT(*) FROM runs").fetchone()[0]
     assert bay["runs"] == stored and bay["reached"] == (bay["error"] <= 0.1)
+    assert bay["reached"] and bay["runs"] < doe["runs"]  # seed 0: 24 runs against the DOE path's 38
     assert "| bayes | " in text and "| doe | " in text
     with pytest.raises(SystemExit, match="--methods takes some of doe, bayes, optuna"):
         script("compare_calibration").main(["--stand-in", "--methods", "grid"])
