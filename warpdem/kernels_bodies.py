@@ -14,6 +14,7 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 from .kernels_status import NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS, raise_status
+from .kernels_walls import WallShape, wall_distance
 
 if TYPE_CHECKING:
     from .model import Model
@@ -21,8 +22,13 @@ if TYPE_CHECKING:
 
 #: threads summing one body's sphere forces (on CUDA; one on the CPU)
 BODY_BLOCK = 64
+#: walls of a world the body-level wall test covers (bits of ``body_wall_mask``); later walls are
+#: always checked sphere by sphere
+MASKED_WALLS = 31
+#: a body-level wall mask with every wall near (checked sphere by sphere)
+ALL_WALLS = -1
 
-__all__ = ["BODY_BLOCK", "activate_bodies", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
+__all__ = ["ALL_WALLS", "BODY_BLOCK", "MASKED_WALLS", "activate_bodies", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
            "launch_spheres_from_bodies", "spheres_from_bodies"]
 
 
@@ -100,13 +106,26 @@ def integrate_bodies(
     sphere_force: wp.array(dtype=wp.vec3f),
     sphere_torque: wp.array(dtype=wp.vec3f),
     sphere_rolling: wp.array(dtype=wp.float32),
+    world_wall_start: wp.array(dtype=wp.int32),
+    wall_shape: wp.array(dtype=WallShape),
+    wall_origin: wp.array(dtype=wp.vec3d),
+    wall_margin: wp.float64,
     body_x: wp.array(dtype=wp.vec3d),
     body_q: wp.array(dtype=wp.quatd),
     body_v: wp.array(dtype=wp.vec3d),
     body_w: wp.array(dtype=wp.vec3d),
+    body_wall_mask: wp.array(dtype=wp.int32),
 ):
     """Semi-implicit Euler for translation; Euler's equations with the gyroscopic term in the
     principal frame, then the rolling resistance, then q <- normalize(q + dt/2 (w, 0) q).
+
+    Then the body-level wall test for the next step: bit k of ``body_wall_mask`` is set unless the new
+    centre of mass lies farther than the body's extent + ``wall_margin`` + this step's displacement
+    |v| dt (m) from the world's wall k. A distance to a wall changes no faster than the point it is
+    measured from, so a clear bit means that no sphere of the body touches wall k in the next step
+    (the spheres sit at this pose then, the wall moves less than ``wall_margin``) and that none
+    touched it in this one (so its wall spring is already zero); ``sphere_contacts`` skips the walls
+    whose bit is clear, which changes no result.
 
     Launched tiled, one block per body: the block's threads sum strided parts of the body's
     spheres and a tile reduction adds the parts (a fixed order, so runs repeat exactly; on the CPU
@@ -157,6 +176,15 @@ def integrate_bodies(
     body_v[b] = v
     body_w[b] = w
     body_q[b] = q
+    world = body_world[b]
+    first = world_wall_start[world]
+    mask = wp.int32(ALL_WALLS)
+    reach = body_extent[b] + wall_margin + wp.length(v) * dt  # this step's motion: a wall left is still near
+    for wall in range(first, wp.min(world_wall_start[world + 1], first + MASKED_WALLS)):
+        _n, gap = wall_distance(wall_shape[wall], x, wall_origin[wall])
+        if wp.float64(gap) > reach:
+            mask = mask & ~(wp.int32(1) << wp.int32(wall - first))
+    body_wall_mask[b] = mask
 
 
 @wp.kernel
@@ -173,10 +201,13 @@ def activate_bodies(
     body_w: wp.array(dtype=wp.vec3d),
     body_active: wp.array(dtype=wp.int32),
     sphere_group: wp.array(dtype=wp.int32),
+    body_wall_mask: wp.array(dtype=wp.int32),
 ):
-    """Bring reserved bodies into the run: pose, velocity, and their spheres into their world's grid group."""
+    """Bring reserved bodies into the run: pose, velocity, and their spheres into their world's grid
+    group; every wall near until their first step."""
     k = wp.tid()
     b = ids[k]
+    body_wall_mask[b] = ALL_WALLS
     body_x[b] = com[k]
     body_q[b] = q[k]
     body_v[b] = v[k]
@@ -197,14 +228,16 @@ def launch_spheres_from_bodies(model: Model, state: State, soon: float, late: fl
               outputs=[s.sphere_x, s.sphere_x32, s.sphere_v, nl.rebuild])
 
 
-def launch_integrate_bodies(model: Model, state: State, dt: float, max_speed: float) -> None:
-    """One integration step of every body from its spheres' forces (a block of threads per body)."""
+def launch_integrate_bodies(model: Model, state: State, dt: float, max_speed: float, wall_margin: float) -> None:
+    """One integration step of every body from its spheres' forces (a block of threads per body),
+    and the body-level wall test of the next step (``wall_margin``, m; ``math.inf``: every wall near)."""
     m, s = model, state
     wp.launch_tiled(integrate_bodies, dim=[m.num_bodies], block_dim=BODY_BLOCK, device=m.device, inputs=[
         s.status, s.step, wp.float64(dt), wp.float64(max_speed), m.body_sphere_start, m.body_world,
         m.body_local, s.body_active, m.body_mass, m.body_inertia, m.body_extent, m.world_gravity,
-        s.sphere_force, s.sphere_torque, s.sphere_rolling,
-    ], outputs=[s.body_x, s.body_q, s.body_v, s.body_w])
+        s.sphere_force, s.sphere_torque, s.sphere_rolling, m.world_wall_start, m.wall_shape, s.wall_origin,
+        wp.float64(wall_margin),
+    ], outputs=[s.body_x, s.body_q, s.body_v, s.body_w, s.body_wall_mask])
 
 
 def launch_activate_bodies(model: Model, state: State, ids, coms, quats, velocities) -> None:
@@ -217,4 +250,5 @@ def launch_activate_bodies(model: Model, state: State, ids, coms, quats, velocit
         wp.array(np.asarray(quats), dtype=wp.quatd, device=d),
         wp.array(np.asarray(velocities), dtype=wp.vec3d, device=d),
         model.body_sphere_start, model.body_world,
-    ], outputs=[state.body_x, state.body_q, state.body_v, state.body_w, state.body_active, state.sphere_group])
+    ], outputs=[state.body_x, state.body_q, state.body_v, state.body_w, state.body_active, state.sphere_group,
+                state.body_wall_mask])

@@ -22,6 +22,7 @@ wp.set_module_options({"enable_backward": False})
 
 from .contact_law import hertz_mindlin, rolling_moment
 from .kernels_status import DEEP_OVERLAP, OK, raise_status
+from .kernels_bodies import MASKED_WALLS
 from .kernels_walls import WallShape, wall_distance
 
 if TYPE_CHECKING:
@@ -65,6 +66,7 @@ def sphere_contacts(
     body_mass: wp.array(dtype=wp.float64),
     body_local: wp.array(dtype=wp.int32),
     body_active: wp.array(dtype=wp.int32),
+    body_wall_mask: wp.array(dtype=wp.int32),
     # per-world material-pair tables, (world, material, material) flattened
     pair_e_star: wp.array(dtype=wp.float32),
     pair_g_star: wp.array(dtype=wp.float32),
@@ -147,8 +149,11 @@ def sphere_contacts(
         rolling += rolling_moment(pair_mu_r[k], fn, rolling_arm(pair_rolling_arm[k], arm, r_i, overlap))
 
     wall_first = world_wall_start[world]
+    near = body_wall_mask[b_i]
     for wall in range(wall_first, world_wall_start[world + 1]):
         slot = wall - wall_first
+        if slot < MASKED_WALLS and (near & (wp.int32(1) << wp.int32(slot))) == 0:
+            continue  # the body is far from this wall: no overlap, and its spring is already zero
         n, gap = wall_distance(wall_shape[wall], x_i, wall_origin[wall])
         overlap = r_i - gap
         if overlap <= 0.0:
@@ -206,7 +211,7 @@ def launch_sphere_contacts(model: Model, state: State, dt: float, overlap_limit:
     wp.launch(sphere_contacts, dim=m.num_spheres, device=m.device, inputs=[
         s.status, s.step, float(dt), float(overlap_limit), int(m.num_materials),
         s.sphere_x, s.sphere_v, m.sphere_radius, m.sphere_body, m.sphere_world, m.sphere_material,
-        s.body_x, s.body_w, m.body_mass, m.body_local, s.body_active,
+        s.body_x, s.body_w, m.body_mass, m.body_local, s.body_active, s.body_wall_mask,
         m.pair_e_star, m.pair_g_star, m.pair_beta, m.pair_mu_s, m.pair_mu_r, m.pair_rolling_arm,
         m.world_wall_start, m.wall_shape, s.wall_origin, s.wall_velocity, m.wall_material,
         nl.current, nl.order, nl.count, nl.nbr, nl.spring, nl.wall_spring,

@@ -130,6 +130,10 @@ class Simulation:
         self.state_arrays = State(self.model, capacity)
         self.spawner = Spawner(self.model)
         self.skin = skin_factor * self.model.min_radius
+        # the body-level wall test's margin: the walls' motion in a step (twice) and room for rounding
+        wall_speed = float(np.max(np.linalg.norm(self.model.wall_velocity0.numpy(), axis=1))) \
+            if self.model.num_walls else 0.0
+        self.wall_margin = 0.1 * self.model.min_radius + 2.0 * wall_speed * self.dt
         self._steps = 0
         self.cell_size = self.cell_size_factor * self.model.min_radius
         self.grid = wp.HashGrid(*self._grid_dims(), device=self.device)
@@ -342,7 +346,7 @@ class Simulation:
             if first:
                 launch_rebuild(m, s, self.grid, self.cell_size, self.skin)
             launch_sphere_contacts(m, s, self.dt, self.overlap_limit)
-            launch_integrate_bodies(m, s, self.dt, self.max_speed)
+            launch_integrate_bodies(m, s, self.dt, self.max_speed, self.wall_margin)
             launch_advance_clock(s)
 
     def _settle(self, launched: int) -> None:

@@ -8,6 +8,7 @@ import numpy as np
 import warp as wp
 
 from ._quat import quat_inverse, quat_multiply, quat_rotate
+from .kernels_bodies import ALL_WALLS
 from .model import Model
 
 __all__ = ["MAX_CAPACITY", "MAX_STEPS", "RUN_ARRAYS", "NeighborList", "State", "WorldState", "body_kinetic_energies",
@@ -108,6 +109,8 @@ class State:
         self.body_v = wp.array(ini["v"], dtype=wp.vec3d, device=d)
         self.body_w = wp.array(ini["w"], dtype=wp.vec3d, device=d)
         self.body_active = wp.array(model.initial_active, dtype=wp.int32, device=d)
+        # the body-level wall test of the next step (kernels_bodies.integrate_bodies): every wall near at first
+        self.body_wall_mask = wp.full(model.num_bodies, ALL_WALLS, dtype=wp.int32, device=d)
         self.sphere_group = wp.array(model.initial_sphere_group, dtype=wp.int32, device=d)
         n = model.num_spheres
         self.sphere_x = wp.zeros(n, dtype=wp.vec3d, device=d)
@@ -153,6 +156,7 @@ class State:
             self.neighbors = nl = NeighborList(nl.nbr.shape[2], capacity, nl.wall_spring.shape[1], nl.nbr.device)
         nl.assign_pairs(d["pair_i"], d["pair_j"], d["pair_spring"])
         nl.wall_spring.assign(d["wall_spring"])
+        self.body_wall_mask.fill_(ALL_WALLS)  # derived: every wall near until the next step's test
         self.status.zero_()
         self.needed.zero_()
 
