@@ -684,13 +684,14 @@ class Campaign:
                         break
                     planned = [by_key[k] for k in batch]
                     self._batches_started += 1
+                    t0 = time.perf_counter()
                     try:
                         ticket = runner.submit(self.env_factory, names, len(planned), fixed, [p.params for p in planned],
                                                [p.seed for p in planned], *self._limits())
                     except BaseException:
                         self._release_quietly(batch)
                         raise
-                    inflight[ticket] = (planned, time.perf_counter())
+                    inflight[ticket] = (planned, t0)
                     out_of_time = self.time_left() is not None and self.time_left() <= 0
                 if inflight:
                     ticket = runner.wait(list(inflight))

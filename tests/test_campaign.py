@@ -6,6 +6,7 @@ the subprocess tests use a stand-in env that sleeps in its step and logs every r
 """
 
 import json
+import re
 import os
 import signal
 import socket
@@ -439,3 +440,20 @@ def test_a_campaign_in_pieces_resumes_its_cut_off_batch_and_matches_one_run(tmp_
         assert list(res["angle"]) == list(ref["angle"])
     with pytest.raises(StoreSettingsError, match="preset 'tiny\\[stems=8\\]', this campaign has preset 'tiny'"):
         Campaign(store, preset="tiny", device=DEVICE, progress=False)
+
+
+def test_the_progress_line_times_the_batch(tmp_path, capsys):
+    class Slow(standin.StandInVectorEnv):
+        def _run(self, params, seeds):
+            time.sleep(0.3)
+            return super()._run(params, seeds)
+
+    class Factory(standin.StandInFactory):
+        def make(self, names, n, fixed):
+            return Slow(n, params=list(names), fixed=fixed, noise_sd=self.noise_sd)
+
+    camp = Campaign(tmp_path / "c.sqlite", env_factory=Factory(), batch_size=2, progress=True)
+    camp.run(_design(2), "path", seed=0)
+    camp.close()
+    took = float(re.search(r"path: 2/2 runs stored \(batch of 2 worlds in ([\d.]+) s\)", capsys.readouterr().out)[1])
+    assert took >= 0.3
