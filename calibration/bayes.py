@@ -8,17 +8,19 @@ assumed). Each iteration
 1. fits the GP to every run so far (each replicate its own observation);
 2. weighs a fixed Sobol set of candidate settings by the posterior of the coefficients given the
    measurement: a uniform prior on the ranges times the likelihood
-   ``N(target; mu(x), sigma_gp(x)^2 + target_sd^2)`` (the GP's own uncertainty included, so the
-   posterior never claims more than the runs show);
+   ``N(target; mu(x), sigma_f(x)^2 + target_sd^2)``, with ``sigma_f`` the GP's uncertainty of the
+   mean angle itself (its white-noise part, the pile-to-pile scatter, taken out), so the posterior
+   never claims more than the runs show and narrows as they accumulate;
 3. proposes a batch of ``batch`` settings: the posterior's most likely setting (the best guess) and
    ``batch - 1`` settings drawn from the posterior in proportion to weight x GP uncertainty, at least
    a minimum distance apart (where the consistent set is still uncertain);
 4. runs the batch as one design of the :class:`~calibration.campaign.Campaign` (``replicates``
    worlds per setting, all worlds of one vector-env step), so every run lands in the store.
 
-It stops when the best guess's replicate mean lies within ``tolerance`` of the target (default: the
-GP's estimate of one pile's replicate SD, at least ``target_sd``), or when ``max_runs`` runs are
-spent. The proposals are a deterministic function of the stored runs and the seed, so a killed or
+It stops when the best guess has run and both its replicate mean and the GP's mean angle there
+lie within ``tolerance`` of the target, with the GP's uncertainty there at most half the tolerance
+(default tolerance: the GP's estimate of one pile's replicate SD, at least ``target_sd``), so that
+one lucky pile does not end it; or when ``max_runs`` runs are spent. The proposals are a deterministic function of the stored runs and the seed, so a killed or
 paused calibration run again recomputes the same designs, finds their runs in the store and goes on
 where it stopped: the store is its state.
 
@@ -90,11 +92,25 @@ class BayesResult:
     history: list = field(default_factory=list)
 
     def summary(self) -> dict:
-        return {"target": self.target, "target_sd": self.target_sd, "params": list(self.params), "best": self.best,
-                "best_mean": self.best_mean, "best_sd": None if not math.isfinite(self.best_sd) else self.best_sd,
-                "converged": self.converged, "tolerance": self.tolerance, "runs": self.runs,
-                "replicate_sd": self.replicate_sd, "identified": self.identified.reset_index().to_dict("records"),
-                "history": [vars(h) for h in self.history]}
+        """The result as JSON-able data (undefined numbers as None)."""
+        return _json({"target": self.target, "target_sd": self.target_sd, "params": list(self.params),
+                      "best": self.best, "best_mean": self.best_mean, "best_sd": self.best_sd,
+                      "converged": self.converged, "tolerance": self.tolerance, "runs": self.runs,
+                      "replicate_sd": self.replicate_sd,
+                      "identified": self.identified.rename_axis("coefficient").reset_index().to_dict("records"),
+                      "history": [vars(h) for h in self.history]})
+
+
+def _json(v):
+    if isinstance(v, dict):
+        return {k: _json(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_json(x) for x in v]
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, np.bool_):
+        return bool(v)
+    return v
 
 
 def _gp(x: np.ndarray, y: np.ndarray, seed: int):
@@ -113,6 +129,13 @@ def _gp(x: np.ndarray, y: np.ndarray, seed: int):
     return gp, noise
 
 
+def _latent(gp, x: np.ndarray, noise: float) -> tuple[np.ndarray, np.ndarray]:
+    """The GP's mean angle at ``x`` and its SD without the white-noise part (the pile-to-pile
+    scatter ``noise``, deg): the uncertainty of the mean angle itself."""
+    mu, sd = gp.predict(x, return_std=True)
+    return mu, np.sqrt(np.maximum(sd ** 2 - noise ** 2, 0.0))
+
+
 def _check(target, target_sd, batch, replicates, max_runs, tolerance, params):
     from warpdem._checks import integer, real_in
 
@@ -120,7 +143,7 @@ def _check(target, target_sd, batch, replicates, max_runs, tolerance, params):
     target_sd = real_in("target_sd", target_sd, 0.0, 90.0, low_open=False, high_open=True, unit="deg")
     batch = integer("batch", batch, 2, 4096)
     replicates = integer("replicates", replicates, 1, 1024)
-    max_runs = integer("max_runs", max_runs, batch * replicates, 10 ** 6)
+    max_runs = integer("max_runs", max_runs, (batch + 1) * replicates, 10 ** 6)  # a best guess must run
     if tolerance is not None:
         tolerance = real_in("tolerance", tolerance, 0.0, 90.0, low_open=True, high_open=True, unit="deg")
     names = STUDY_SPACE.subset(list(params), where="params").names
@@ -141,6 +164,9 @@ def calibrate(campaign, target: float = MEASURED_ANGLE, target_sd: float = 0.5, 
     target, target_sd, batch, replicates, max_runs, tolerance_arg, names = _check(
         target, target_sd, batch, replicates, max_runs, tolerance, params)
     space = STUDY_SPACE.subset(names)
+    extra = sorted(set(ranges or {}) - set(names))
+    if extra:
+        raise ValueError(f"ranges names {', '.join(extra)}, which are not calibrated (params: {', '.join(names)})")
     ranges = {n: tuple(map(float, (ranges or {}).get(n, STUDY_SPACE.ranges[n]))) for n in names}
     for n, (lo, hi) in ranges.items():
         glo, ghi = STUDY_SPACE.ranges[n]
@@ -187,9 +213,12 @@ def calibrate(campaign, target: float = MEASURED_ANGLE, target_sd: float = 0.5, 
                     + (f", best guess {best_mean:.2f} deg (predicted {predicted:.2f} +- {predicted_sd:.2f})"
                        if best_unit is not None else ""))
             print(line, flush=True)
-        converged = best_unit is not None and abs(best_mean - target) <= tol
-        mu, sd = gp.predict(cand, return_std=True)
-        var = sd ** 2 + target_sd ** 2
+        mu, sd = _latent(gp, cand, noise)
+        converged = False
+        if best_unit is not None:
+            mu_b, sd_b = _latent(gp, best_unit[None, :], noise)
+            converged = bool(abs(best_mean - target) <= tol and abs(mu_b[0] - target) <= tol and sd_b[0] <= 0.5 * tol)
+        var = np.maximum(sd ** 2 + target_sd ** 2, 1e-12)
         logw = -0.5 * (mu - target) ** 2 / var - 0.5 * np.log(var)
         w = np.exp(logw - logw.max())
         w /= w.sum()
@@ -201,9 +230,11 @@ def calibrate(campaign, target: float = MEASURED_ANGLE, target_sd: float = 0.5, 
         best_unit, predicted, predicted_sd = cand[b], float(mu[b]), float(sd[b])
         chosen = [b]
         explore = w * sd
+        if not explore.sum() > 0:  # the GP sure everywhere: spread by the posterior alone
+            explore = w.copy()
         explore = explore / explore.sum()
         min_dist = 0.5 / batch ** (1.0 / d)
-        order = rng.choice(len(cand), size=min(len(cand), 50 * batch), replace=False, p=explore)
+        order = rng.choice(len(cand), size=min(int(np.count_nonzero(explore)), 50 * batch), replace=False, p=explore)
         for j in order:
             if len(chosen) == batch:
                 break

@@ -68,8 +68,8 @@ from warpdem.study import STUDY_SPACE
 
 from .designs import to_natural
 
-__all__ = ["RUN_FORMAT", "SCHEMA_VERSION", "Campaign", "CampaignPaused", "StoreSettingsError", "preset_settings",
-           "run_description", "run_key", "vector_env_factory"]
+__all__ = ["RUN_FORMAT", "SCHEMA_VERSION", "Campaign", "CampaignPaused", "StoreSettingsError", "WallClock",
+           "preset_settings", "run_batch", "run_description", "run_key", "vector_env_factory"]
 
 #: version of what a stored run means; part of every run key (bump it when that meaning changes)
 RUN_FORMAT = 1
@@ -125,6 +125,20 @@ _COLUMNS = [*STUDY_SPACE.names, "row", "replicate", "seed", "angle", "preset", "
 
 class StoreSettingsError(ValueError):
     """A campaign store opened with settings other than those it was filled with (or of an old schema)."""
+
+
+class WallClock:
+    """The wall-time budget of one call: ``limit`` s (None: none) from its creation, and how many
+    batches have started under it (the first may start whatever the time, so every call progresses)."""
+
+    def __init__(self, limit: float | None):
+        self.start, self.limit, self.batches = time.monotonic(), limit, 0
+
+    def elapsed(self) -> float:
+        return time.monotonic() - self.start
+
+    def left(self) -> float | None:
+        return None if self.limit is None else self.limit - self.elapsed()
 
 
 class CampaignPaused(Exception):
@@ -321,6 +335,8 @@ class Campaign:
             preset's); when given it is a convention of every run (in its key and the store's settings).
         wall_limit: seconds (from construction) after which the campaign stops with
             :class:`CampaignPaused` (see "In pieces" in the module's docstring); None: never.
+        clock: a :class:`WallClock` to share instead (another campaign's :attr:`clock`), so that the
+            campaigns of one call keep one deadline and one first batch; not with ``wall_limit``.
         checkpoint_dir: where a batch cut off by ``wall_limit`` saves its state, for an env with
             ``checkpoint_dir`` and ``wall_limit`` attributes (the real env); without it a batch in
             flight runs to its end and the campaign stops before the next.
@@ -335,16 +351,16 @@ class Campaign:
     def __init__(self, store, preset: str | None = None, device=None, batch_size: int = 16, fixed: dict | None = None,
                  progress: bool = True, env_factory: Callable | None = None, claim_timeout: float = 6 * 3600.0,
                  wait_timeout: float | None = None, poll_interval: float = 0.5, rolling_arm: str | None = None,
-                 wall_limit: float | None = None, checkpoint_dir=None, executor=None):
+                 wall_limit: float | None = None, checkpoint_dir=None, executor=None, clock: WallClock | None = None):
         from warpdem.scenarios import PRESETS, Preset
 
         for attr in ("capacity", "submit", "wait", "get", "cancel"):
             if executor is not None and not hasattr(executor, attr):
                 raise ValueError(f"executor must be None or a runner (calibration.ray_runner.RayRunner), got {executor!r}")
         self.executor = executor
-        self._started = time.monotonic()
-        self._batches_started = 0
-        self.wall_limit = _positive("wall_limit", wall_limit, allow_none=True)
+        if clock is not None and (not isinstance(clock, WallClock) or wall_limit is not None):
+            raise ValueError(f"clock must be another campaign's WallClock, given without wall_limit, got {clock!r}")
+        self.clock = clock if clock is not None else WallClock(_positive("wall_limit", wall_limit, allow_none=True))
         if checkpoint_dir is not None and (not isinstance(checkpoint_dir, (str, os.PathLike)) or not str(checkpoint_dir)):
             raise ValueError(f"checkpoint_dir must be a folder path or None, got {checkpoint_dir!r}")
         self.checkpoint_dir = checkpoint_dir
@@ -596,19 +612,26 @@ class Campaign:
                 self.db.execute(f"DELETE FROM claims WHERE owner = ? AND key IN ({','.join('?' * len(chunk))})",
                                 [self.owner, *chunk])
 
+    @property
+    def wall_limit(self) -> float | None:
+        return self.clock.limit
+
     def _elapsed(self) -> float:
-        return time.monotonic() - self._started
+        return self.clock.elapsed()
 
     def time_left(self) -> float | None:
         """Seconds left of ``wall_limit`` (negative once spent), or None without a limit."""
-        return None if self.wall_limit is None else self.wall_limit - self._elapsed()
+        return self.clock.left()
 
     def _limits(self) -> tuple:
         """(checkpoint_dir, wall_limit) for the next batch's env."""
         if self.checkpoint_dir is None:
             return None, None
         left = self.time_left()
-        return self.checkpoint_dir, None if left is None else max(left, 0.5 * self.wall_limit)
+        if left is None:
+            return self.checkpoint_dir, None
+        # the call's first batch gets half the limit at least, so that every call makes progress
+        return self.checkpoint_dir, max(left, 0.5 * self.wall_limit) if self.clock.batches == 0 else max(left, 1e-3)
 
     def _store(self, batch: list[_Planned], outcomes: list[dict]) -> None:
         """Store a computed batch and remove its claims, in one transaction; a batch that is not the
@@ -675,7 +698,7 @@ class Campaign:
         waiting_since, awaited = None, None
         try:
             while True:
-                out_of_time = self.time_left() is not None and self.time_left() <= 0 and self._batches_started > 0
+                out_of_time = self.time_left() is not None and self.time_left() <= 0 and self.clock.batches > 0
                 missing, busy = [], {}
                 while len(inflight) < runner.capacity and not out_of_time and not paused:
                     flying = {p.key for b, _ in inflight.values() for p in b}
@@ -683,11 +706,12 @@ class Campaign:
                     if not batch:
                         break
                     planned = [by_key[k] for k in batch]
-                    self._batches_started += 1
                     t0 = time.perf_counter()
+                    limits = self._limits()
+                    self.clock.batches += 1
                     try:
                         ticket = runner.submit(self.env_factory, names, len(planned), fixed, [p.params for p in planned],
-                                               [p.seed for p in planned], *self._limits())
+                                               [p.seed for p in planned], *limits)
                     except BaseException:
                         self._release_quietly(batch)
                         raise
@@ -705,7 +729,11 @@ class Campaign:
                         self._release_quietly([p.key for p in planned])
                         paused.append(outcome.checkpoint)
                         continue
-                    self._store(planned, outcome)
+                    try:
+                        self._store(planned, outcome)
+                    except BaseException:  # a batch refused whole: its runs are free again
+                        self._release_quietly([p.key for p in planned])
+                        raise
                     waiting_since = None
                     if self.progress:
                         done = len(self._present(keys))
@@ -715,7 +743,7 @@ class Campaign:
                 present = self._present(keys)
                 if len(present) == len(keys):
                     break
-                if paused or out_of_time:
+                if paused or (self.time_left() is not None and self.time_left() <= 0):  # waiting counts too
                     raise CampaignPaused(name, len(present), len(keys), self._elapsed(),
                                          paused[0] if paused else None)
                 if waiting_since is None or len(missing) < awaited:
@@ -729,9 +757,9 @@ class Campaign:
                                        f"wait_timeout = {self.wait_timeout:g} s")
                 time.sleep(self.poll_interval)
         except BaseException:
+            runner.cancel(list(inflight))  # first, so that no cancelled batch runs on once its runs are free
             for planned, _ in inflight.values():
                 self._release_quietly([p.key for p in planned])
-            runner.cancel(list(inflight))
             raise
         return self._frame([(p.row, p.replicate, p.key) for p in plan])
 

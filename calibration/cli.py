@@ -53,8 +53,9 @@ def calibrate_command(args) -> int:
         raise SystemExit(f"warpdem calibrate: --target must lie in (0, 90) deg, got {target}")
     if args.replicates < 1:
         raise SystemExit(f"warpdem calibrate: --replicates must be >= 1, got {args.replicates}")
-    if args.batch < 1:
-        raise SystemExit(f"warpdem calibrate: --batch must be >= 1, got {args.batch}")
+    if args.batch < (2 if args.method == "bayes" else 1):
+        raise SystemExit(f"warpdem calibrate: --batch must be >= {2 if args.method == 'bayes' else 1} for "
+                         f"{args.method}, got {args.batch}")
     if args.stand_in and args.override:
         raise SystemExit("warpdem calibrate: --stand-in runs no preset: --override does not apply")
     try:
@@ -96,6 +97,8 @@ def calibrate_command(args) -> int:
     except CampaignPaused as e:
         print(f"warpdem calibrate: paused: {e}")
         return 3
+    except ValueError as e:  # a setting out of range (named by the check that refused it)
+        raise SystemExit(f"warpdem calibrate: {e}") from None
     finally:
         if executor is not None:
             executor.shutdown()
@@ -114,7 +117,7 @@ def _bayes(args, out: Path, target: float, factory, preset, Campaign, executor=N
                     env_factory=factory, wall_limit=args.wall_limit, checkpoint_dir=out / "checkpoints",
                     executor=executor)
     try:
-        res = bayes.calibrate(camp, target=target, target_sd=args.target_sd, batch=max(2, args.batch),
+        res = bayes.calibrate(camp, target=target, target_sd=args.target_sd, batch=args.batch,
                               replicates=args.replicates, max_runs=args.max_runs, seed=args.seed)
         runs = [camp.results(h.design) for h in res.history]
     finally:
@@ -127,7 +130,7 @@ def _bayes(args, out: Path, target: float, factory, preset, Campaign, executor=N
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     ident = res.identified
     lines = [f"# Bayesian calibration: target angle of repose {target:g} +- {args.target_sd:g} deg", "",
-             f"Preset `{camp.preset}`, {args.replicates} replicate(s) per setting, batches of {max(2, args.batch)} "
+             f"Preset `{camp.preset}`, {args.replicates} replicate(s) per setting, batches of {args.batch} "
              f"settings, budget {args.max_runs} runs, seed {args.seed}. Every run went through the campaign store "
              "`campaign.sqlite` (run the command again to resume).", "",
              f"{'Converged' if res.converged else 'Not converged'} after {res.runs} runs: best guess "

@@ -155,11 +155,10 @@ def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
         # 5. verification
         verify = pd.DataFrame([solution["coded"]] * opts.verification_runs, columns=chosen)
         verify.attrs["factors"] = ranges
-        if separate:
-            left = None if opts.wall_limit is None else max(camp.time_left(), 1e-9)
+        if separate:  # the same deadline as the design stages (one clock for the call)
             vcamp = Campaign(out / "campaign_verify.sqlite", preset=opts.verify_preset, device=opts.device,
-                             batch_size=opts.batch_size, rolling_arm=opts.rolling_arm, wall_limit=left,
-                             checkpoint_dir=checkpoints, executor=opts.executor)
+                             batch_size=opts.batch_size, rolling_arm=opts.rolling_arm, checkpoint_dir=checkpoints,
+                             executor=opts.executor, clock=camp.clock)
         print(f"verification ({opts.verification_runs} runs at preset {_label(vcamp.preset)})", flush=True)
         ver = vcamp.run(verify, "verification", seed=opts.seed + 30_000)
         angles = ver.sort_values("row")["angle"].to_numpy()

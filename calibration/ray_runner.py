@@ -17,6 +17,7 @@ Needs Ray (``pip install warpdem[ray]``).
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 __all__ = ["RayRunner"]
 
@@ -71,8 +72,10 @@ class RayRunner:
             ray.init(address=address, include_dashboard=False, log_to_driver=False, **dict(init or {}))
         self.num_cpus, self.num_gpus, self.max_retries = float(num_cpus), float(num_gpus), max_retries
         resources = ray.cluster_resources()
-        if capacity is None:
-            per = resources.get("GPU", 0.0) / num_gpus if num_gpus > 0 else resources.get("CPU", 1.0) / num_cpus
+        if capacity is None:  # as many tasks as the cluster runs at once (by its CPUs and, for GPU tasks, GPUs)
+            per = resources.get("CPU", 1.0) / num_cpus
+            if num_gpus > 0:
+                per = min(per, resources.get("GPU", 0.0) / num_gpus)
             capacity = max(1, int(per))
         if num_gpus > 0 and resources.get("GPU", 0.0) < num_gpus:
             if self._started:
@@ -92,7 +95,7 @@ class RayRunner:
     def submit(self, factory, names, n, fixed, params, seeds, checkpoint_dir, wall_limit):
         """Start one batch: ``factory(names, n, fixed)`` makes its env in the worker."""
         return self._remote.remote(self._factory_for(factory), names, n, fixed, params, seeds,
-                                   None if checkpoint_dir is None else str(checkpoint_dir), wall_limit)
+                                   None if checkpoint_dir is None else str(Path(checkpoint_dir).resolve()), wall_limit)
 
     def wait(self, tickets):
         done, _ = self._ray.wait(tickets, num_returns=1)

@@ -17,7 +17,8 @@ target; the count is the simulations spent until then:
   |angle - target|; the runs until any run lay within the tolerance (optimistic: a lucky run
   counts). Needs ``pip install optuna``.
 
-Every run goes through a campaign store (one per method and seed under ``--out``). Prints a table
+Trial t starts at seed 100,000 t, so no two trials share a pile. Every run goes through a
+campaign store (one per method and trial under ``--out``). Prints a table
 (per method: how often it reached the target, mean and median runs, mean |error| of its final
 recommendation) and writes ``OUT/compare.json``.
 
@@ -104,6 +105,9 @@ def _optuna(args, seed, out):
 
 
 METHODS = {"doe": _doe, "bayes": _bayes, "optuna": _optuna}
+#: the first seeds of consecutive trials lie this far apart, so that no two trials share a run seed
+#: (each method's runs of one trial use seeds below its first + 50,000)
+SEED_SPACING = 100_000
 
 
 def main(argv=None) -> int:
@@ -138,7 +142,7 @@ def main(argv=None) -> int:
         for seed in range(args.seeds):
             where = out / f"{m}_{seed}"
             where.mkdir(parents=True, exist_ok=True)
-            r = METHODS[m](args, seed, where)
+            r = METHODS[m](args, SEED_SPACING * seed, where)  # trials on disjoint run seeds
             rows.append({"method": m, "seed": seed, **r})
             print(f"  {m} seed {seed}: {'reached' if r['reached'] else 'not reached'} after {r['runs']} runs "
                   f"(|error| {r['error']:.3f} deg)", flush=True)

@@ -73,7 +73,8 @@ def test_bayes_refuses_bad_input(tmp_path):
     camp = _camp(tmp_path / "c.sqlite")
     for kw, msg in [({"target": 95}, r"target must lie in \(0, 90\) deg, got 95"),
                     ({"batch": 1}, r"batch must lie in \[2, 4096\]"),
-                    ({"max_runs": 4, "batch": 8}, r"max_runs must lie in \[8, 1000000\]"),
+                    ({"max_runs": 8, "batch": 8}, r"max_runs must lie in \[9, 1000000\]"),  # a best guess must run
+                    ({"ranges": {"stem_poisson": (0.2, 0.3)}}, "ranges names stem_poisson, which are not calibrated"),
                     ({"params": ["colour"]}, "unknown parameter 'colour'"),
                     ({"ranges": {"stem_stem_static_friction": (0.1, 0.3)}},
                      r"ranges\['stem_stem_static_friction'\] must be \(low, high\) with 0.2 <= low < high <= 0.6"),
@@ -109,3 +110,19 @@ def test_the_command_line_calibrates_by_either_path(tmp_path, capsys):
                       (["--override", "stems=x"], "stems takes an integer")]:
         with pytest.raises(SystemExit, match=msg):
             cli.main(["calibrate", "bayes", "--out", str(tmp_path / "x")] + argv)
+
+
+
+def test_a_sharp_posterior_and_a_noiseless_response_do_not_break_the_proposals(tmp_path):
+    """No noise and no measurement uncertainty: the posterior weights underflow to zero almost
+    everywhere; the proposals still come, the answer is the target, and undefined numbers are None
+    in the summary (valid JSON)."""
+    import json
+
+    camp = Campaign(tmp_path / "c.sqlite", env_factory=standin.env_factory(0.0), progress=False)
+    r = bayes.calibrate(camp, target_sd=0.0, batch=6, max_runs=30, seed=1, progress=False)
+    assert abs(known_response(r.best) - MEASURED_ANGLE) < 0.05
+    text = json.dumps(r.summary(), allow_nan=False)
+    assert json.loads(text)["history"][0]["predicted"] is None
+    assert [d["coefficient"] for d in r.summary()["identified"]] == list(r.params)
+    camp.close()

@@ -457,3 +457,41 @@ def test_the_progress_line_times_the_batch(tmp_path, capsys):
     camp.close()
     took = float(re.search(r"path: 2/2 runs stored \(batch of 2 worlds in ([\d.]+) s\)", capsys.readouterr().out)[1])
     assert took >= 0.3
+
+
+def test_a_batch_the_store_refuses_releases_its_claims(tmp_path):
+    class Lying(standin.StandInVectorEnv):
+        def step(self, actions):
+            out = super().step(actions)
+            out[4]["seed"] = out[4]["seed"] + 1  # the env says it ran other seeds
+            return out
+
+    class Factory(standin.StandInFactory):
+        def make(self, names, n, fixed):
+            return Lying(n, params=list(names), fixed=fixed, noise_sd=self.noise_sd)
+
+    store = tmp_path / "c.sqlite"
+    camp = Campaign(store, env_factory=Factory(), batch_size=2, progress=False)
+    with pytest.raises(RuntimeError, match="not the run it was asked for"):
+        camp.run(_design(4), "path", seed=0)
+    camp.close()
+    assert _count(store, "runs") == 0 and _count(store, "claims") == 0
+
+
+def test_the_wall_limit_holds_while_waiting_for_other_runners(tmp_path):
+    """Every missing run claimed by a live runner: a campaign with a wall limit pauses at its limit
+    instead of waiting (for wait_timeout or for ever)."""
+    from calibration.campaign import CampaignPaused
+
+    store = tmp_path / "c.sqlite"
+    first, _ = _stand_in(store, batch_size=4)
+    keys = [p.key for p in first._plan(_design(4), 1, 0)[1]]
+    first._register(_design(4), "path", *first._plan(_design(4), 1, 0), 1, 0)
+    first._claim(keys)  # a live runner (this process, another owner) holds every run
+    waiting, _ = _stand_in(store, batch_size=4, wall_limit=0.3, wait_timeout=30, poll_interval=0.05)
+    t0 = time.monotonic()
+    with pytest.raises(CampaignPaused, match=r"0/4 runs stored"):
+        waiting.run(_design(4), "path", seed=0)
+    assert time.monotonic() - t0 < 5
+    waiting.close()
+    first.close()

@@ -152,8 +152,9 @@ def sphere_contacts(
     near = body_wall_mask[b_i]
     for wall in range(wall_first, world_wall_start[world + 1]):
         slot = wall - wall_first
-        if slot < MASKED_WALLS and (near & (wp.int32(1) << wp.int32(slot))) == 0:
-            continue  # the body is far from this wall: no overlap, and its spring is already zero
+        if slot < MASKED_WALLS:  # nested, so that no shift reaches 32 bits
+            if (near & (wp.int32(1) << wp.int32(slot))) == 0:
+                continue  # the body is far from this wall: no overlap, and its spring is already zero
         n, gap = wall_distance(wall_shape[wall], x_i, wall_origin[wall])
         overlap = r_i - gap
         if overlap <= 0.0:

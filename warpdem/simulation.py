@@ -20,7 +20,7 @@ import warp as wp
 from ._checks import integer, real_in, sequence, time_or_never, warp_device
 from .energy import EnergyBudget
 from .errors import ContactCapacityError, SimulationError
-from .kernels_bodies import launch_integrate_bodies, launch_spheres_from_bodies
+from .kernels_bodies import ALL_WALLS, launch_integrate_bodies, launch_spheres_from_bodies
 from .kernels_contact import launch_sphere_contacts
 from .kernels_neighbors import launch_rebuild
 from .kernels_status import (CONTACT_OVERFLOW, DEEP_OVERLAP, NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS,
@@ -272,6 +272,7 @@ class Simulation:
             host = arr.numpy()
             host[k] = v
             arr.assign(host)
+        s.body_wall_mask.fill_(ALL_WALLS)  # a rewritten past makes the wall jump: test every wall afresh
 
     def kinetic_energy(self) -> np.ndarray:
         """Kinetic energy (translation and rotation) of each world, J."""

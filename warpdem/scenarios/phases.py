@@ -75,8 +75,8 @@ class WorldPhases:
                 self._end(t, "tube clear" if clear else "time limit", "settle")
                 return STOP_LIFT
         elif self.phase == "settle":
-            if pr.settle_until is not None:
-                reason = "total time" if t >= pr.settle_until else None
+            if pr.settle_until is not None:  # at that time, but never shorter than min_phase_time
+                reason = "total time" if t >= pr.settle_until and elapsed >= pr.min_phase_time else None
             else:
                 reason = "at rest" if at_rest else "time limit" if elapsed >= pr.settle_time_limit else None
             if reason is not None:

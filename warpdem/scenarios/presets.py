@@ -70,6 +70,17 @@ class Preset:
     settle_until: float | None = None
 
     def __post_init__(self):
+        for f in dataclasses.fields(self):  # every number: finite and positive (a speed may be 0)
+            v, kind = getattr(self, f.name), str(f.type).replace(" ", "")
+            if v is None or kind in ("str", "str|None", "bool") or f.name == "settle_until":  # that one: below
+                continue
+            if kind.startswith("int"):
+                if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                    raise ValueError(f"{f.name} must be an integer >= 1, got {v!r}")
+            elif f.name == "fill_velocity":
+                real_in(f.name, v, 0.0, 1e6, low_open=False, high_open=False, unit="m/s")
+            else:
+                real_in(f.name, v, 0.0, 1e12, low_open=True, high_open=False)
         if self.measure_method not in METHODS:
             raise ValueError(f"measure_method must be one of {', '.join(METHODS)}, got {self.measure_method!r}")
         if self.rolling_arm not in ROLLING_ARMS:
@@ -109,6 +120,10 @@ def preset_variant(preset: str | Preset, overrides: Iterable[str]) -> Preset:
     each value read by the field's type: ``stems=250``, ``stem_stagger=false``, ``stem_rings=none``)
     applied and named after them, e.g. ``paper[stiffness_scale=0.1]``. The stem template is built
     once, so a template the overrides make impossible is refused here."""
+    if isinstance(preset, str) and preset not in PRESETS:
+        raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {preset!r}")
+    if not isinstance(preset, (str, Preset)):
+        raise ValueError(f"preset must be a preset name or a Preset, got {preset!r}")
     pr = PRESETS[preset] if isinstance(preset, str) else preset
     fields = {f.name: f for f in dataclasses.fields(pr) if f.name != "name"}
     changes = {}
@@ -123,7 +138,7 @@ def preset_variant(preset: str | Preset, overrides: Iterable[str]) -> Preset:
         changes[key] = _parse_field(fields[key], value)
     if not changes:
         return pr
-    label = ",".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in changes.items())
+    label = ",".join(f"{k}={v!r}" if isinstance(v, float) else f"{k}={v}" for k, v in changes.items())  # exact
     variant = dataclasses.replace(pr, name=f"{pr.name}[{label}]", **changes)
     from .cylinder_lift import stem_template
     try:
