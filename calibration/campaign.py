@@ -300,6 +300,9 @@ class _LocalRunner:
     def wait(self, tickets):
         return tickets[0]
 
+    def ready(self, tickets):
+        return list(tickets)  # in-process batches are done when submitted
+
     def get(self, ticket):
         return ticket.outcome
 
@@ -354,7 +357,7 @@ class Campaign:
                  wall_limit: float | None = None, checkpoint_dir=None, executor=None, clock: WallClock | None = None):
         from warpdem.scenarios import PRESETS, Preset
 
-        for attr in ("capacity", "submit", "wait", "get", "cancel"):
+        for attr in ("capacity", "submit", "wait", "ready", "get", "cancel"):
             if executor is not None and not hasattr(executor, attr):
                 raise ValueError(f"executor must be None or a runner (calibration.ray_runner.RayRunner), got {executor!r}")
         self.executor = executor
@@ -667,6 +670,19 @@ class Campaign:
             warnings.warn(f"run {key[:12]} was computed twice (a claim taken over from a runner still running?): "
                           f"kept the first angle {kept:.4f}, this one gave {new:.4f}", stacklevel=4)
 
+    def _keep_finished(self, runner, inflight: dict) -> None:
+        """Store the in-flight batches that have already finished (before a failure ends the run);
+        those that fail too are left to the caller's release."""
+        for ticket in runner.ready(list(inflight)):
+            planned, _ = inflight[ticket]
+            try:
+                outcome = runner.get(ticket)
+                if not isinstance(outcome, _Paused):
+                    self._store(planned, outcome)
+                    del inflight[ticket]
+            except Exception:  # noqa: BLE001 - this batch failed as well: its claims go with the rest
+                pass
+
     def _release_quietly(self, keys: list[str]) -> None:
         try:
             self._release(keys)
@@ -724,6 +740,7 @@ class Campaign:
                         outcome = runner.get(ticket)
                     except BaseException:
                         self._release_quietly([p.key for p in planned])
+                        self._keep_finished(runner, inflight)  # batches already done are not lost with it
                         raise
                     if isinstance(outcome, _Paused):
                         self._release_quietly([p.key for p in planned])

@@ -101,6 +101,11 @@ class RayRunner:
         done, _ = self._ray.wait(tickets, num_returns=1)
         return done[0]
 
+    def ready(self, tickets):
+        """The tickets whose tasks have finished, without waiting."""
+        done, _ = self._ray.wait(list(tickets), num_returns=len(tickets), timeout=0)
+        return done
+
     def get(self, ticket):
         return self._ray.get(ticket)
 

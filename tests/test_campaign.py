@@ -495,3 +495,43 @@ def test_the_wall_limit_holds_while_waiting_for_other_runners(tmp_path):
     assert time.monotonic() - t0 < 5
     waiting.close()
     first.close()
+
+
+def test_batches_finished_beside_a_failed_one_are_stored(tmp_path):
+    """A runner with two batches in flight whose first fails while the second has finished: the
+    finished one is stored, the failed one's claims released, and the error raised."""
+    from calibration.campaign import run_batch
+
+    class Ticket:
+        def __init__(self, fails, outcome):
+            self.fails, self.outcome = fails, outcome
+
+    class TwoAtOnce:
+        capacity = 2
+
+        def submit(self, factory, names, n, fixed, params, seeds, checkpoint_dir, wall_limit):
+            return Ticket(3 in seeds, run_batch(factory(names, n, fixed), params, seeds))
+
+        def wait(self, tickets):  # the failed batch is reported first
+            return next((t for t in tickets if t.fails), tickets[0])
+
+        def ready(self, tickets):
+            return list(tickets)
+
+        def get(self, ticket):
+            if ticket.fails:
+                raise ValueError("the batch failed")
+            return ticket.outcome
+
+        def cancel(self, tickets):
+            pass
+
+    store = tmp_path / "c.sqlite"
+    camp = Campaign(store, env_factory=standin.env_factory(), batch_size=2, progress=False, executor=TwoAtOnce())
+    with pytest.raises(ValueError, match="the batch failed"):
+        camp.run(_design(4), "path", seed=3)
+    camp.close()
+    db = sqlite3.connect(store)
+    assert sorted(s for (s,) in db.execute("SELECT seed FROM runs")) == [5, 6]  # the finished batch
+    assert db.execute("SELECT COUNT(*) FROM claims").fetchone()[0] == 0
+    db.close()
