@@ -80,3 +80,22 @@ def rod_stack_scene(count, seed, restitution=0.4, friction=0.5, rolling=0.05, ra
     scene.add_particles(rod(radius=radius), "glass", positions=pos, orientations=q, velocities=vel,
                         angular_velocities=rng.uniform(-5, 5, (count, 3)))
     return scene
+
+
+def slow_stand_in_factory(delay: float):
+    """A campaign env factory of stand-in envs whose every batch takes ``delay`` s more (for tests of
+    timing: progress lines, wall limits)."""
+    import time
+
+    from calibration import standin
+
+    class Slow(standin.StandInVectorEnv):
+        def _run(self, params, seeds):
+            time.sleep(delay)
+            return super()._run(params, seeds)
+
+    class Factory(standin.StandInFactory):
+        def make(self, names, n, fixed):
+            return Slow(n, params=list(names), fixed=fixed, noise_sd=self.noise_sd)
+
+    return Factory()

@@ -443,16 +443,9 @@ def test_a_campaign_in_pieces_resumes_its_cut_off_batch_and_matches_one_run(tmp_
 
 
 def test_the_progress_line_times_the_batch(tmp_path, capsys):
-    class Slow(standin.StandInVectorEnv):
-        def _run(self, params, seeds):
-            time.sleep(0.3)
-            return super()._run(params, seeds)
+    from helpers import slow_stand_in_factory
 
-    class Factory(standin.StandInFactory):
-        def make(self, names, n, fixed):
-            return Slow(n, params=list(names), fixed=fixed, noise_sd=self.noise_sd)
-
-    camp = Campaign(tmp_path / "c.sqlite", env_factory=Factory(), batch_size=2, progress=True)
+    camp = Campaign(tmp_path / "c.sqlite", env_factory=slow_stand_in_factory(0.3), batch_size=2, progress=True)
     camp.run(_design(2), "path", seed=0)
     camp.close()
     took = float(re.search(r"path: 2/2 runs stored \(batch of 2 worlds in ([\d.]+) s\)", capsys.readouterr().out)[1])

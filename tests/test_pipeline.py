@@ -7,7 +7,6 @@ tiny preset takes about 16 minutes on the CPU, too long for the suite.
 """
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -15,6 +14,7 @@ import pytest
 from calibration import pipeline, standin
 from calibration.campaign import Campaign, CampaignPaused
 from calibration.standin import LABEL, SIGNIFICANT, known_response
+from helpers import slow_stand_in_factory
 
 
 def test_study_pipeline_finds_the_factors_and_the_setting(tmp_path):
@@ -109,16 +109,6 @@ def test_a_store_never_mixes_stand_in_and_simulated_runs(tmp_path):
         pipeline.reproduce_study(tmp_path / "out", pipeline.StudyOptions(preset="tiny", env_factory=standin.env_factory()))
 
 
-class _SlowEnv(standin.StandInVectorEnv):
-    def _run(self, params, seeds):
-        time.sleep(0.3)
-        return super()._run(params, seeds)
-
-
-class _SlowFactory(standin.StandInFactory):
-    def make(self, param_names, num_envs, fixed):
-        return _SlowEnv(num_envs, params=list(param_names), fixed=fixed, noise_sd=self.noise_sd)
-
 
 def test_a_campaign_run_in_pieces_ends_as_one_run_and_runs_nothing_twice(tmp_path):
     """Each call stops at its wall limit (CampaignPaused); calls repeated until the campaign ends give
@@ -126,7 +116,7 @@ def test_a_campaign_run_in_pieces_ends_as_one_run_and_runs_nothing_twice(tmp_pat
     study's own optimum."""
     one = pipeline.reproduce_study(tmp_path / "one", pipeline.StudyOptions(
         preset=LABEL, batch_size=8, env_factory=standin.env_factory(), transfer_runs=2))
-    factory = _SlowFactory()
+    factory = slow_stand_in_factory(0.3)
     opts = dict(preset=LABEL, batch_size=8, env_factory=factory, transfer_runs=2, wall_limit=0.4)
     pauses = 0
     while True:
