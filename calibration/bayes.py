@@ -41,6 +41,7 @@ import numpy as np
 import pandas as pd
 from scipy.stats import qmc
 
+from warpdem.identity import json_safe
 from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
 
 from .study_tables import BBD_NAMES
@@ -93,24 +94,12 @@ class BayesResult:
 
     def summary(self) -> dict:
         """The result as JSON-able data (undefined numbers as None)."""
-        return _json({"target": self.target, "target_sd": self.target_sd, "params": list(self.params),
-                      "best": self.best, "best_mean": self.best_mean, "best_sd": self.best_sd,
-                      "converged": self.converged, "tolerance": self.tolerance, "runs": self.runs,
-                      "replicate_sd": self.replicate_sd,
-                      "identified": self.identified.rename_axis("coefficient").reset_index().to_dict("records"),
-                      "history": [vars(h) for h in self.history]})
-
-
-def _json(v):
-    if isinstance(v, dict):
-        return {k: _json(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_json(x) for x in v]
-    if isinstance(v, (float, np.floating)):
-        return float(v) if math.isfinite(v) else None
-    if isinstance(v, np.bool_):
-        return bool(v)
-    return v
+        return json_safe({"target": self.target, "target_sd": self.target_sd, "params": list(self.params),
+                          "best": self.best, "best_mean": self.best_mean, "best_sd": self.best_sd,
+                          "converged": self.converged, "tolerance": self.tolerance, "runs": self.runs,
+                          "replicate_sd": self.replicate_sd,
+                          "identified": self.identified.rename_axis("coefficient").reset_index().to_dict("records"),
+                          "history": [vars(h) for h in self.history]})
 
 
 def _gp(x: np.ndarray, y: np.ndarray, seed: int):

@@ -7,7 +7,6 @@ warpdem simulation (one set of kernel launches); :class:`CylinderLiftEnv` is the
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -22,7 +21,7 @@ from pathlib import Path
 
 from warpdem._checks import integer, output_path, real_array, real_in, sequence, warp_device
 from warpdem.identity import digest
-from warpdem.scenarios import Preset, cylinder_lift_batch
+from warpdem.scenarios import Preset, cylinder_lift_batch, preset_variant
 from warpdem.materials import ROLLING_ARMS
 from warpdem.replicates import summarize
 from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
@@ -214,8 +213,7 @@ class CylinderLiftVectorEnv(VectorEnv):
         the :class:`~warpdem.scenarios.cylinder_lift.PileResult` of each."""
         preset = self.preset_config
         if self.rolling_arm is not None and self.rolling_arm != preset.rolling_arm:
-            preset = dataclasses.replace(preset, name=f"{preset.name}[rolling_arm={self.rolling_arm}]",
-                                         rolling_arm=self.rolling_arm)
+            preset = preset_variant(preset, [f"rolling_arm={self.rolling_arm}"])
         path = None
         if self.checkpoint_dir is not None:
             Path(self.checkpoint_dir).mkdir(parents=True, exist_ok=True)

@@ -64,7 +64,7 @@ def bed_contacts(sim) -> dict:
     """How much of the bed is in contact (all worlds, on the host): stems touching another stem,
     stems touching a wall (floor or tube), stems touching nothing, and distinct stem-stem contacts
     (touching body pairs) per stem. A bed still falling shows as many stems touching nothing."""
-    from scipy.spatial import cKDTree
+    from warpdem.overlaps import touching_pairs
 
     model = sim.model
     touching_stem = touching_wall = touching_nothing = stems = pairs = 0
@@ -73,13 +73,10 @@ def bed_contacts(sim) -> dict:
         n = len(st.positions)
         stems += n
         with_stem = np.zeros(n, dtype=bool)
-        found = cKDTree(x).query_pairs(2.0 * float(r.max()), output_type="ndarray")
-        if len(found):
-            i, j = found[:, 0], found[:, 1]
-            hit = (body[i] != body[j]) & (np.linalg.norm(x[i] - x[j], axis=1) < r[i] + r[j])
-            bi, bj = body[i[hit]], body[j[hit]]
-            with_stem[bi] = with_stem[bj] = True
-            pairs += len({(min(a, b), max(a, b)) for a, b in zip(bi.tolist(), bj.tolist())})
+        i, j, _ = touching_pairs(x, r, body)
+        bi, bj = body[i], body[j]
+        with_stem[bi] = with_stem[bj] = True
+        pairs += len({(min(a, b), max(a, b)) for a, b in zip(bi.tolist(), bj.tolist())})
         with_wall = np.zeros(n, dtype=bool)
         w0, w1 = model.world_wall_start_host[w], model.world_wall_start_host[w + 1]
         for spec, origin in zip(model.wall_specs[w0:w1], sim.wall_origins(w)):

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-__all__ = ["describe", "digest", "first_difference", "scene_identity"]
+__all__ = ["describe", "digest", "first_difference", "json_safe", "scene_identity"]
 
 
 def _number(v: float):
@@ -48,6 +48,22 @@ def describe(obj):
     if obj is None or isinstance(obj, str):
         return obj
     raise TypeError(f"cannot describe a {type(obj).__name__}")
+
+
+def json_safe(v):
+    """``v`` (nested dicts, lists and tuples of numbers and strings) for JSON: every non-finite float
+    becomes None (JSON has no NaN), numpy scalars plain Python numbers, tuples lists."""
+    if isinstance(v, dict):
+        return {k: json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [json_safe(x) for x in v]
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    return v
 
 
 def scene_identity(scene) -> dict:

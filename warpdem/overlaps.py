@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["InitialContacts", "initial_contacts"]
+__all__ = ["InitialContacts", "initial_contacts", "touching_pairs"]
 
 
 @dataclass(frozen=True)
@@ -30,6 +30,23 @@ class InitialContacts:
 
 def _hertz_energy(e_star, r_star, delta) -> np.ndarray:
     return 8.0 / 15.0 * e_star * np.sqrt(r_star) * delta ** 2.5
+
+
+def touching_pairs(x: np.ndarray, r: np.ndarray, body: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The touching pairs among spheres at ``x`` (m) of radii ``r`` (m) that belong to different bodies
+    (``body``: each sphere's body): their indices ``i < j`` and overlaps ``delta`` > 0 (m)."""
+    none = np.zeros(0, dtype=np.int64)
+    if len(x) < 2:
+        return none, none, np.zeros(0)
+    pairs = cKDTree(x).query_pairs(2.0 * float(r.max()), output_type="ndarray")
+    if not len(pairs):
+        return none, none, np.zeros(0)
+    i, j = pairs[:, 0], pairs[:, 1]
+    other = body[i] != body[j]
+    i, j = i[other], j[other]
+    delta = r[i] + r[j] - np.linalg.norm(x[i] - x[j], axis=1)
+    touch = delta > 0.0
+    return i[touch], j[touch], delta[touch]
 
 
 def initial_contacts(model) -> list[InitialContacts]:
@@ -48,22 +65,15 @@ def initial_contacts(model) -> list[InitialContacts]:
         depth, where, energy = 0.0, "", 0.0
         if len(idx) > 1:
             x, r = x_all[idx], r_all[idx]
-            pairs = cKDTree(x).query_pairs(2.0 * float(r.max()), output_type="ndarray")
-            if len(pairs):
-                i, j = pairs[:, 0], pairs[:, 1]
-                other = body[idx[i]] != body[idx[j]]
-                i, j = i[other], j[other]
-                delta = r[i] + r[j] - np.linalg.norm(x[i] - x[j], axis=1)
-                touch = delta > 0.0
-                i, j, delta = i[touch], j[touch], delta[touch]
-                if len(delta):
-                    ratio = delta / np.minimum(r[i], r[j])
-                    k = int(np.argmax(ratio))
-                    depth = float(ratio[k])
-                    where = f"bodies {body[idx[i[k]]] - b0} and {body[idx[j[k]]] - b0}"
-                    r_star = r[i] * r[j] / (r[i] + r[j])
-                    es = e_star[material[idx[i]], material[idx[j]]]
-                    energy += float(np.sum(_hertz_energy(es, r_star, delta)))
+            i, j, delta = touching_pairs(x, r, body[idx])
+            if len(delta):
+                ratio = delta / np.minimum(r[i], r[j])
+                k = int(np.argmax(ratio))
+                depth = float(ratio[k])
+                where = f"bodies {body[idx[i[k]]] - b0} and {body[idx[j[k]]] - b0}"
+                r_star = r[i] * r[j] / (r[i] + r[j])
+                es = e_star[material[idx[i]], material[idx[j]]]
+                energy += float(np.sum(_hertz_energy(es, r_star, delta)))
         w0 = model.world_wall_start_host[w]
         for k, spec in enumerate(model.wall_specs[w0:model.world_wall_start_host[w + 1]]):
             if not len(idx):

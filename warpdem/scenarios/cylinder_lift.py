@@ -25,7 +25,7 @@ from .._checks import integer, output_path, time_or_never, warp_device
 from ..checkpoint import load_checkpoint, read_checkpoint
 from ..errors import CheckpointError
 from ..factory import Disc, Factory
-from ..identity import describe, first_difference
+from ..identity import describe, first_difference, json_safe
 from ..measure import DEFAULT_METHOD, METHODS, repose_angles
 from ..progress import Progress
 from ..scene import Scene
@@ -127,18 +127,7 @@ class PileResult:
 
     def to_json(self, **kwargs) -> str:
         d = {k: v for k, v in asdict(self).items() if k not in ("final_state", "measurement")}
-        return json.dumps(_finite_or_none(d), **kwargs)
-
-
-def _finite_or_none(v):
-    """``v`` with every non-finite float replaced by None (JSON has no NaN)."""
-    if isinstance(v, dict):
-        return {k: _finite_or_none(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_finite_or_none(x) for x in v]
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
+        return json.dumps(json_safe(d), **kwargs)
 
 
 def _versions() -> dict:
@@ -266,7 +255,7 @@ class _Checkpoints:
             return
         extra = {"run": self.run, "worlds": [w.state_dict() for w in self.worlds],
                  "fill_offsets": {str(i): v for i, v in self.fill_offsets.items()},
-                 "settled": {str(i): [_finite_or_none(v) for v in vs] for i, vs in self.settled.items()}}
+                 "settled": {str(i): [json_safe(v) for v in vs] for i, vs in self.settled.items()}}
         arrays = {f"{i}_{f.name}": getattr(ws, f.name) for i, ws in self.finished.items()
                   for f in dataclasses.fields(WorldState)}
         self.sim.save_checkpoint(self.path, extra, arrays)
