@@ -44,6 +44,7 @@ from scipy.stats import qmc
 from warpdem.identity import json_safe
 from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
 
+from .designs import natural_design
 from .study_tables import BBD_NAMES
 
 __all__ = ["DEFAULT_PARAMS", "BayesResult", "Iteration", "calibrate"]
@@ -152,7 +153,6 @@ def calibrate(campaign, target: float = MEASURED_ANGLE, target_sd: float = 0.5, 
     """
     target, target_sd, batch, replicates, max_runs, tolerance_arg, names = _check(
         target, target_sd, batch, replicates, max_runs, tolerance, params)
-    space = STUDY_SPACE.subset(names)
     extra = sorted(set(ranges or {}) - set(names))
     if extra:
         raise ValueError(f"ranges names {', '.join(extra)}, which are not calibrated (params: {', '.join(names)})")
@@ -169,11 +169,7 @@ def calibrate(campaign, target: float = MEASURED_ANGLE, target_sd: float = 0.5, 
     first = qmc.LatinHypercube(d, seed=seed).random(batch)
 
     def design(unit: np.ndarray) -> pd.DataFrame:
-        natural = lo + unit * (hi - lo)
-        coded = np.round(space.to_coded(natural), 12)
-        df = pd.DataFrame(np.atleast_2d(coded), columns=list(names))
-        df.attrs["factors"] = {n: STUDY_SPACE.ranges[n] for n in names}
-        return df
+        return natural_design(lo + unit * (hi - lo), names)
 
     xs, ys, history = [], [], []
     spent, i, proposal, best_unit = 0, 0, first, None

@@ -63,7 +63,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from warpdem.identity import describe, digest
+from warpdem.identity import describe, digest, json_safe
 from warpdem.study import STUDY_SPACE
 
 from .designs import to_natural
@@ -258,7 +258,7 @@ def run_batch(env, params: list[dict], seeds: list[int], checkpoint_dir=None, wa
     out = []
     for k in range(len(params)):
         result = {"angle": float(obs[k, 0]), "spread": float(info["spread"][k]),
-                  "sector_angles": [None if not np.isfinite(a) else float(a) for a in info["sector_angles"][k]],
+                  "sector_angles": json_safe([float(a) for a in info["sector_angles"][k]]),
                   "pile_height": float(info["pile_height"][k]), "pile_radius": float(info["pile_radius"][k]),
                   "simulated_time": float(info["simulated_time"][k]), "wall_time": float(info["wall_time"])}
         out.append({"params": {n: float(info[n][k]) for n in STUDY_SPACE.names}, "seed": int(info["seed"][k]),
@@ -271,6 +271,17 @@ class _Paused:
     """A batch that stopped at its wall limit, its state saved in ``checkpoint``."""
 
     checkpoint: object
+
+
+def run_or_pause(env, params: list[dict], seeds: list[int], checkpoint_dir=None, wall_limit=None):
+    """:func:`run_batch`, or a :class:`_Paused` record where the batch stopped at its wall limit (what
+    a runner hands back to the campaign, in-process or from a Ray task)."""
+    from warpdem.scenarios import RunPaused
+
+    try:
+        return run_batch(env, params, seeds, checkpoint_dir, wall_limit)
+    except RunPaused as paused:
+        return _Paused(paused.checkpoint)
 
 
 class _Done:
@@ -289,13 +300,7 @@ class _LocalRunner:
         self.campaign = campaign
 
     def submit(self, factory, names, n, fixed, params, seeds, checkpoint_dir, wall_limit):
-        from warpdem.scenarios import RunPaused
-
-        try:
-            done = run_batch(self.campaign._env(names, n), params, seeds, checkpoint_dir, wall_limit)
-        except RunPaused as paused:
-            done = _Paused(paused.checkpoint)
-        return _Done(done)
+        return _Done(run_or_pause(self.campaign._env(names, n), params, seeds, checkpoint_dir, wall_limit))
 
     def wait(self, tickets):
         return tickets[0]

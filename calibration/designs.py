@@ -16,10 +16,10 @@ import numpy as np
 import pandas as pd
 from pydoe import bbdesign, ccdesign, pbdesign
 
-from warpdem.study import ParameterSpace
+from warpdem.study import STUDY_SPACE, ParameterSpace
 
-__all__ = ["box_behnken", "central_composite", "decode", "encode", "plackett_burman", "steepest_ascent",
-           "to_natural"]
+__all__ = ["box_behnken", "central_composite", "decode", "encode", "natural_design", "plackett_burman",
+           "steepest_ascent", "to_natural"]
 
 
 def _factors(factors, k: int, prefix: str = "X") -> dict[str, tuple[float, float]]:
@@ -48,6 +48,18 @@ def encode(natural: pd.DataFrame | dict, factors: Mapping) -> pd.DataFrame:
     df = pd.DataFrame(natural).copy()
     df[list(space.names)] = space.to_coded(df[list(space.names)].to_numpy(dtype=np.float64))
     return df
+
+
+def natural_design(natural, names) -> pd.DataFrame:
+    """Settings in natural units (rows of the coefficients ``names``, in the study's ranges) as a
+    campaign design: coded levels rounded to 12 decimals (so the range's ends are exactly -1 and +1,
+    not a rounding past them) with the ranges in ``attrs["factors"]``."""
+    names = list(names)
+    space = STUDY_SPACE.subset(names)
+    coded = np.round(space.to_coded(np.atleast_2d(np.asarray(natural, dtype=np.float64))), 12)
+    design = pd.DataFrame(np.atleast_2d(coded), columns=names)
+    design.attrs["factors"] = {n: STUDY_SPACE.ranges[n] for n in names}
+    return design
 
 
 def decode(coded: pd.DataFrame | dict, factors: Mapping) -> pd.DataFrame:

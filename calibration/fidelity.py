@@ -21,6 +21,7 @@ import pandas as pd
 from warpdem.replicates import summarize
 from warpdem.study import STUDY_SPACE
 
+from .designs import natural_design
 from .study_tables import BBD_NAMES, TABLE3, TABLE5
 
 __all__ = ["STUDY_PATH", "PathComparison", "PathPoint", "compare_path", "path_design", "select_points"]
@@ -65,11 +66,7 @@ def path_design(points: Sequence[PathPoint] = STUDY_PATH) -> pd.DataFrame:
     """The points as a campaign design: coded levels of A, B, C in the study's ranges (the other
     coefficients are the campaign's fixed ones, by default their middle), one row per point."""
     names = [BBD_NAMES[k] for k in "ABC"]
-    space = STUDY_SPACE.subset(names)
-    coded = np.round([space.to_coded([p.params[n] for n in names]) for p in points], 12)  # -1, not -1 - 2e-16
-    design = pd.DataFrame(coded, columns=names)
-    design.attrs["factors"] = {n: STUDY_SPACE.ranges[n] for n in names}
-    return design
+    return natural_design([[p.params[n] for n in names] for p in points], names)
 
 
 @dataclass(frozen=True)

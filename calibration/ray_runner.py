@@ -24,15 +24,11 @@ __all__ = ["RayRunner"]
 
 def _task(factory, names, n, fixed, params, seeds, checkpoint_dir, wall_limit):
     """One batch inside a Ray worker: its env, one step, the runs (or a pause record)."""
-    from warpdem.scenarios import RunPaused
-
-    from .campaign import _Paused, run_batch
+    from .campaign import run_or_pause
 
     env = factory(names, n, fixed)
     try:
-        return run_batch(env, params, seeds, checkpoint_dir, wall_limit)
-    except RunPaused as paused:
-        return _Paused(paused.checkpoint)
+        return run_or_pause(env, params, seeds, checkpoint_dir, wall_limit)
     finally:
         close = getattr(env, "close", None)
         if close is not None:

@@ -20,7 +20,7 @@ from gymnasium.vector.utils import batch_space
 from pathlib import Path
 
 from warpdem._checks import integer, output_path, real_array, real_in, sequence, warp_device
-from warpdem.identity import digest
+from warpdem.identity import digest, json_safe
 from warpdem.scenarios import Preset, cylinder_lift_batch, preset_variant
 from warpdem.materials import ROLLING_ARMS
 from warpdem.replicates import summarize
@@ -43,11 +43,6 @@ def replicate_seeds(seed: int, replicates: int) -> list[int]:
 
 def _angle(v) -> float:
     return math.nan if v is None else float(v)
-
-
-def _finite(v) -> float | None:
-    """A float, or None where it is undefined (NaN: Gymnasium's determinism check compares info exactly)."""
-    return float(v) if math.isfinite(v) else None
 
 
 class CylinderLiftVectorEnv(VectorEnv):
@@ -338,7 +333,9 @@ class CylinderLiftEnv(gym.Env):
             "params": {n: float(info[n][0]) for n in PARAMETER_NAMES}, "preset": self._vec.preset,
             "replicate_angles": [float(v) for v in info["replicate_angles"][0]],
             "replicate_seeds": [int(v) for v in info["replicate_seeds"][0]],
-            "angle_sd": _finite(info["angle_sd"][0]), "angle_interval": [_finite(v) for v in info["angle_interval"][0]],
-            "method_angles": {m: _finite(v[0]) for m, v in info["method_angles"].items()},
+            # undefined numbers as None: Gymnasium's determinism check compares info exactly, and NaN != NaN
+            "angle_sd": json_safe(float(info["angle_sd"][0])),
+            "angle_interval": json_safe([float(v) for v in info["angle_interval"][0]]),
+            "method_angles": {m: json_safe(float(v[0])) for m, v in info["method_angles"].items()},
         }
         return obs[0].copy(), float(reward[0]), True, False, single

@@ -35,11 +35,11 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from calibration import bayes, standin
 from calibration.campaign import Campaign
+from calibration.designs import natural_design
 from calibration.pipeline import StudyOptions, reproduce_study
 from warpdem.scenarios import PRESETS
 from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
@@ -78,7 +78,6 @@ def _optuna(args, seed, out):
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     names = list(bayes.DEFAULT_PARAMS)
-    space = STUDY_SPACE.subset(names)
     study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=seed))
     camp = _campaign(out / "campaign.sqlite", args, args.batch * args.replicates)
     spent, i, best = 0, 0, (math.inf, None)
@@ -86,9 +85,7 @@ def _optuna(args, seed, out):
         while spent + args.batch * args.replicates <= args.max_runs:
             trials = [study.ask({n: optuna.distributions.FloatDistribution(*STUDY_SPACE.ranges[n]) for n in names})
                       for _ in range(args.batch)]
-            natural = pd.DataFrame([[t.params[n] for n in names] for t in trials], columns=names)
-            coded = pd.DataFrame(np.round(space.to_coded(natural.to_numpy()), 12), columns=names)
-            coded.attrs["factors"] = {n: STUDY_SPACE.ranges[n] for n in names}
+            coded = natural_design([[t.params[n] for n in names] for t in trials], names)
             runs = camp.run(coded, f"optuna/{i}", replicates=args.replicates, seed=seed + i * args.batch * args.replicates)
             spent += len(runs)
             for row, t in enumerate(trials):

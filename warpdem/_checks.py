@@ -60,6 +60,13 @@ def _scalar(name: str, value, what: str):
         raise ValueError(f"{name} must be {what}, got {_show(value)}") from None
 
 
+def boolean(name: str, value) -> bool:
+    """Return ``value`` as a bool, or raise naming ``name`` (1, "yes" and the like are refused)."""
+    if not _is_bool(value):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
 def real(name: str, value) -> float:
     """Return ``value`` as a finite float or raise naming ``name``."""
     x = _scalar(name, value, "a real number")

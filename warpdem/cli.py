@@ -16,7 +16,6 @@ simulated time and kinetic energy as it goes and the bed's height at the end.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import os
@@ -154,8 +153,7 @@ def _pile(args) -> int:
         params = scenarios.resolve_parameters(parse_set(args.set))
         preset = scenarios.PRESETS[args.preset]
         if args.rolling_arm is not None and args.rolling_arm != preset.rolling_arm:
-            preset = dataclasses.replace(preset, name=f"{preset.name}[rolling_arm={args.rolling_arm}]",
-                                         rolling_arm=args.rolling_arm)
+            preset = scenarios.preset_variant(preset, [f"rolling_arm={args.rolling_arm}"])
     except ValueError as e:
         raise SystemExit(f"warpdem pile: {e}") from None
     print(f"cylinder-lifting test, preset {preset.name!r}, seed {args.seed}"

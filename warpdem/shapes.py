@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._checks import COORDINATE_LIMIT, LENGTH_RANGE, finite_array, integer, real_array, real_in, vector
+from ._checks import COORDINATE_LIMIT, LENGTH_RANGE, boolean, finite_array, integer, real_array, real_in, vector
 from .materials import DENSITY_RANGE
 
 __all__ = ["MAX_TEMPLATE_SPHERES", "MassProperties", "MultiSphere", "hollow_stem", "tube_mass_properties",
@@ -226,8 +226,7 @@ def hollow_stem(
     t = real_in("wall_thickness", wall_thickness, LENGTH_RANGE[0], d_out / 2.0, low_open=False, high_open=False,
                 unit="m")
     L = _length("length", length, low=t)
-    if not isinstance(stagger, (bool, np.bool_)):
-        raise ValueError(f"stagger must be True or False, got {stagger!r}")
+    boolean("stagger", stagger)
     r_mid = (d_out - t) / 2.0
     r = t / 2.0
     if spheres_per_ring is None:

@@ -17,7 +17,7 @@ import math
 import numpy as np
 import warp as wp
 
-from ._checks import integer, real_in, sequence, time_or_never, warp_device
+from ._checks import boolean, integer, real_in, sequence, time_or_never, warp_device
 from .energy import EnergyBudget
 from .errors import ContactCapacityError, SimulationError
 from .kernels_bodies import ALL_WALLS, launch_integrate_bodies, launch_spheres_from_bodies
@@ -105,8 +105,7 @@ class Simulation:
         self.overlap_limit = real_in("overlap_limit", overlap_limit, 0.0, 1.0, low_open=True, high_open=False)
         self.check_interval = integer("check_interval", check_interval, 1, MAX_STEPS)
         capacity = integer("contact_capacity", contact_capacity, 1, MAX_CAPACITY)
-        if not isinstance(use_graphs, (bool, np.bool_)):
-            raise ValueError(f"use_graphs must be True or False, got {use_graphs!r}")
+        boolean("use_graphs", use_graphs)
         self.model = Model(scenes, self.device)
         self.rayleigh_time_step = self.model.min_rayleigh_step
         if dt is None:
@@ -263,13 +262,13 @@ class Simulation:
         times = {name: None if value is None else time_or_never(name, value)
                  for name, value in (("start_time", start_time), ("stop_time", stop_time))}
         k = int(first + wall)
-        start = device_time(times["start_time"]) if times["start_time"] is not None else float(s.wall_start.numpy()[k])
-        stop = device_time(times["stop_time"]) if times["stop_time"] is not None else float(s.wall_stop.numpy()[k])
+        starts, stops = s.wall_start.numpy(), s.wall_stop.numpy()  # one copy each
+        start = device_time(times["start_time"]) if times["start_time"] is not None else float(starts[k])
+        stop = device_time(times["stop_time"]) if times["stop_time"] is not None else float(stops[k])
         if stop < start:
             raise ValueError(f"stop_time must be >= start_time for wall {wall} of world {world}: they would be "
                              f"{stop:g} and {start:g} s")
-        for arr, v in ((s.wall_start, start), (s.wall_stop, stop)):
-            host = arr.numpy()
+        for arr, host, v in ((s.wall_start, starts, start), (s.wall_stop, stops, stop)):
             host[k] = v
             arr.assign(host)
         s.body_wall_mask.fill_(ALL_WALLS)  # a rewritten past makes the wall jump: test every wall afresh

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._checks import integer, output_path, time_or_never, warp_device
+from .._checks import boolean, integer, output_path, time_or_never, warp_device
 from ..checkpoint import load_checkpoint, read_checkpoint
 from ..errors import CheckpointError
 from ..factory import Disc, Factory
@@ -58,14 +58,15 @@ def _preset(preset) -> Preset:
     return PRESETS[preset]
 
 
-def build_scene(preset: Preset, params: dict[str, float], seed: int) -> Scene:
-    """The cylinder-lifting scene of one world: materials, floor, tube at rest, the stem factory."""
+def build_scene(preset: Preset, params: dict[str, float], seed: int, stem=None) -> Scene:
+    """The cylinder-lifting scene of one world: materials, floor, tube at rest, the stem factory
+    (``stem``: the preset's template, :func:`stem_template`, built once for a batch; None: built here)."""
     scene = study_scene(params, stiffness_scale=preset.stiffness_scale, rolling_arm=preset.rolling_arm)
     scene.add_wall(Plane(point=(0, 0, 0), normal=(0, 0, 1)), material="steel")
     scene.add_wall(Cylinder(center=(0, 0, 0), radius=preset.tube_radius, height=preset.tube_height,
                             thickness=preset.tube_thickness), material="steel",
                    velocity=(0.0, 0.0, preset.lift_speed), start_time=math.inf)
-    stem = stem_template(preset)
+    stem = stem_template(preset) if stem is None else stem
     scene.add_factory(Factory(stem, material="stem", region=Disc(center=(0, 0, preset.fill_height),
                                                                  radius=preset.fill_radius, height=preset.fill_slab),
                               rate=preset.fill_rate, count=preset.stems, velocity=(0, 0, -preset.fill_velocity),
@@ -319,8 +320,7 @@ def _check_arguments(params_list, preset, seeds, device, log, progress, log_worl
     warp_device("device", device)
     if log is not None:
         output_path("log", log, allow_spawn=True)
-    if not isinstance(progress, (bool, np.bool_)):
-        raise ValueError(f"progress must be True or False, got {progress!r}")
+    boolean("progress", progress)
     integer("log_world", log_world, 0, max(0, len(params_list) - 1))
     time_or_never("checkpoint_interval", checkpoint_interval, low_open=True)
     if wall_limit is not None:
@@ -355,8 +355,9 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
         seed_list = [int(seeds) + i for i in range(len(full))]
     wall0 = time.perf_counter()
     # one step for the preset, whatever the coefficients: a world's run does not depend on its batch
-    dt = pr.rayleigh_fraction * stiffest_rayleigh_step(float(stem_template(pr).radii.min()), pr.stiffness_scale)
-    sim = Simulation([build_scene(pr, p, s) for p, s in zip(full, seed_list)], device=device, dt=dt)
+    stem = stem_template(pr)  # once: its mass properties are the costly part of a scene
+    dt = pr.rayleigh_fraction * stiffest_rayleigh_step(float(stem.radii.min()), pr.stiffness_scale)
+    sim = Simulation([build_scene(pr, p, s, stem) for p, s in zip(full, seed_list)], device=device, dt=dt)
     device_name = str(sim.device.alias)
     stem_mass = float(sim.state(0).masses[0])
     rest_energy = 0.5 * stem_mass * pr.rest_speed ** 2
