@@ -170,8 +170,9 @@ def main(argv=None) -> int:
     x = sim.state_arrays.sphere_x.numpy()
     r = sim.model.sphere_radius_host
     touching = int(np.count_nonzero(np.linalg.norm(x[i] - x[j], axis=1) < r[i] + r[j]))
+    fullest = int(np.bincount(i, minlength=spheres).max()) if len(i) else 0
     print(f"contacts: {len(i) / spheres:.2f} listed neighbours and {touching / spheres:.3f} touching per sphere "
-          f"at the end")
+          f"at the end; fullest row {fullest} of {sim.contact_capacity} slots")
     bed = bed_contacts(sim)
     free = bed["touching_nothing"] / bed["stems"]
     print(f"bed: {bed['touching_a_stem']}/{bed['stems']} stems touch another stem, {bed['touching_a_wall']} a wall, "

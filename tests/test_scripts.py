@@ -149,7 +149,7 @@ def test_profile_step_tiny(script, capsys):
     def row(kernel):
         return next(v for k, v in rows.items() if k.endswith(kernel))
 
-    for kernel in ("update_walls", "spheres_from_bodies", "sphere_contacts", "integrate_bodies", "advance_clock"):
+    for kernel in ("spheres_from_bodies", "sphere_contacts", "integrate_bodies", "advance_clock"):
         assert row(kernel)[0] == 3, kernel  # once per step
     assert 1 <= row("build_neighbors")[0] == row("finish_build")[0] <= 3  # once per segment
     for count, ms, us, share in rows.values():

@@ -14,7 +14,7 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 from .kernels_status import NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS, raise_status
-from .kernels_walls import WallShape, wall_distance
+from .kernels_walls import WallShape, move_wall, wall_distance
 
 if TYPE_CHECKING:
     from .model import Model
@@ -45,18 +45,29 @@ def spheres_from_bodies(
     soon: wp.float64,
     late: wp.float64,
     step: wp.array(dtype=wp.int32),
+    dt: wp.float64,
+    wall_origin0: wp.array(dtype=wp.vec3d),
+    wall_velocity0: wp.array(dtype=wp.vec3d),
+    wall_start: wp.array(dtype=wp.float64),
+    wall_stop: wp.array(dtype=wp.float64),
     sphere_x: wp.array(dtype=wp.vec3d),
     sphere_x32: wp.array(dtype=wp.vec3f),
     sphere_v: wp.array(dtype=wp.vec3f),
     rebuild: wp.array(dtype=wp.int32),
+    wall_origin: wp.array(dtype=wp.vec3d),
+    wall_velocity: wp.array(dtype=wp.vec3f),
 ):
-    """x_s = X + R(q) p_local (m), v_s = V + w x (x_s - X) (m/s).
+    """The step's first kernel: every wall's pose and velocity at the step (threads below the wall count,
+    :func:`kernels_walls.move_wall`), then every sphere's x_s = X + R(q) p_local (m),
+    v_s = V + w x (x_s - X) (m/s) (launched over the larger of the two counts).
 
     A sphere farther than ``soon`` (m) from where the neighbour list was built raises ``rebuild`` (the
     next segment of steps rebuilds it); farther than ``late`` (m) the list may miss a contact, so the
     step stops with STALE_NEIGHBORS and the host rebuilds the list and redoes it."""
     s = wp.tid()
-    if status[0] != OK:
+    if s < wall_origin.shape[0]:
+        move_wall(s, step[0], dt, wall_origin0, wall_velocity0, wall_start, wall_stop, wall_origin, wall_velocity)
+    if s >= sphere_body.shape[0] or status[0] != OK:
         return
     b = sphere_body[s]
     arm = wp.quat_rotate(body_q[b], sphere_local[s])
@@ -217,15 +228,20 @@ def activate_bodies(
         sphere_group[s] = body_world[b]
 
 
-def launch_spheres_from_bodies(model: Model, state: State, soon: float, late: float) -> None:
-    """Sphere poses and velocities from the bodies; a sphere beyond ``soon`` (m) from the list's build
-    asks for a rebuild, beyond ``late`` (m) it stops the step (see :func:`spheres_from_bodies`)."""
+def launch_spheres_from_bodies(model: Model, state: State, dt: float, soon: float, late: float) -> None:
+    """Wall poses at the state's step (time step ``dt``, s), then sphere poses and velocities from the
+    bodies; a sphere beyond ``soon`` (m) from the list's build asks for a rebuild, beyond ``late`` (m)
+    it stops the step (see :func:`spheres_from_bodies`)."""
     m, s = model, state
     nl = s.neighbors
-    wp.launch(spheres_from_bodies, dim=m.num_spheres, device=m.device,
+    dim = max(m.num_spheres, m.num_walls)
+    if dim == 0:
+        return
+    wp.launch(spheres_from_bodies, dim=dim, device=m.device,
               inputs=[s.status, s.body_x, s.body_q, s.body_v, s.body_w, m.sphere_body, m.sphere_local,
-                      nl.x_ref, wp.float64(soon), wp.float64(late), s.step],
-              outputs=[s.sphere_x, s.sphere_x32, s.sphere_v, nl.rebuild])
+                      nl.x_ref, wp.float64(soon), wp.float64(late), s.step, wp.float64(dt), m.wall_origin0,
+                      m.wall_velocity0, s.wall_start, s.wall_stop],
+              outputs=[s.sphere_x, s.sphere_x32, s.sphere_v, nl.rebuild, s.wall_origin, s.wall_velocity])
 
 
 def launch_integrate_bodies(model: Model, state: State, dt: float, max_speed: float, wall_margin: float) -> None:

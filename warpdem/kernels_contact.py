@@ -1,4 +1,5 @@
-"""Contact forces: one thread per sphere (in the cell order of the last neighbour-list build),
+"""Contact forces: one thread per sphere, in sphere order (a body's spheres are consecutive, so a
+warp's threads mostly share one body: its pose, its wall mask and its partners' neighbourhood),
 gathering the forces of its sphere and wall contacts.
 
 A sphere's candidate partners and their tangential displacements are its row of the neighbour
@@ -8,7 +9,8 @@ both of its spheres, so the two copies of force and displacement agree bit for b
 conserved. A pair that does not touch has its displacement set to zero (the contact has ended).
 Wall contacts keep one displacement per (sphere, wall of its world); the work moving walls do on
 the spheres is summed per world (``wall_work``, float64 atomics: a diagnostic for the energy check,
-which no force reads).
+which no force reads). Most spheres of a settling bed touch nothing in a step, so the body's data a
+contact needs (centre of mass, spin, mass) is read only when one is found.
 """
 
 from __future__ import annotations
@@ -82,7 +84,6 @@ def sphere_contacts(
     wall_material: wp.array(dtype=wp.int32),
     # neighbour list (live copy current[0]) with the sphere displacements, and the wall displacements
     current: wp.array(dtype=wp.int32),
-    order: wp.array2d(dtype=wp.int32),
     count: wp.array2d(dtype=wp.int32),
     nbr: wp.array3d(dtype=wp.int32),
     spring: wp.array3d(dtype=wp.vec3f),
@@ -93,35 +94,29 @@ def sphere_contacts(
     sphere_rolling: wp.array(dtype=wp.float32),
     wall_work: wp.array(dtype=wp.float64),
 ):
-    t = wp.tid()
+    i = wp.tid()
     if status[0] != OK:
         return
-    p = current[0]
-    i = order[p, t]
     b_i = sphere_body[i]
     if body_active[b_i] == 0:
         return
+    p = current[0]
     x_i = sphere_x[i]
     r_i = sphere_radius[i]
     world = sphere_world[i]
-    mat_i = sphere_material[i]
-    com_i = body_x[b_i]
-    w_i = wp.vec3f(body_w[b_i])
-    v_i = sphere_v[i]
-    m_i = body_mass[b_i]
 
     force = wp.vec3f(0.0, 0.0, 0.0)
     torque = wp.vec3f(0.0, 0.0, 0.0)
     rolling = float(0.0)
 
-    for slot in range(count[p, t]):
-        j = nbr[p, slot, t]
+    for slot in range(count[p, i]):
+        j = nbr[p, slot, i]
         d = x_i - sphere_x[j]
         dist = wp.length(d)
         r_j = sphere_radius[j]
         overlap = r_i + r_j - wp.float32(dist)
         if overlap <= 0.0:
-            spring[p, slot, t] = wp.vec3f(0.0, 0.0, 0.0)
+            spring[p, slot, i] = wp.vec3f(0.0, 0.0, 0.0)
             continue
         # canonical orientation a = min(i, j), b = max(i, j)
         a = wp.min(i, j)
@@ -137,13 +132,13 @@ def sphere_contacts(
         m_star = wp.float32(wp.float64(1.0) / (wp.float64(1.0) / body_mass[sphere_body[a]] + wp.float64(1.0) / body_mass[sphere_body[b]]))
         r_star = r_a * sphere_radius[b] / (r_a + sphere_radius[b])
         k = pair_index(world, sphere_material[a], sphere_material[b], num_materials)
-        f_ab, s_new, fn = hertz_mindlin(n, overlap, v_a - v_b, spring[p, slot, t], dt, pair_e_star[k], pair_g_star[k],
+        f_ab, s_new, fn = hertz_mindlin(n, overlap, v_a - v_b, spring[p, slot, i], dt, pair_e_star[k], pair_g_star[k],
                                         r_star, m_star, pair_beta[k], pair_mu_s[k])
-        spring[p, slot, t] = s_new
+        spring[p, slot, i] = s_new
         if overlap > overlap_limit * wp.min(r_i, r_j):
             raise_status(status, DEEP_OVERLAP, world, step[0], body_local[b_i])
         f_i = f_ab * sign
-        arm = wp.vec3f(x_c - com_i)
+        arm = wp.vec3f(x_c - body_x[b_i])
         force += f_i
         torque += wp.cross(arm, f_i)
         rolling += rolling_moment(pair_mu_r[k], fn, rolling_arm(pair_rolling_arm[k], arm, r_i, overlap))
@@ -161,17 +156,17 @@ def sphere_contacts(
             wall_spring[i, slot] = wp.vec3f(0.0, 0.0, 0.0)
             continue
         x_c = x_i - wp.vec3d(n * (r_i - 0.5 * overlap))
-        v_c = v_i + wp.cross(w_i, wp.vec3f(x_c - x_i)) - wall_velocity[wall]
-        k = pair_index(world, mat_i, wall_material[wall], num_materials)
+        v_c = sphere_v[i] + wp.cross(wp.vec3f(body_w[b_i]), wp.vec3f(x_c - x_i)) - wall_velocity[wall]
+        k = pair_index(world, sphere_material[i], wall_material[wall], num_materials)
         f, s_new, fn = hertz_mindlin(n, overlap, v_c, wall_spring[i, slot], dt, pair_e_star[k], pair_g_star[k],
-                                     r_i, wp.float32(m_i), pair_beta[k], pair_mu_s[k])
+                                     r_i, wp.float32(body_mass[b_i]), pair_beta[k], pair_mu_s[k])
         wall_spring[i, slot] = s_new
         v_wall = wall_velocity[wall]
         if v_wall[0] != 0.0 or v_wall[1] != 0.0 or v_wall[2] != 0.0:  # a moving wall's work on the sphere, J
             wp.atomic_add(wall_work, world, wp.float64(wp.dot(f, v_wall)) * wp.float64(dt))
         if overlap > overlap_limit * r_i:
             raise_status(status, DEEP_OVERLAP, world, step[0], body_local[b_i])
-        arm = wp.vec3f(x_c - com_i)
+        arm = wp.vec3f(x_c - body_x[b_i])
         force += f
         torque += wp.cross(arm, f)
         rolling += rolling_moment(pair_mu_r[k], fn, rolling_arm(pair_rolling_arm[k], arm, r_i, overlap))
@@ -215,7 +210,7 @@ def launch_sphere_contacts(model: Model, state: State, dt: float, overlap_limit:
         s.body_x, s.body_w, m.body_mass, m.body_local, s.body_active, s.body_wall_mask,
         m.pair_e_star, m.pair_g_star, m.pair_beta, m.pair_mu_s, m.pair_mu_r, m.pair_rolling_arm,
         m.world_wall_start, m.wall_shape, s.wall_origin, s.wall_velocity, m.wall_material,
-        nl.current, nl.order, nl.count, nl.nbr, nl.spring, nl.wall_spring,
+        nl.current, nl.count, nl.nbr, nl.spring, nl.wall_spring,
     ], outputs=[s.sphere_force, s.sphere_torque, s.sphere_rolling, s.wall_work])
 
 

@@ -8,9 +8,10 @@ the next segment of steps (the host launches steps in segments, each starting wi
 so that a captured graph holds no data-dependent allocation). No pair that was outside the list
 can come into contact before some sphere has moved half the skin; a step that finds a sphere
 beyond 0.45 ``skin`` stops before its contacts and the host rebuilds the list and redoes it
-(0.05 ``skin`` is left for rounding). Rows are indexed by the sphere's position in the cell order
-of the build (``order[t]`` is the sphere), stored column-major (slot, row) so that the threads of
-a warp read neighbouring words. Two copies of the list alternate: a build reads
+(0.05 ``skin`` is left for rounding). Row i is sphere i's (a body's spheres are consecutive, so the
+threads of a warp in the contact kernel read one stem's neighbouring words and share its body-level
+wall test), stored column-major (slot, row); the build queries the grid in its cell order (threads of a
+warp look up nearby cells) and writes each sphere's row. Two copies of the list alternate: a build reads
 the current one (carrying each pair's displacement over) and writes the other; ``current[0]`` on
 the device says which is live, so a captured step never depends on a host-side swap.
 
@@ -65,8 +66,6 @@ def build_neighbors(
     sphere_world: wp.array(dtype=wp.int32),
     body_local: wp.array(dtype=wp.int32),
     body_active: wp.array(dtype=wp.int32),
-    order: wp.array2d(dtype=wp.int32),
-    row_of: wp.array2d(dtype=wp.int32),
     count: wp.array2d(dtype=wp.int32),
     nbr: wp.array3d(dtype=wp.int32),
     spring: wp.array3d(dtype=wp.vec3f),
@@ -83,17 +82,14 @@ def build_neighbors(
     old = current[0]
     new = 1 - old
     capacity = nbr.shape[1]
-    order[new, t] = i
-    row_of[new, i] = t
     x_ref[i] = sphere_x[i]
     b_i = sphere_body[i]
     if body_active[b_i] == 0:
-        count[new, t] = 0
+        count[new, i] = 0
         return
     x_i = sphere_x[i]
     r_i = sphere_radius[i]
-    old_row = row_of[old, i]
-    n_old = count[old, old_row]
+    n_old = count[old, i]
     n = int(0)
     query = wp.hash_grid_query(grid, sphere_x32[i], r_i + max_radius + skin, sphere_world[i])
     for j in query:
@@ -102,18 +98,18 @@ def build_neighbors(
         if r_i + sphere_radius[j] + skin - wp.float32(wp.length(x_i - sphere_x[j])) <= 0.0:
             continue  # (with skin = 0 this is exactly the contact kernel's test for touching)
         if n < capacity:
-            s = carried_spring(nbr, spring, old, old_row, n_old, j)
+            s = carried_spring(nbr, spring, old, i, n_old, j)
             k = n
             while k > 0:  # insertion keeps the row sorted by sphere index
-                if nbr[new, k - 1, t] < j:
+                if nbr[new, k - 1, i] < j:
                     break
-                nbr[new, k, t] = nbr[new, k - 1, t]
-                spring[new, k, t] = spring[new, k - 1, t]
+                nbr[new, k, i] = nbr[new, k - 1, i]
+                spring[new, k, i] = spring[new, k - 1, i]
                 k -= 1
-            nbr[new, k, t] = j
-            spring[new, k, t] = s
+            nbr[new, k, i] = j
+            spring[new, k, i] = s
         n += 1
-    count[new, t] = wp.min(n, capacity)
+    count[new, i] = wp.min(n, capacity)
     if n > capacity:
         wp.atomic_max(needed, 0, n)
         raise_status(status, CONTACT_OVERFLOW, sphere_world[i], step[0], body_local[b_i])
@@ -139,5 +135,5 @@ def launch_rebuild(model: Model, state: State, grid: wp.HashGrid, cell_size: flo
     wp.launch(build_neighbors, dim=m.num_spheres, device=m.device, inputs=[
         grid.id, s.status, s.step, nl.current, nl.rebuild, float(skin), float(m.max_radius),
         s.sphere_x, s.sphere_x32, m.sphere_radius, m.sphere_body, m.sphere_world, m.body_local, s.body_active,
-    ], outputs=[nl.order, nl.row_of, nl.count, nl.nbr, nl.spring, nl.x_ref, s.needed])
+    ], outputs=[nl.count, nl.nbr, nl.spring, nl.x_ref, s.needed])
     wp.launch(finish_build, dim=1, device=m.device, inputs=[s.status, nl.current], outputs=[nl.rebuild, nl.builds])

@@ -20,8 +20,8 @@ if TYPE_CHECKING:
 
 wp.set_module_options({"enable_backward": False})
 
-__all__ = ["NEVER", "WallShape", "cylinder_distance", "device_time", "launch_update_walls", "plane_distance",
-           "update_walls", "wall_distance", "wall_table"]
+__all__ = ["NEVER", "WallShape", "cylinder_distance", "device_time", "move_wall", "plane_distance", "wall_distance",
+           "wall_table"]
 
 PLANE = wp.constant(walls.PLANE)
 CYLINDER = wp.constant(walls.CYLINDER)
@@ -60,9 +60,10 @@ def wall_table(geometries, device) -> wp.array:
     return wp.array(rows, dtype=WallShape, device=device)
 
 
-@wp.kernel
-def update_walls(
-    step: wp.array(dtype=wp.int32),
+@wp.func
+def move_wall(
+    w: wp.int32,
+    step: wp.int32,
     dt: wp.float64,
     origin0: wp.array(dtype=wp.vec3d),
     velocity: wp.array(dtype=wp.vec3d),
@@ -71,9 +72,8 @@ def update_walls(
     origin: wp.array(dtype=wp.vec3d),
     origin_velocity: wp.array(dtype=wp.vec3f),
 ):
-    """Pose and velocity of each wall at t = step * dt: it moves with ``velocity`` inside [start, stop)."""
-    w = wp.tid()
-    t = wp.float64(step[0]) * dt
+    """Pose and velocity of wall ``w`` at t = step * dt: it moves with ``velocity`` inside [start, stop)."""
+    t = wp.float64(step) * dt
     moving = wp.min(wp.max(t - start_time[w], wp.float64(0.0)), stop_time[w] - start_time[w])
     origin[w] = origin0[w] + velocity[w] * moving
     if t >= start_time[w] and t < stop_time[w]:
@@ -144,11 +144,3 @@ def wall_distance(shape: WallShape, x: wp.vec3d, origin: wp.vec3d):
     if shape.kind == PLANE:
         return plane_distance(x, origin, shape.axis)
     return cylinder_distance(x, origin, shape.axis, shape.size[0], shape.size[1], shape.size[2])
-
-
-def launch_update_walls(model: Model, state: State, dt: float) -> None:
-    """Every wall's pose and velocity at the state's step."""
-    if model.num_walls:
-        wp.launch(update_walls, dim=model.num_walls, device=model.device,
-                  inputs=[state.step, wp.float64(dt), model.wall_origin0, model.wall_velocity0, state.wall_start,
-                          state.wall_stop], outputs=[state.wall_origin, state.wall_velocity])

@@ -1,6 +1,6 @@
 """Simulation: runs a batch of worlds with one set of kernel launches per step.
 
-A step is: walls.update -> spheres.from_bodies -> contact forces over the neighbour list ->
+A step is: walls and spheres from the bodies (one kernel) -> contact forces over the neighbour list ->
 bodies.integrate -> clock. Steps run in segments (a captured graph each): a segment starts with a
 grouped hash-grid build and, if some sphere has moved more than a quarter of the skin since the
 last one, a neighbour-list rebuild (one grid query per sphere), decided on the device. Nothing is
@@ -25,7 +25,7 @@ from .kernels_contact import launch_sphere_contacts
 from .kernels_neighbors import launch_rebuild
 from .kernels_status import (CONTACT_OVERFLOW, DEEP_OVERLAP, NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS,
                              launch_advance_clock)
-from .kernels_walls import device_time, launch_update_walls
+from .kernels_walls import device_time
 from .model import Model
 from .overlaps import initial_contacts
 from .scene import Scene
@@ -303,8 +303,7 @@ class Simulation:
     def _update_spheres(self) -> None:
         """Walls and sphere poses at the current step (as a step would compute them first)."""
         with wp.ScopedDevice(self.device):
-            launch_update_walls(self.model, self.state_arrays, self.dt)
-            launch_spheres_from_bodies(self.model, self.state_arrays, 0.25 * self.skin, math.inf)
+            launch_spheres_from_bodies(self.model, self.state_arrays, self.dt, 0.25 * self.skin, math.inf)
 
     def _run_factories(self):
         """Create the factory bodies due now, placed against the current spheres and walls."""
@@ -341,8 +340,7 @@ class Simulation:
         m, s = self.model, self.state_arrays
         for k in range(length):
             first = k == 0
-            launch_update_walls(m, s, self.dt)
-            launch_spheres_from_bodies(m, s, 0.25 * self.skin, math.inf if first else 0.45 * self.skin)
+            launch_spheres_from_bodies(m, s, self.dt, 0.25 * self.skin, math.inf if first else 0.45 * self.skin)
             if first:
                 launch_rebuild(m, s, self.grid, self.cell_size, self.skin)
             launch_sphere_contacts(m, s, self.dt, self.overlap_limit)

@@ -28,8 +28,8 @@ class NeighborList:
     """The two alternating copies of the sphere neighbour list and its contact history
     (``kernels_neighbors``), plus the wall displacements.
 
-    ``order`` (i32, 2 x S): sphere of each row; ``row_of`` (i32, 2 x S): row of each sphere; ``count``
-    (i32, 2 x S): entries per row; ``nbr`` (i32, 2 x K x S): partner spheres, sorted; ``spring``
+    Row i is sphere i's. ``count`` (i32, 2 x S): entries per row; ``nbr`` (i32, 2 x K x S): partner
+    spheres, sorted; ``spring``
     (vec3f, 2 x K x S): tangential displacement of each entry, m; ``current`` (i32, 1): the live copy;
     ``rebuild`` (i32, 1): set when the list must be rebuilt before the next contacts; ``x_ref`` (vec3d,
     S): sphere positions at the last build, m; ``builds`` (i32, 1): builds so far; ``wall_spring``
@@ -37,9 +37,6 @@ class NeighborList:
     """
 
     def __init__(self, num_spheres: int, capacity: int, num_walls: int, device):
-        identity = np.tile(np.arange(num_spheres, dtype=np.int32), (2, 1))
-        self.order = wp.array(identity, dtype=wp.int32, device=device)
-        self.row_of = wp.array(identity, dtype=wp.int32, device=device)
         self.count = wp.zeros((2, num_spheres), dtype=wp.int32, device=device)
         self.nbr = wp.full((2, capacity, num_spheres), -1, dtype=wp.int32, device=device)
         self.spring = wp.zeros((2, capacity, num_spheres), dtype=wp.vec3f, device=device)
@@ -60,12 +57,11 @@ class NeighborList:
         nbr = self.nbr.numpy()[p]
         spring = self.spring.numpy()[p]
         slots, rows = np.nonzero(np.arange(nbr.shape[0])[:, None] < count[None, :])
-        i = self.order.numpy()[p][rows]
-        return i.astype(np.int32), nbr[slots, rows].astype(np.int32), spring[slots, rows]
+        return rows.astype(np.int32), nbr[slots, rows].astype(np.int32), spring[slots, rows]
 
     def assign_pairs(self, i: np.ndarray, j: np.ndarray, spring: np.ndarray) -> None:
         """Make (i, j, displacement) entries the live copy, one row per sphere in index order, sorted by
-        partner, and ask for a rebuild (which re-sorts the rows into cell order)."""
+        partner, and ask for a rebuild."""
         s, k = self.nbr.shape[2], self.capacity
         key = np.lexsort((j, i))
         i, j, spring = i[key], j[key], spring[key]
@@ -79,12 +75,9 @@ class NeighborList:
         springs[0, slot, i] = spring
         counts = np.zeros((2, s), dtype=np.int32)
         counts[0] = count
-        identity = np.tile(np.arange(s, dtype=np.int32), (2, 1))
         self.nbr.assign(nbr)
         self.spring.assign(springs)
         self.count.assign(counts)
-        self.order.assign(identity)
-        self.row_of.assign(identity)
         self.current.zero_()
         self.rebuild.fill_(1)
 
