@@ -22,11 +22,17 @@ if TYPE_CHECKING:
 
 #: threads summing one body's sphere forces (on CUDA; one on the CPU)
 BODY_BLOCK = 64
+#: registers a thread of the two heavy kernels (sphere_contacts, integrate_bodies) may use on CUDA
+CUDA_REGISTERS = 64
 #: walls of a world the body-level wall test covers (bits of ``body_wall_mask``); later walls are
 #: always checked sphere by sphere
 MASKED_WALLS = 31
 #: a body-level wall mask with every wall near (checked sphere by sphere)
 ALL_WALLS = -1
+
+
+class vec7d(wp.types.vector(length=7, dtype=wp.float64)):
+    """A body's force (3), torque (3) and rolling moment (1) sums, float64."""
 
 __all__ = ["ALL_WALLS", "BODY_BLOCK", "MASKED_WALLS", "activate_bodies", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
            "launch_spheres_from_bodies", "spheres_from_bodies"]
@@ -100,7 +106,8 @@ def resist_rolling(w_body: wp.vec3d, moment: wp.float64, inv_inertia: wp.vec3d, 
     return w_body - dw * scale
 
 
-@wp.kernel
+# At most 64 registers a thread on CUDA: see kernels_contact.sphere_contacts.
+@wp.kernel(cuda_max_registers=CUDA_REGISTERS)
 def integrate_bodies(
     status: wp.array(dtype=wp.int32),
     step: wp.array(dtype=wp.int32),
@@ -147,19 +154,19 @@ def integrate_bodies(
     b, lane = wp.tid()
     if body_active[b] == 0:  # the same for the whole block, and fixed during the launch
         return
-    part_f = wp.vec3d(0.0, 0.0, 0.0)
-    part_t = wp.vec3d(0.0, 0.0, 0.0)
-    part_r = wp.float64(0.0)
+    part = vec7d()  # force (N), torque (N m), rolling moment (N m): one reduction for the three sums
     s = body_sphere_start[b] + lane
     end = body_sphere_start[b + 1]
     while s < end:
-        part_f += wp.vec3d(sphere_force[s])
-        part_t += wp.vec3d(sphere_torque[s])
-        part_r += wp.float64(sphere_rolling[s])
+        f = sphere_force[s]
+        t = sphere_torque[s]
+        part += vec7d(wp.float64(f[0]), wp.float64(f[1]), wp.float64(f[2]), wp.float64(t[0]), wp.float64(t[1]),
+                      wp.float64(t[2]), wp.float64(sphere_rolling[s]))
         s += wp.block_dim()
-    force = wp.tile_sum(wp.tile(part_f, preserve_type=True))[0]
-    torque = wp.tile_sum(wp.tile(part_t, preserve_type=True))[0]
-    rolling = wp.tile_sum(wp.tile(part_r))[0]
+    total = wp.tile_sum(wp.tile(part, preserve_type=True))[0]
+    force = wp.vec3d(total[0], total[1], total[2])
+    torque = wp.vec3d(total[3], total[4], total[5])
+    rolling = total[6]
     if lane != 0 or status[0] != OK:
         return
     m = body_mass[b]

@@ -24,7 +24,7 @@ wp.set_module_options({"enable_backward": False})
 
 from .contact_law import hertz_mindlin, rolling_moment
 from .kernels_status import DEEP_OVERLAP, OK, raise_status
-from .kernels_bodies import MASKED_WALLS
+from .kernels_bodies import CUDA_REGISTERS, MASKED_WALLS
 from .kernels_walls import WallShape, wall_distance
 
 if TYPE_CHECKING:
@@ -48,7 +48,10 @@ def pair_index(world: wp.int32, a: wp.int32, b: wp.int32, num_materials: wp.int3
     return (world * num_materials + a) * num_materials + b
 
 
-@wp.kernel
+# At most 64 registers a thread on CUDA (the compiler took 98 here, 88 in integrate_bodies): the occupancy
+# doubles (25 % -> 50 %) and the latency-bound kernels hide more of their loads. Measured on an H200
+# (docs/performance.md, 2026-12-15): 16 paper worlds 0.548 -> 0.442 ms a step; one world 65 -> 69 us.
+@wp.kernel(cuda_max_registers=CUDA_REGISTERS)
 def sphere_contacts(
     status: wp.array(dtype=wp.int32),
     step: wp.array(dtype=wp.int32),
@@ -95,21 +98,26 @@ def sphere_contacts(
     wall_work: wp.array(dtype=wp.float64),
 ):
     i = wp.tid()
-    if status[0] != OK:
-        return
+    # every load that depends only on i first, so that they are in flight together (a chain of loads
+    # behind early returns waits on each in turn)
+    running = status[0]
     b_i = sphere_body[i]
-    if body_active[b_i] == 0:
-        return
     p = current[0]
+    world = sphere_world[i]
     x_i = sphere_x[i]
     r_i = sphere_radius[i]
-    world = sphere_world[i]
+    listed = count[p, i]
+    if running != OK or body_active[b_i] == 0:
+        return
+    wall_first = world_wall_start[world]
+    wall_end = world_wall_start[world + 1]
+    near = body_wall_mask[b_i]
 
     force = wp.vec3f(0.0, 0.0, 0.0)
     torque = wp.vec3f(0.0, 0.0, 0.0)
     rolling = float(0.0)
 
-    for slot in range(count[p, i]):
+    for slot in range(listed):
         j = nbr[p, slot, i]
         d = x_i - sphere_x[j]
         dist = wp.length(d)
@@ -143,9 +151,7 @@ def sphere_contacts(
         torque += wp.cross(arm, f_i)
         rolling += rolling_moment(pair_mu_r[k], fn, rolling_arm(pair_rolling_arm[k], arm, r_i, overlap))
 
-    wall_first = world_wall_start[world]
-    near = body_wall_mask[b_i]
-    for wall in range(wall_first, world_wall_start[world + 1]):
+    for wall in range(wall_first, wall_end):
         slot = wall - wall_first
         if slot < MASKED_WALLS:  # nested, so that no shift reaches 32 bits
             if (near & (wp.int32(1) << wp.int32(slot))) == 0:

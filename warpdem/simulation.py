@@ -83,7 +83,7 @@ class Simulation:
             removes the Python cost of launching each kernel; results are the same as without.
     """
 
-    def __init__(self, scenes, device=None, *, dt=None, rayleigh_fraction=0.2, contact_capacity=12,
+    def __init__(self, scenes, device=None, *, dt=None, rayleigh_fraction=0.2, contact_capacity=6,
                  skin=0.5, cell_size_factor=2.5, max_speed=100.0, overlap_limit=0.5, check_interval=200, use_graphs=True,
                  allow_large_dt=False, max_initial_overlap=0.1, energy_tolerance=0.05):
         if isinstance(scenes, Scene):
@@ -371,7 +371,8 @@ class Simulation:
             return
         if code == CONTACT_OVERFLOW:  # a neighbour-list row was full: the live copy is intact, the step is redone
             needed = int(s.needed.numpy()[0])
-            capacity = max(2 * self.contact_capacity, needed + 4)
+            # a little room above the fullest row: every slot costs 32 B a sphere (two copies of the list)
+            capacity = max(self.contact_capacity + self.contact_capacity // 2, needed + 2)
             if capacity > MAX_CAPACITY:
                 raise ContactCapacityError(
                     f"world {world}, step {step}: a sphere has {needed} neighbours, more than the largest "
