@@ -77,3 +77,20 @@ def test_factory_input_is_checked():
     with pytest.raises(ValueError, match="factory material 'sand' is not a known material"):
         scene.add_factory(wd.Factory(rod(), material="sand", region=wd.Disc(center=(0, 0, 0.1), radius=0.01),
                                      rate=10.0, count=3))
+
+
+def test_sphere_tops_reduce_the_existing_spheres_of_each_world_on_the_device():
+    """The lift's pile top comes from a device reduction: it equals the host's max of z + r over the existing
+    bodies' spheres (reserved factory bodies left out), world by world, and is -inf for a world with none."""
+    empty = ball_scene()
+    empty.add_factory(wd.Factory(rod(), material="glass", region=wd.Box(lower=(0, 0, 0.01), upper=(0.01, 0.01, 0.02)),
+                                 rate=1.0, count=1, start_time=1.0))
+    sim = wd.Simulation([_factory_scene(seed=3, gravity=(0, 0, -9.81)), _factory_scene(seed=4), empty],
+                        device=DEVICE, dt=1e-5)
+    sim.step(250)
+    tops = sim.sphere_tops()
+    for w, state in enumerate(sim.states()[:2]):
+        ex = state.existing()
+        assert 0 < len(ex.masses) < len(state.masses)  # some reserved bodies not yet created
+        assert tops[w] == np.max(ex.sphere_positions[:, 2] + ex.sphere_radii)
+    assert tops[2] == -np.inf

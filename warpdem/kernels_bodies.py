@@ -35,7 +35,7 @@ class vec7d(wp.types.vector(length=7, dtype=wp.float64)):
     """A body's force (3), torque (3) and rolling moment (1) sums, float64."""
 
 __all__ = ["ALL_WALLS", "BODY_BLOCK", "MASKED_WALLS", "activate_bodies", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
-           "launch_spheres_from_bodies", "spheres_from_bodies"]
+           "launch_sphere_tops", "launch_spheres_from_bodies", "sphere_tops", "spheres_from_bodies"]
 
 
 @wp.kernel
@@ -206,6 +206,23 @@ def integrate_bodies(
 
 
 @wp.kernel
+def sphere_tops(
+    sphere_x: wp.array(dtype=wp.vec3d),
+    sphere_radius: wp.array(dtype=wp.float64),
+    sphere_body: wp.array(dtype=wp.int32),
+    sphere_world: wp.array(dtype=wp.int32),
+    body_active: wp.array(dtype=wp.int32),
+    top: wp.array(dtype=wp.float64),
+):
+    """Each world's highest sphere top, max over its existing bodies' spheres of z + r (m; r as the scene
+    gave it, float64, as the host's states carry it), into ``top`` (filled with -inf first). A maximum does
+    not depend on the order of the atomics."""
+    s = wp.tid()
+    if body_active[sphere_body[s]] != 0:
+        wp.atomic_max(top, sphere_world[s], sphere_x[s][2] + sphere_radius[s])
+
+
+@wp.kernel
 def activate_bodies(
     ids: wp.array(dtype=wp.int32),
     com: wp.array(dtype=wp.vec3d),
@@ -261,6 +278,16 @@ def launch_integrate_bodies(model: Model, state: State, dt: float, max_speed: fl
         s.sphere_force, s.sphere_torque, s.sphere_rolling, m.world_wall_start, m.wall_shape, s.wall_origin,
         wp.float64(wall_margin),
     ], outputs=[s.body_x, s.body_q, s.body_v, s.body_w, s.body_wall_mask])
+
+
+def launch_sphere_tops(model: Model, state: State, radius: wp.array, top: wp.array) -> None:
+    """Each world's highest sphere top (m) into ``top`` (float64, one a world) from the current sphere poses
+    and ``radius`` (float64, m, one a sphere)."""
+    top.fill_(-np.inf)
+    if model.num_spheres:
+        wp.launch(sphere_tops, dim=model.num_spheres, device=model.device, inputs=[
+            state.sphere_x, radius, model.sphere_body, model.sphere_world, state.body_active,
+        ], outputs=[top])
 
 
 def launch_activate_bodies(model: Model, state: State, ids, coms, quats, velocities) -> None:

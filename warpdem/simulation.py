@@ -20,7 +20,7 @@ import warp as wp
 from ._checks import boolean, integer, real_in, sequence, time_or_never, warp_device
 from .energy import EnergyBudget
 from .errors import ContactCapacityError, SimulationError
-from .kernels_bodies import ALL_WALLS, launch_integrate_bodies, launch_spheres_from_bodies
+from .kernels_bodies import ALL_WALLS, launch_integrate_bodies, launch_sphere_tops, launch_spheres_from_bodies
 from .kernels_contact import launch_sphere_contacts
 from .kernels_neighbors import launch_rebuild
 from .kernels_status import (CONTACT_OVERFLOW, DEEP_OVERLAP, NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS,
@@ -143,6 +143,7 @@ class Simulation:
         self._clean_chunks = 0
         #: steps redone because a sphere outran the skin within a segment (a diagnostic)
         self.stale_rebuilds = 0
+        self._tops = None  # sphere_tops' device arrays (float64 radii, one top a world), made on first use
 
     # -- public ------------------------------------------------------------------------------------------
     @property
@@ -272,6 +273,18 @@ class Simulation:
             host[k] = v
             arr.assign(host)
         s.body_wall_mask.fill_(ALL_WALLS)  # a rewritten past makes the wall jump: test every wall afresh
+
+    def sphere_tops(self) -> np.ndarray:
+        """Each world's highest sphere top now, max of z + r over its existing bodies' spheres (m; -inf for a
+        world without any), reduced on the device: one number a world comes back, not the spheres."""
+        if self._tops is None:  # made on first use: the radii in float64 cost 8 B a sphere
+            self._tops = (wp.array(self.model.sphere_radius_host, dtype=wp.float64, device=self.device),
+                          wp.zeros(self.num_worlds, dtype=wp.float64, device=self.device))
+        radius, tops = self._tops
+        self._update_spheres()
+        with wp.ScopedDevice(self.device):
+            launch_sphere_tops(self.model, self.state_arrays, radius, tops)
+        return tops.numpy()
 
     def kinetic_energy(self) -> np.ndarray:
         """Kinetic energy (translation and rotation) of each world, J."""

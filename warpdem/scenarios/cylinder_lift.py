@@ -286,15 +286,17 @@ class _Recorder:
         self.logger.close()
 
 
-def _observe(sim: Simulation, w: WorldPhases, t: float, energy: np.ndarray, state) -> Observation:
+def _observe(sim: Simulation, w: WorldPhases, t: float, energy: np.ndarray, tops: np.ndarray | None) -> Observation:
+    """What the phases see of world ``w`` after a check: ``tops`` (each world's highest sphere top, m, from
+    :meth:`Simulation.sphere_tops`) while it lifts, else None."""
     reports = sim.factory_reports(w.index)
     placed = int(sum(r.placed for r in reports))
     filled = all(r.done for r in reports)
-    if state is None:
+    if tops is None:
         return Observation(t, float(energy[w.index]), placed, filled)
-    ex = state.existing()
-    top = float(np.max(ex.sphere_positions[:, 2] + ex.sphere_radii)) if len(ex.sphere_radii) else 0.0
-    return Observation(t, float(energy[w.index]), placed, filled, pile_top=top, tube_bottom=state.wall_origins[TUBE][2])
+    top = float(tops[w.index]) if np.isfinite(tops[w.index]) else 0.0
+    return Observation(t, float(energy[w.index]), placed, filled, pile_top=top,
+                       tube_bottom=float(sim.wall_origins(w.index)[TUBE][2]))
 
 
 def _check_arguments(params_list, preset, seeds, device, log, progress, log_world, checkpoint_interval, wall_limit,
@@ -382,15 +384,18 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
             t = sim.time
             energy = sim.kinetic_energy()
             recording = recorder is not None and not worlds[recorder.world].done
-            wanted = [w.index for w in worlds if w.lifting or drift.wants(w, t)]
+            # whole states come to the host only for the drift's snapshots (and the recorder's frames); the
+            # lift needs one number a world (its pile top), reduced on the device
+            wanted = [w.index for w in worlds if drift.wants(w, t)]
             states = dict(zip(wanted, sim.states(wanted))) if wanted else {}
+            tops = sim.sphere_tops() if any(w.lifting for w in worlds) else None
             for i in wanted:
                 if drift.wants(worlds[i], t):
                     drift.keep(worlds[i], t, states[i])
             for w in worlds:
                 if w.done:
                     continue
-                action = w.advance(_observe(sim, w, t, energy, states.get(w.index) if w.lifting else None))
+                action = w.advance(_observe(sim, w, t, energy, tops if w.lifting else None))
                 if action == START_LIFT:
                     sim.set_wall_motion(w.index, TUBE, start_time=t)
                     bed = sim.state(w.index).existing()  # how far the filled bed's centre of mass is off the axis
