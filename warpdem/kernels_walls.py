@@ -8,15 +8,9 @@ distance function per geometry; :func:`wall_distance` dispatches on the kind.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
-
 import warp as wp
 
 from . import walls
-
-if TYPE_CHECKING:
-    from .model import Model
-    from .state import State
 
 wp.set_module_options({"enable_backward": False})
 
