@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pandas as pd
 
+from warpdem.identity import json_safe
 from warpdem.replicates import summarize
 from warpdem.study import STUDY_SPACE
 
@@ -86,9 +87,11 @@ class PathComparison:
     points: int
 
     def to_dict(self) -> dict:
+        """Plain JSON-ready values: an undefined number (a point's SD from one replicate, a slope from one
+        point) is None, in the table's records too."""
         d = {k: v for k, v in asdict(self).items() if k != "table"}
         d["table"] = self.table.to_dict("records")
-        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+        return json_safe(d)
 
     def markdown(self) -> str:
         lines = ["| point | A | B | C | study (deg) | ours: mean +- SD (deg) | n | 95 % CI of the mean | offset (deg) |",

@@ -1,6 +1,7 @@
 """The study's path as a benchmark (calibration.fidelity): the published points and the comparison's
 arithmetic against hand-computed values."""
 
+import json
 import math
 
 import numpy as np
@@ -42,6 +43,9 @@ def test_the_comparison_is_its_formulas():
         math.sqrt(np.mean((35.0 - np.array([p.study_angle for p in STUDY_PATH])) ** 2)))
     one = compare_path(STUDY_PATH[:1], [[40.0]])  # one point, one replicate: no slope, no SE
     assert one.to_dict()["slope"] is None and one.to_dict()["mean_offset_se"] is None and one.points == 1
+    record = one.to_dict()["table"][0]
+    assert record["sd"] is None and record["ci95_low"] is None  # one replicate: undefined, and strict JSON
+    json.dumps(one.to_dict(), allow_nan=False)
     assert "| centre | 0.4 | 0.1 | 0.3 | 38.29 | 40.00 +- - | 1 | - | +1.71 |" in one.markdown()
     with pytest.raises(ValueError, match="one list of replicate angles per point"):
         compare_path(STUDY_PATH, [[30.0]])
