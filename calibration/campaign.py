@@ -64,6 +64,7 @@ import numpy as np
 import pandas as pd
 
 from warpdem.identity import describe, digest, json_safe
+from warpdem.materials import ROLLING_ARMS
 from warpdem.study import STUDY_SPACE
 
 from .designs import to_natural
@@ -178,20 +179,30 @@ def run_key(params: Mapping[str, float], preset, seed: int, conventions: Mapping
 def vector_env_factory(preset, device=None, rolling_arm: str | None = None) -> Callable:
     """The default env factory: ``(param_names, num_envs, fixed) -> gym.make_vec`` of
     ``warpdem/CylinderLift-v0`` at ``preset`` (a name or a :class:`~warpdem.scenarios.Preset`) on
-    ``device``; a ``rolling_arm`` other than None (the preset's) is a convention of every run, so it
-    joins the runs' keys and the store's settings."""
+    ``device``. A ``rolling_arm`` other than None and other than the preset's makes the preset's variant
+    with that arm (``preset_variant(preset, ["rolling_arm=..."])``, named ``<preset>[rolling_arm=...]``),
+    so a run is keyed, labelled and recorded alike whether its arm came from here or from an override."""
+    from warpdem.scenarios import PRESETS, Preset, preset_variant
+    if rolling_arm is not None:
+        if rolling_arm not in ROLLING_ARMS:
+            raise ValueError(f"rolling_arm must be one of {', '.join(ROLLING_ARMS)} or None (the preset's), "
+                             f"got {rolling_arm!r}")
+        base = preset if isinstance(preset, Preset) else PRESETS.get(preset)
+        if base is None:
+            raise ValueError(f"rolling_arm needs a preset of warpdem's (one of {', '.join(PRESETS)} or a Preset), "
+                             f"got {preset!r}")
+        if rolling_arm != base.rolling_arm:
+            preset = preset_variant(base, [f"rolling_arm={rolling_arm}"])
 
     def make(param_names, num_envs: int, fixed: dict):
         import gymnasium as gym
 
         import envs
         return gym.make_vec(envs.ENV_ID, num_envs=num_envs, preset=preset, device=device,
-                            params=list(param_names), fixed=fixed, rolling_arm=rolling_arm)
+                            params=list(param_names), fixed=fixed)
 
     make.preset = getattr(preset, "name", preset)
     make.preset_config = preset
-    if rolling_arm is not None:
-        make.settings = {"rolling_arm": rolling_arm}
     return make
 
 
@@ -340,7 +351,9 @@ class Campaign:
             are taken over).
         poll_interval: seconds between looks at the store while waiting.
         rolling_arm: the default env's rolling-torque lever arm ("body" or "sphere"; None: the
-            preset's); when given it is a convention of every run (in its key and the store's settings).
+            preset's). An arm other than the preset's runs the preset's variant with that arm
+            (``<preset>[rolling_arm=sphere]``), which names and keys the runs and the store's preset
+            settings exactly as ``--override rolling_arm=sphere`` does.
         wall_limit: seconds (from construction) after which the campaign stops with
             :class:`CampaignPaused` (see "In pieces" in the module's docstring); None: never.
         clock: a :class:`WallClock` to share instead (another campaign's :attr:`clock`), so that the
@@ -400,8 +413,13 @@ class Campaign:
         self.preset, self.device = preset, device
         if rolling_arm is not None and env_factory is not None:
             raise ValueError("rolling_arm is a setting of the default env factory: give it to your env_factory instead")
-        self.env_factory = env_factory if env_factory is not None else vector_env_factory(
-            config if config is not None else self.preset, device, rolling_arm)
+        if env_factory is None:
+            self.env_factory = vector_env_factory(config if config is not None else self.preset, device, rolling_arm)
+            if rolling_arm is not None:  # the arm made a variant of the preset: it names and keys the runs
+                config = self.env_factory.preset_config
+                self.preset = self.env_factory.preset
+        else:
+            self.env_factory = env_factory
         self.fixed = dict(fixed or {})
         self._fixed_all = STUDY_SPACE.resolve(self.fixed, where="fixed")
         settings = getattr(self.env_factory, "settings", None) or {}

@@ -89,15 +89,27 @@ def test_the_convention_is_checked_and_recorded():
 
 def test_the_env_the_campaign_and_the_presets_take_the_convention(tmp_path):
     from calibration.campaign import Campaign, StoreSettingsError
+    from warpdem.identity import describe
     from envs import CylinderLiftVectorEnv
     assert all(p.rolling_arm == "body" for p in wd.scenarios.PRESETS.values())
     with pytest.raises(ValueError, match="rolling_arm must be one of body, sphere"):
         CylinderLiftVectorEnv(1, preset="tiny", device=DEVICE, rolling_arm="arm")
     store = tmp_path / "c.sqlite"
-    Campaign(store, preset="tiny", device=DEVICE, rolling_arm="sphere", progress=False).close()
+    c = Campaign(store, preset="tiny", device=DEVICE, rolling_arm="sphere", progress=False)
+    assert c.preset == "tiny[rolling_arm=sphere]" and c.conventions == describe({})
+    c.close()
     with pytest.raises(StoreSettingsError, match="rolling_arm"):
         Campaign(store, preset="tiny", device=DEVICE, progress=False)
-    Campaign(store, preset="tiny", device=DEVICE, rolling_arm="sphere", progress=False).close()
+    # the arm given as a setting and the arm given as a preset variant are one and the same run
+    variant = wd.scenarios.preset_variant("tiny", ["rolling_arm=sphere"])
+    v = Campaign(store, preset=variant, device=DEVICE, progress=False)
+    assert v.preset == c.preset and v.preset_settings == c.preset_settings and v.conventions == c.conventions
+    v.close()
+    same = Campaign(tmp_path / "b.sqlite", preset="tiny", device=DEVICE, rolling_arm="body", progress=False)
+    assert same.preset == "tiny"  # the preset's own arm: no variant
+    same.close()
+    with pytest.raises(ValueError, match="rolling_arm must be one of body, sphere"):
+        Campaign(tmp_path / "d.sqlite", preset="tiny", device=DEVICE, rolling_arm="arm", progress=False)
     # the convention changes the scene the env simulates (and so the run's identity)
     a = wd.scenarios.build_scene(wd.scenarios.PRESETS["tiny"], {}, 0)
     import dataclasses
