@@ -1,17 +1,22 @@
-"""Noise budget of the pile angle: N seeds of one parameter set as N worlds of one batch.
+"""Noise budget of the pile angle: N seeds of one parameter set (or of several) as worlds of one batch.
 
     python scripts/noise_budget.py --preset quick --replicates 16 [--set stem_stem_static_friction=0.27 ...]
-        [--override stiffness_scale=0.1 ...] [--seed 0] [--device cpu|cuda] [--out budget.json]
-        [--piles piles.npz] [--checkpoint run.npz [--wall-limit S]] [--quiet]
+        [--optimum | --point middle --point optimum] [--override stiffness_scale=0.1 ...] [--seed 0]
+        [--device cpu|cuda] [--out budget.json] [--piles piles.npz] [--checkpoint run.npz [--wall-limit S]] [--quiet]
 
 Runs the cylinder-lifting test of the preset for seeds seed .. seed + N - 1 at one parameter set
 (``--set`` as in ``warpdem pile``; the others at the middle of the study's ranges; ``--optimum``
 sets the study's claimed optimum) and reports each world's angle and sector angles, the mean, the
 replicate SD, the 95 % t-interval of the mean, the variance between seeds and between sectors of
 one pile (:func:`warpdem.replicates.summarize`), and the wall time (in all and per world).
+``--point middle --point optimum`` runs both sets as 2 N worlds of one batch (one simulation, so one
+GPU call instead of two) with the same seeds at each point, reports each point as above, and the
+difference optimum - middle with its paired 95 % interval (the same seeds at both points remove the
+seed-to-seed part both share). ``--set`` applies at every point.
 ``--override FIELD=VALUE`` changes a field of the preset (e.g. ``stiffness_scale=0.1``, ``stems=250``)
 and names the variant after it. ``--piles`` keeps every world's final pile (each stem's pose, :mod:`warpdem.piles`) so
-the piles can be measured again later by other methods. With ``--checkpoint`` a run cut off by ``--wall-limit``
+the piles can be measured again later by other methods (with several points, one file a point:
+``piles_optimum.npz`` beside ``piles.npz``'s name). With ``--checkpoint`` a run cut off by ``--wall-limit``
 (exit code 3) continues where it stopped when run again with the same arguments.
 
 Tiny mode on a CPU (a few seconds):
@@ -27,14 +32,21 @@ import json
 import sys
 import time
 
+from pathlib import Path
+
 import numpy as np
 
 import warpdem as wd
 from warpdem.cli import parse_set
+from warpdem.identity import json_safe
 from warpdem.piles import save_piles
-from warpdem.replicates import summarize
+from warpdem.replicates import summarize, t_interval
 from warpdem.scenarios import PRESETS, RunPaused, cylinder_lift_batch, preset_variant, stem_template
 from warpdem.study import STUDY_OPTIMUM, STUDY_SPACE
+
+#: the parameter points --point names: the study's middle (every coefficient at the middle of its range)
+#: and its claimed optimum
+POINTS = {"middle": {}, "optimum": dict(STUDY_OPTIMUM)}
 
 
 def main(argv=None) -> int:
@@ -43,6 +55,8 @@ def main(argv=None) -> int:
     ap.add_argument("--replicates", type=int, default=16, help="seeds, each a world of the batch")
     ap.add_argument("--set", action="append", metavar="NAME=VALUE", help="a coefficient (repeatable)")
     ap.add_argument("--optimum", action="store_true", help="the study's claimed optimum (0.27 / 0.07 / 0.26)")
+    ap.add_argument("--point", action="append", choices=list(POINTS), default=None,
+                    help="a parameter point (repeatable): its N seeds join the batch (default: middle, or optimum)")
     ap.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE", help="a preset field")
     ap.add_argument("--seed", type=int, default=0, help="first seed")
     ap.add_argument("--device", default=None)
@@ -54,47 +68,82 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.replicates < 1:
         raise SystemExit(f"noise_budget: --replicates must be >= 1, got {args.replicates}")
-    params = dict(STUDY_OPTIMUM) if args.optimum else {}
-    params.update(parse_set(args.set, prog="noise_budget"))
-    params = STUDY_SPACE.resolve(params)
+    if args.point and args.optimum:
+        raise SystemExit("noise_budget: give --optimum or --point, not both")
+    names = list(dict.fromkeys(args.point or (["optimum"] if args.optimum else ["middle"])))
+    extra = parse_set(args.set, prog="noise_budget")
+    points = {name: STUDY_SPACE.resolve({**POINTS[name], **extra}) for name in names}
     try:
         pr = preset_variant(args.preset, args.override)
     except ValueError as e:
         raise SystemExit(f"noise_budget: --override: {e}") from None
     seeds = list(range(args.seed, args.seed + args.replicates))
-    print(f"noise budget: preset {pr.name!r}, {args.replicates} seeds ({seeds[0]}..{seeds[-1]}), "
-          + ", ".join(f"{k}={v:g}" for k, v in params.items()), flush=True)
+    for name, params in points.items():
+        print(f"noise budget: preset {pr.name!r}, {args.replicates} seeds ({seeds[0]}..{seeds[-1]}), "
+              + (f"point {name}: " if len(points) > 1 else "") + ", ".join(f"{k}={v:g}" for k, v in params.items()),
+              flush=True)
     t0 = time.perf_counter()
     try:
-        results = cylinder_lift_batch([params] * args.replicates, preset=pr, seeds=seeds, device=args.device,
-                                      progress=not args.quiet, checkpoint=args.checkpoint, wall_limit=args.wall_limit)
+        results = cylinder_lift_batch([p for p in points.values() for _ in seeds], preset=pr, seeds=seeds * len(points),
+                                      device=args.device, progress=not args.quiet, checkpoint=args.checkpoint,
+                                      wall_limit=args.wall_limit)
     except RunPaused as paused:
         print(f"paused: {paused}")
         return 3
     wall = time.perf_counter() - t0
-    summary = summarize([r.angle for r in results], [r.sector_angles for r in results])
-    for r in results:
-        sectors = ", ".join("-" if not np.isfinite(a) else f"{a:.1f}" for a in r.sector_angles)
-        print(f"  seed {r.seed:4d}: {r.angle:6.2f} deg  (sectors {sectors}; {r.simulated_time:.3f} s simulated; "
-              f"{'; '.join(p['name'] + ' ' + p['reason'] for p in r.phases)})")
-    print(f"angle {summary.line()}")
-    print(f"variance between seeds {summary.var_between_seeds:.3g} deg^2, between sectors of a pile "
-          f"{summary.var_between_sectors:.3g} deg^2 (seeds' share {summary.seed_share:.0%})")
-    print(f"wall time {wall:.1f} s for {args.replicates} worlds ({wall / args.replicates:.1f} s per world) on "
-          f"{results[0].device}")
+    worlds = len(results)
+    by_point = {name: results[k * len(seeds):(k + 1) * len(seeds)] for k, name in enumerate(points)}
+    records = {}
+    for name, runs in by_point.items():
+        summary = summarize([r.angle for r in runs], [r.sector_angles for r in runs])
+        if len(points) > 1:
+            print(f"point {name}:")
+        for r in runs:
+            sectors = ", ".join("-" if not np.isfinite(a) else f"{a:.1f}" for a in r.sector_angles)
+            print(f"  seed {r.seed:4d}: {r.angle:6.2f} deg  (sectors {sectors}; {r.simulated_time:.3f} s simulated; "
+                  f"{'; '.join(p['name'] + ' ' + p['reason'] for p in r.phases)})")
+        print(f"angle {summary.line()}")
+        print(f"variance between seeds {summary.var_between_seeds:.3g} deg^2, between sectors of a pile "
+              f"{summary.var_between_sectors:.3g} deg^2 (seeds' share {summary.seed_share:.0%})")
+        records[name] = {"params": points[name], "summary": summary.to_dict(),
+                         "runs": [json.loads(r.to_json()) for r in runs]}
+    difference = None
+    if len(points) > 1:
+        first, last = names[0], names[-1]
+        difference = paired_difference([r.angle for r in by_point[last]], [r.angle for r in by_point[first]])
+        print(f"{last} - {first}: {difference['mean']:+.2f} deg, paired 95 % interval "
+              f"{difference['ci95'][0]:+.2f} .. {difference['ci95'][1]:+.2f} (SD of the differences "
+              f"{difference['sd']:.2f} deg, {difference['n']} seeds)")
+    print(f"wall time {wall:.1f} s for {worlds} worlds ({wall / worlds:.1f} s per world) on {results[0].device}")
     if args.out:
         import warp as wp
-        record = {"preset": pr.name, "preset_settings": pr.to_dict(), "params": params, "seeds": seeds,
-                  "device": results[0].device, "wall_time": wall, "wall_time_per_world": wall / args.replicates,
-                  "date": datetime.date.today().isoformat(), "warp": wp.config.version, "warpdem": wd.__version__,
-                  "summary": summary.to_dict(), "runs": [json.loads(r.to_json()) for r in results]}
+        record = {"preset": pr.name, "preset_settings": pr.to_dict(), "seeds": seeds, "device": results[0].device,
+                  "wall_time": wall, "wall_time_per_world": wall / worlds, "date": datetime.date.today().isoformat(),
+                  "warp": wp.config.version, "warpdem": wd.__version__}
+        if len(points) == 1:
+            record.update(records[names[0]])
+        else:
+            record["points"] = records
+            record["difference"] = {"of": f"{names[-1]} - {names[0]}", **difference}
         with open(args.out, "w") as fh:
-            json.dump(record, fh, indent=2)
+            json.dump(json_safe(record), fh, indent=2)
         print(f"written to {args.out}")
     if args.piles:
-        save_piles(args.piles, [r.final_state for r in results], stem_template(pr), seeds)
-        print(f"final piles written to {args.piles}")
+        for name, runs in by_point.items():
+            path = args.piles if len(points) == 1 else str(Path(args.piles).with_name(
+                f"{Path(args.piles).stem}_{name}{Path(args.piles).suffix or '.npz'}"))
+            save_piles(path, [r.final_state for r in runs], stem_template(pr), seeds)
+            print(f"final piles written to {path}")
     return 0
+
+
+def paired_difference(a, b) -> dict:
+    """Mean, SD, 95 % t-interval and count of the seed-by-seed differences a - b (deg; the same seeds at
+    both points); the SD and the interval are None from one seed."""
+    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    if len(d) < 2:
+        return {"mean": float(np.mean(d)), "sd": None, "ci95": [None, None], "n": len(d)}
+    return {"mean": float(np.mean(d)), "sd": float(np.std(d, ddof=1)), "ci95": list(t_interval(d)), "n": len(d)}
 
 
 if __name__ == "__main__":

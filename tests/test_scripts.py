@@ -307,6 +307,33 @@ def test_noise_budget_tiny(script, tmp_path, capsys):
         script("noise_budget").main(["--preset", "tiny", "--override", "colour=3"])
 
 
+def test_noise_budget_two_points_in_one_batch(script, tmp_path, capsys):
+    """--point middle --point optimum: both sets as worlds of one batch, the same seeds at each, each point
+    summarised as alone, and the paired difference optimum - middle from the seed-by-seed differences."""
+    out, piles = tmp_path / "budget.json", tmp_path / "piles.npz"
+    code = script("noise_budget").main(["--preset", "tiny", "--replicates", "2", "--override", "stems=12", "--seed", "3",
+                                        "--point", "middle", "--point", "optimum", "--device", DEVICE, "--quiet",
+                                        "--out", str(out), "--piles", str(piles)])
+    assert code == 0
+    text = capsys.readouterr().out
+    d = json.loads(out.read_text())
+    mid, opt = d["points"]["middle"], d["points"]["optimum"]
+    assert [r["seed"] for r in mid["runs"]] == [r["seed"] for r in opt["runs"]] == d["seeds"] == [3, 4]
+    assert mid["params"]["stem_stem_static_friction"] == 0.4 and opt["params"]["stem_stem_static_friction"] == 0.27
+    assert [r["params"] for r in opt["runs"]] == [opt["params"]] * 2
+    diffs = [o["angle"] - m["angle"] for o, m in zip(opt["runs"], mid["runs"])]
+    assert d["difference"]["of"] == "optimum - middle" and d["difference"]["n"] == 2
+    assert d["difference"]["mean"] == pytest.approx(np.mean(diffs))
+    assert d["difference"]["sd"] == pytest.approx(np.std(diffs, ddof=1))
+    lo, hi = d["difference"]["ci95"]
+    assert lo < np.mean(diffs) < hi
+    assert opt["summary"]["mean"] == pytest.approx(np.mean([r["angle"] for r in opt["runs"]]))
+    assert "optimum - middle:" in text and d["wall_time_per_world"] == pytest.approx(d["wall_time"] / 4)
+    assert (tmp_path / "piles_middle.npz").exists() and (tmp_path / "piles_optimum.npz").exists()
+    with pytest.raises(SystemExit, match="give --optimum or --point, not both"):
+        script("noise_budget").main(["--preset", "tiny", "--optimum", "--point", "middle"])
+
+
 def test_reliability_tiny(script, tmp_path, capsys):
     """The input-fuzzing harness's tiny mode: every entry point tried, every bad class empty, the table written."""
     table = tmp_path / "table.md"
