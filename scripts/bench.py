@@ -2,7 +2,8 @@
 apart, so they are in contact after the warm-up), beside Warp's own
 ``warp.examples.core.example_dem`` kernels run in the same process at the same sphere count.
 
-    python scripts/bench.py [--device D] [--worlds W] [--stems N] [--steps K] [--skin S] [--checkpoint PATH]
+    python scripts/bench.py [--device D] [--worlds W] [--stems N] [--steps K] [--skin S] [--segment-steps N]
+        [--checkpoint PATH]
 
 The last line reads ``sphere-steps/s: X  baseline: Y  ratio: X/Y``. The baseline runs
 example_dem's ``apply_forces`` and ``integrate`` kernels exactly as its ``Example`` does (a
@@ -28,6 +29,7 @@ import numpy as np
 import warp as wp
 
 import warpdem as wd
+from warpdem.simulation import SEGMENT_STEPS
 from warpdem.study import settling_bed_scene
 
 BED_GAP = 2e-5  # m between the stems of the bed as laid, so that they are in contact within the warm-up
@@ -145,6 +147,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gap", type=float, default=BED_GAP, help="m between the stems as laid")
     ap.add_argument("--skin", type=float, default=0.5, help="neighbour-list skin, in smallest sphere radii")
+    ap.add_argument("--segment-steps", type=int, default=SEGMENT_STEPS,
+                    help="steps a segment (a grid build each; Simulation(segment_steps=...))")
     ap.add_argument("--checkpoint", default=None, metavar="PATH",
                     help="resume the bed from PATH if it exists, and save it there after the timed steps")
     args = ap.parse_args(argv)
@@ -157,7 +161,8 @@ def main(argv=None) -> int:
     frames = args.baseline_frames or (20 if cuda else 1)
 
     sim, spheres, elapsed, builds, used = run_warpdem(device, args.worlds, args.stems, steps, warmup, args.seed,
-                                                      args.checkpoint, gap=args.gap, skin=args.skin)
+                                                      args.checkpoint, gap=args.gap, skin=args.skin,
+                                                      segment_steps=args.segment_steps)
     ours = spheres * steps / elapsed
     base, graphed = run_example_dem(device, spheres, frames)
     name = device.name if cuda else platform.processor() or "cpu"
@@ -165,7 +170,8 @@ def main(argv=None) -> int:
     print(f"warpdem: {args.worlds} world(s) x {args.stems} stems = {sim.model.num_bodies} bodies, {spheres} spheres; "
           f"dt {sim.dt:.4g} s; {steps} steps in {elapsed:.3f} s ({elapsed / steps * 1e3:.3f} ms/step, "
           f"{elapsed / (steps * sim.dt):.4g} s wall per simulated s); neighbour slots {sim.contact_capacity}, "
-          f"{builds} list builds in the timed steps (skin {sim.skin * 1e3:.3g} mm)")
+          f"{builds} list builds in the timed steps (skin {sim.skin * 1e3:.3g} mm; segments of {sim.segment_steps} "
+          f"steps, {sim.stale_rebuilds} steps redone)")
     i, j, _ = sim.state_arrays.neighbors.pairs()
     x = sim.state_arrays.sphere_x.numpy()
     r = sim.model.sphere_radius_host

@@ -1,6 +1,7 @@
 """Rigid multi-sphere bodies, batched worlds, determinism, buffer growth and moving walls."""
 
 import numpy as np
+import pytest
 
 import warpdem as wd
 from warpdem.state import WorldState
@@ -110,6 +111,22 @@ def test_neighbor_list_skin_changes_the_speed_not_the_result():
         for a, b in zip(runs[0][1], states):
             np.testing.assert_array_equal(a.centers_of_mass, b.centers_of_mass)
             np.testing.assert_array_equal(a.angular_velocities, b.angular_velocities)
+
+
+def test_segment_length_changes_the_speed_not_the_result():
+    """Segments of 1, 10 (the default), 37 and 200 steps build the grid at different steps (and a long one
+    may make a sphere outrun the skin within it, so that the step is redone): the runs agree to the last bit."""
+    runs = []
+    for segment in (1, 10, 37, 200):
+        sim = wd.Simulation(_scenes(), device=DEVICE, segment_steps=segment)
+        sim.step(1200)
+        runs.append([sim.state(w) for w in range(3)])
+    for states in runs[1:]:
+        for a, b in zip(runs[0], states):
+            np.testing.assert_array_equal(a.centers_of_mass, b.centers_of_mass)
+            np.testing.assert_array_equal(a.angular_velocities, b.angular_velocities)
+    with pytest.raises(ValueError, match=r"segment_steps"):
+        wd.Simulation(_scenes(), device=DEVICE, segment_steps=0)
 
 
 def test_same_input_gives_the_same_result():

@@ -41,7 +41,10 @@ _CAUSES = {
 }
 #: the largest time step, as a fraction of a world's Rayleigh step, accepted without allow_large_dt
 MAX_RAYLEIGH_FRACTION = 0.4
-_SEGMENT_STEPS = 10  # steps per segment (one grid build, at most one list rebuild, one captured graph)
+#: default steps a segment (one grid build, at most one list rebuild, one captured graph)
+SEGMENT_STEPS = 10
+#: the longest segment a Simulation takes
+MAX_SEGMENT_STEPS = 1000
 _MAX_CELLS = {"cpu": 1 << 21, "cuda": 1 << 23}
 _MAX_FACTOR = 1000.0  # largest skin and cell_size_factor, in smallest sphere radii
 
@@ -79,13 +82,17 @@ class Simulation:
             declared exploding.
         overlap_limit: overlap, as a fraction of the smaller radius, above which a run is stopped.
         check_interval: steps between the host's looks at the device status.
+        segment_steps: steps of a segment, in [1, 1000]: each segment starts with a grid build (and a list
+            rebuild when one is due), so longer segments build the grid less often, but a sphere that
+            outruns the skin within one makes the host redo that step (the segment is then halved for a
+            while). The results do not depend on it (only the speed does).
         use_graphs: replay captured graphs of steps (CUDA graphs, or Warp's CPU graphs), which
             removes the Python cost of launching each kernel; results are the same as without.
     """
 
     def __init__(self, scenes, device=None, *, dt=None, rayleigh_fraction=0.2, contact_capacity=6,
                  skin=0.5, cell_size_factor=2.5, max_speed=100.0, overlap_limit=0.5, check_interval=200, use_graphs=True,
-                 allow_large_dt=False, max_initial_overlap=0.1, energy_tolerance=0.05):
+                 allow_large_dt=False, max_initial_overlap=0.1, energy_tolerance=0.05, segment_steps=SEGMENT_STEPS):
         if isinstance(scenes, Scene):
             scenes = [scenes]
         scenes = sequence("scenes", scenes, "a warpdem.Scene or a list of them")
@@ -104,6 +111,7 @@ class Simulation:
         self.max_speed = real_in("max_speed", max_speed, 0.0, math.inf, low_open=True, high_open=True)
         self.overlap_limit = real_in("overlap_limit", overlap_limit, 0.0, 1.0, low_open=True, high_open=False)
         self.check_interval = integer("check_interval", check_interval, 1, MAX_STEPS)
+        self.segment_steps = integer("segment_steps", segment_steps, 1, MAX_SEGMENT_STEPS)
         capacity = integer("contact_capacity", contact_capacity, 1, MAX_CAPACITY)
         boolean("use_graphs", use_graphs)
         self.model = Model(scenes, self.device)
@@ -139,7 +147,7 @@ class Simulation:
         self.grid.reserve(self.model.num_spheres, with_groups=True)
         self.use_graphs = bool(use_graphs)
         self._graphs: dict[int, object] = {}
-        self._segment = _SEGMENT_STEPS  # halved when a sphere outruns the skin within a segment
+        self._segment = self.segment_steps  # halved when a sphere outruns the skin within a segment
         self._clean_chunks = 0
         #: steps redone because a sphere outran the skin within a segment (a diagnostic)
         self.stale_rebuilds = 0
@@ -369,8 +377,8 @@ class Simulation:
             if self.energy.tolerance is not None:
                 self.energy.check(s, self._steps)
             self._clean_chunks += 1
-            if self._clean_chunks >= 20 and self._segment < _SEGMENT_STEPS:
-                self._segment = min(_SEGMENT_STEPS, 2 * self._segment)
+            if self._clean_chunks >= 20 and self._segment < self.segment_steps:
+                self._segment = min(self.segment_steps, 2 * self._segment)
                 self._clean_chunks = 0
             return
         code, world, step, body = (int(v) for v in status)
