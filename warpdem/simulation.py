@@ -151,7 +151,7 @@ class Simulation:
         self._clean_chunks = 0
         #: steps redone because a sphere outran the skin within a segment (a diagnostic)
         self.stale_rebuilds = 0
-        self._tops = None  # sphere_tops' device arrays (float64 radii, one top a world), made on first use
+        self._tops = None  # sphere_tops' result on the device (one top a world), made on first use
 
     # -- public ------------------------------------------------------------------------------------------
     @property
@@ -285,14 +285,15 @@ class Simulation:
     def sphere_tops(self) -> np.ndarray:
         """Each world's highest sphere top now, max of z + r over its existing bodies' spheres (m; -inf for a
         world without any), reduced on the device: one number a world comes back, not the spheres."""
-        if self._tops is None:  # made on first use: the radii in float64 cost 8 B a sphere
-            self._tops = (wp.array(self.model.sphere_radius_host, dtype=wp.float64, device=self.device),
-                          wp.zeros(self.num_worlds, dtype=wp.float64, device=self.device))
-        radius, tops = self._tops
+        if self._tops is None:
+            self._tops = wp.zeros(self.num_worlds, dtype=wp.float64, device=self.device)
         self._update_spheres()
         with wp.ScopedDevice(self.device):
-            launch_sphere_tops(self.model, self.state_arrays, radius, tops)
-        return tops.numpy()
+            # the radii as the scene gave them (float64, as the host's states carry them), on the device only
+            # for this call: 8 B a sphere copied, none held
+            radius = wp.array(self.model.sphere_radius_host, dtype=wp.float64, device=self.device)
+            launch_sphere_tops(self.model, self.state_arrays, radius, self._tops)
+        return self._tops.numpy()
 
     def kinetic_energy(self) -> np.ndarray:
         """Kinetic energy (translation and rotation) of each world, J."""
