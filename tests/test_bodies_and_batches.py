@@ -192,6 +192,36 @@ def test_cylinder_inside_and_outside_faces_and_rim():
     np.testing.assert_allclose(v[2], [0, 0, e * v0], atol=0.02 * e * v0)
 
 
+def test_plate_top_rim_and_bottom():
+    """A round plate (a finite floor) 0.1 m up: balls hit its top face, its rim and its bottom face, and
+    each rebounds along the face normal with e; a ball beside the rim falls past it. The host distance
+    holds the plate's geometry: above the top, beyond the rim, past the rim's edge, inside."""
+    e, v0, r = 0.5, 0.3, 2e-3
+    plate = wd.Plate(center=(0, 0, 0.1), radius=0.05, thickness=0.01)
+    d = plate.distance(np.array([[0.01, 0, 0.13], [0.08, 0, 0.095], [0.08, 0, 0.14], [0.0, 0.02, 0.097],
+                                 [0.049, 0, 0.095]]), plate.origin)
+    np.testing.assert_allclose(d, [0.03, 0.03, 0.05, -0.003, -0.001], atol=1e-15)
+    scene = ball_scene(restitution=e, gravity=(0, 0, 0))
+    scene.add_wall(plate, material="steel")
+    pos = [[0.01, 0, 0.1 + r + 1e-5], [0.05 + r + 1e-5, 0, 0.095], [0.01, 0.01, 0.09 - r - 1e-5]]
+    vel = [[0, 0, -v0], [-v0, 0, 0], [0, 0, v0]]
+    scene.add_particles(wd.MultiSphere([[0, 0, 0]], [r]), "glass", positions=pos, velocities=vel)
+    sim = wd.Simulation(scene, device=DEVICE, dt=2e-6)
+    sim.step(1500)
+    v = sim.state(0).velocities
+    np.testing.assert_allclose(v[0], [0, 0, e * v0], atol=0.02 * e * v0)
+    np.testing.assert_allclose(v[1], [e * v0, 0, 0], atol=0.02 * e * v0)
+    np.testing.assert_allclose(v[2], [0, 0, -e * v0], atol=0.02 * e * v0)
+    beside = ball_scene(gravity=(0, 0, -9.81))
+    beside.add_wall(plate, material="steel")
+    beside.add_particles(wd.MultiSphere([[0, 0, 0]], [r]), "glass", positions=[[0.05 + r + 1e-4, 0, 0.1 + r]])
+    sim = wd.Simulation(beside, device=DEVICE, dt=1e-5)
+    sim.step(2000)  # 20 ms of free fall past the rim
+    np.testing.assert_allclose(sim.state(0).centers_of_mass[0, 2], 0.1 + r - 0.5 * 9.81 * 0.02 ** 2, atol=1e-6)
+    with pytest.raises(ValueError, match="radius"):
+        wd.Plate(radius=0.0)
+
+
 def test_cylinder_moves_with_prescribed_velocity_between_start_and_stop():
     scene = ball_scene(gravity=(0, 0, -9.81))
     scene.add_wall(wd.Cylinder(center=(0, 0, 0), radius=0.02, height=0.03), material="steel",

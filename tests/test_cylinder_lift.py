@@ -165,3 +165,26 @@ def test_settle_until_ends_the_settle_at_the_studys_total_time():
     assert np.isfinite(r.angle) and r.limits_reached == []
     with pytest.raises(ValueError, match=r"settle_until must lie in \(0, 10000\] s"):
         wd.scenarios.preset_variant("tiny", ["settle_until=-1"])
+
+
+def test_a_finite_floor_drops_the_stems_that_leave_it_from_the_pile(tmp_path):
+    """``floor_radius``: the floor is a round plate with a catch floor below. A plate barely wider than the
+    tiny pile loses a stem over its rim; the stem comes to rest on the catch floor, the phases end at rest,
+    and the measured pile (``final_state``, the angle) holds only the stems on the plate, the fallen counted."""
+    pr = wd.scenarios.preset_variant("tiny", ["floor_radius=0.022"])
+    assert "floor_radius" not in wd.scenarios.PRESETS["tiny"].to_dict()  # the run keys of the default stand
+    assert pr.to_dict()["floor_radius"] == 0.022
+    scene = wd.scenarios.build_scene(pr, {}, 0)
+    assert [type(w.geometry).__name__ for w in scene.walls] == ["Plate", "Cylinder", "Plane"]
+    path = tmp_path / "run.npz"
+    r = wd.scenarios.cylinder_lift(preset=pr, seed=0, device=DEVICE, progress=False, checkpoint=path)
+    assert r.fallen_stems >= 1 and r.limits_reached == []
+    assert len(r.final_state.masses) + r.fallen_stems == pr.stems
+    assert np.all(r.final_state.centers_of_mass[:, 2] >= 0.0) and np.isfinite(r.angle)
+    assert json.loads(r.to_json())["fallen_stems"] == r.fallen_stems
+    from warpdem.checkpoint import read_checkpoint
+    assert read_checkpoint(path)[0]["extra"]["fallen"] == {"0": r.fallen_stems}
+    again = wd.scenarios.cylinder_lift(preset=pr, seed=0, device=DEVICE, progress=False, checkpoint=path)
+    assert again.fallen_stems == r.fallen_stems and again.angle == r.angle  # from the saved pile
+    with pytest.raises(ValueError, match=r"floor_radius must lie in \[0.018, 10\] m"):
+        wd.scenarios.preset_variant("tiny", ["floor_radius=0.01"])

@@ -9,7 +9,7 @@ from .shapes import MassProperties, MultiSphere, hollow_stem, tube_mass_properti
 from .simulation import Simulation, default_device
 from .state import WorldState
 from .timestep import rayleigh_time_step
-from .walls import Cylinder, Plane
+from .walls import Cylinder, Plane, Plate
 
 __version__ = "0.1.0"
 
@@ -26,6 +26,7 @@ __all__ = [
     "Material",
     "MultiSphere",
     "Plane",
+    "Plate",
     "Scene",
     "Simulation",
     "SimulationError",

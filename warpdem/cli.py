@@ -152,8 +152,10 @@ def _pile(args) -> int:
     try:
         params = scenarios.resolve_parameters(parse_set(args.set))
         preset = scenarios.PRESETS[args.preset]
+        overrides = list(args.override or [])
         if args.rolling_arm is not None and args.rolling_arm != preset.rolling_arm:
-            preset = scenarios.preset_variant(preset, [f"rolling_arm={args.rolling_arm}"])
+            overrides.append(f"rolling_arm={args.rolling_arm}")
+        preset = scenarios.preset_variant(preset, overrides)
     except ValueError as e:
         raise SystemExit(f"warpdem pile: {e}") from None
     print(f"cylinder-lifting test, preset {preset.name!r}, seed {args.seed}"
@@ -169,6 +171,9 @@ def _pile(args) -> int:
     for ph in result.phases:
         print(f"  {ph['name']:<7} {ph['start']:7.3f} -> {ph['end']:7.3f} s  ({ph['reason']})")
     print(f"  factory: {result.factory}")
+    if result.preset_settings.get("floor_radius") is not None:
+        print(f"  floor: a plate of radius {result.preset_settings['floor_radius'] * 1e3:.0f} mm; "
+              f"{result.fallen_stems} stem(s) left it and are not in the measured pile")
     if result.limits_reached:
         print(f"  time limit reached in: {', '.join(result.limits_reached)}")
     sectors = ", ".join("-" if a != a else f"{a:.1f}" for a in result.sector_angles)
@@ -196,6 +201,9 @@ def main(argv=None) -> int:
                    help="a coefficient by its name (repeatable); the others take the middle of their range")
     p.add_argument("--rolling-arm", choices=["body", "sphere"], default=None,
                    help="the rolling torque's lever arm: body (EDEM's wording, the default) or sphere")
+    p.add_argument("--override", action="append", metavar="FIELD=VALUE",
+                   help="a preset field (repeatable), e.g. floor_radius=0.15 or stiffness_scale=0.1: the preset's "
+                        "variant, named after it")
     p.add_argument("--seed", type=_seed, default=0, help="an integer >= 0 (default 0)")
     p.add_argument("--device", type=_device, default=None, help="cpu or cuda (default: cuda if present)")
     p.add_argument("--rerun", default=None, metavar="PATH|spawn", help="write a rerun recording (or spawn a viewer)")

@@ -14,11 +14,12 @@ from . import walls
 
 wp.set_module_options({"enable_backward": False})
 
-__all__ = ["NEVER", "WallShape", "cylinder_distance", "device_time", "move_wall", "plane_distance", "wall_distance",
-           "wall_table"]
+__all__ = ["NEVER", "WallShape", "cylinder_distance", "device_time", "move_wall", "plane_distance", "plate_distance",
+           "wall_distance", "wall_table"]
 
 PLANE = wp.constant(walls.PLANE)
 CYLINDER = wp.constant(walls.CYLINDER)
+PLATE = wp.constant(walls.PLATE)
 
 #: s: the device's "never" for a wall's start or stop time (inf - inf would make the displacement NaN)
 NEVER = 1e300
@@ -133,8 +134,45 @@ def cylinder_distance(x: wp.vec3d, base: wp.vec3d, axis: wp.vec3d, radius: wp.fl
 
 
 @wp.func
+def plate_distance(x: wp.vec3d, top: wp.vec3d, axis: wp.vec3d, radius: wp.float64, thickness: wp.float64):
+    """Unit normal from the round plate's closest point towards x, and the distance (m, < 0 inside it).
+
+    In the plane through the axis the plate is the rectangle [0, radius] x [-thickness, 0] in (rho, z),
+    ``top`` the centre of its top face: the closest point gives the top, the rim's edges, the rim and
+    the bottom alike.
+    """
+    rel = x - top
+    z = wp.dot(rel, axis)
+    radial = rel - axis * z
+    rho = wp.length(radial)
+    e = any_perpendicular(axis)
+    if rho > wp.float64(1e-12):
+        e = radial / rho
+    d_rho = wp.max(rho - radius, wp.float64(0.0))
+    d_z = z - wp.clamp(z, -thickness, wp.float64(0.0))
+    dist = wp.sqrt(d_rho * d_rho + d_z * d_z)
+    n = wp.vec3d(0.0, 0.0, 0.0)
+    if dist > wp.float64(0.0):
+        n = (e * d_rho + axis * d_z) / dist
+    else:
+        # centre inside the plate: leave through the nearest face
+        depth = -z
+        n = axis
+        if radius - rho < depth:
+            depth = radius - rho
+            n = e
+        if z + thickness < depth:
+            depth = z + thickness
+            n = -axis
+        dist = -depth
+    return wp.vec3f(n), wp.float32(dist)
+
+
+@wp.func
 def wall_distance(shape: WallShape, x: wp.vec3d, origin: wp.vec3d):
     """Unit normal from the wall towards x and the signed distance of x from the wall (m)."""
     if shape.kind == PLANE:
         return plane_distance(x, origin, shape.axis)
+    if shape.kind == PLATE:
+        return plate_distance(x, origin, shape.axis, shape.size[0], shape.size[1])
     return cylinder_distance(x, origin, shape.axis, shape.size[0], shape.size[1], shape.size[2])

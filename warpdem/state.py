@@ -181,15 +181,21 @@ class WorldState:
 
     def existing(self) -> "WorldState":
         """The same state restricted to bodies that exist, bodies renumbered in order."""
-        keep = np.nonzero(self.active)[0]
-        spheres = self.active[self.sphere_body]
-        renumber = np.cumsum(self.active) - 1
+        return self.restricted(self.active)
+
+    def restricted(self, bodies: np.ndarray) -> "WorldState":
+        """The same state restricted to the bodies where ``bodies`` (bool, one a body) is true, renumbered
+        in order (their ``active`` flags kept)."""
+        bodies = np.asarray(bodies, dtype=bool)
+        keep = np.nonzero(bodies)[0]
+        spheres = bodies[self.sphere_body]
+        renumber = np.cumsum(bodies) - 1
         return WorldState(
             positions=self.positions[keep], orientations=self.orientations[keep], velocities=self.velocities[keep],
             angular_velocities=self.angular_velocities[keep], centers_of_mass=self.centers_of_mass[keep],
             sphere_positions=self.sphere_positions[spheres], sphere_radii=self.sphere_radii[spheres],
             sphere_body=renumber[self.sphere_body[spheres]], wall_origins=self.wall_origins,
-            masses=self.masses[keep], active=np.ones(len(keep), dtype=bool))
+            masses=self.masses[keep], active=self.active[keep])
 
 
 def world_states(model: Model, state: State, worlds) -> list[WorldState]:

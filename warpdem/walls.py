@@ -1,4 +1,4 @@
-"""Analytic walls: an infinite plane and a finite open cylinder (a steel tube).
+"""Analytic walls: an infinite plane, a finite open cylinder (a steel tube) and a round plate.
 
 Walls are value objects; their motion (a prescribed constant velocity between a start and a
 stop time) and material are given when they are added to a :class:`~warpdem.Scene`. Each geometry
@@ -23,10 +23,11 @@ import numpy as np
 
 from ._checks import COORDINATE_LIMIT, LENGTH_RANGE, real_in, vector
 
-__all__ = ["CYLINDER", "Cylinder", "PLANE", "Plane", "WallGeometry"]
+__all__ = ["CYLINDER", "Cylinder", "PLANE", "PLATE", "Plane", "Plate", "WallGeometry"]
 
 PLANE = 0  #: device code of a :class:`Plane`
 CYLINDER = 1  #: device code of a :class:`Cylinder`
+PLATE = 2  #: device code of a :class:`Plate`
 
 
 def _unit(name: str, v) -> np.ndarray:
@@ -152,3 +153,53 @@ class Cylinder(WallGeometry):
 
     def device_row(self) -> tuple[tuple, tuple]:
         return self.axis, (self.radius, self.height, self.thickness)
+
+
+@dataclass(frozen=True)
+class Plate(WallGeometry):
+    """A round solid plate (a finite floor): its top face, its rim and its bottom face.
+
+    ``center`` is the centre of the top face (m) and ``axis`` the top face's outward normal. In the
+    plane through the axis the plate is the rectangle ``[0, radius] x [-thickness, 0]``; a sphere
+    touches its closest point (the top face, the rim's edge, the rim, the bottom). Spheres beyond the
+    rim fall past it. ``center`` and ``axis`` are 3-vectors as a :class:`Plane`'s ``point`` and
+    ``normal``; ``radius`` and ``thickness`` lie in [1e-9, 1e6] m.
+    """
+
+    center: tuple = (0.0, 0.0, 0.0)
+    radius: float = 0.15
+    thickness: float = 0.01
+    axis: tuple = (0.0, 0.0, 1.0)
+    kind: ClassVar[int] = PLATE
+
+    def __post_init__(self):
+        object.__setattr__(self, "center", tuple(vector("center", self.center, limit=COORDINATE_LIMIT)))
+        object.__setattr__(self, "axis", tuple(_unit("axis", self.axis)))
+        for name in ("radius", "thickness"):  # stored in float32 on the device
+            object.__setattr__(self, name, real_in(name, getattr(self, name), *LENGTH_RANGE, low_open=False,
+                                                   high_open=False, unit="m"))
+
+    @property
+    def origin(self) -> np.ndarray:
+        return np.asarray(self.center)
+
+    def bounds(self, origin) -> tuple[np.ndarray, np.ndarray]:
+        """A box holding the plate: its radius around the top centre and the bottom centre."""
+        c = np.asarray(origin)
+        bottom = c - np.asarray(self.axis) * self.thickness
+        return np.minimum(c, bottom) - self.radius, np.maximum(c, bottom) + self.radius
+
+    def distance(self, points: np.ndarray, origin) -> np.ndarray:
+        """Distance (m), negative inside the plate (host twin of ``kernels_walls.plate_distance``)."""
+        rel = np.asarray(points) - np.asarray(origin)
+        a = np.asarray(self.axis)
+        z = rel @ a
+        rho = np.linalg.norm(rel - z[:, None] * a, axis=1)
+        d_rho = np.maximum(rho - self.radius, 0.0)
+        d_z = z - np.clip(z, -self.thickness, 0.0)
+        outside = np.hypot(d_rho, d_z)
+        depth = np.minimum.reduce([-z, self.radius - rho, z + self.thickness])
+        return np.where(outside > 0.0, outside, -depth)
+
+    def device_row(self) -> tuple[tuple, tuple]:
+        return self.axis, (self.radius, self.thickness, 0.0)

@@ -33,9 +33,9 @@ from ..shapes import hollow_stem
 from ..simulation import Simulation
 from ..state import WorldState
 from ..study import STUDY_SPACE, stiffest_rayleigh_step, study_scene
-from ..walls import Cylinder, Plane
+from ..walls import Cylinder, Plane, Plate
 from .phases import MEASURE, START_LIFT, STOP_LIFT, Observation, WorldPhases
-from .presets import PRESETS, Preset
+from .presets import CATCH_DEPTH, PLATE_THICKNESS, PRESETS, Preset
 
 __all__ = ["PileResult", "RunPaused", "cylinder_lift", "cylinder_lift_batch", "resolve_parameters", "stem_template"]
 
@@ -62,10 +62,15 @@ def build_scene(preset: Preset, params: dict[str, float], seed: int, stem=None) 
     """The cylinder-lifting scene of one world: materials, floor, tube at rest, the stem factory
     (``stem``: the preset's template, :func:`stem_template`, built once for a batch; None: built here)."""
     scene = study_scene(params, stiffness_scale=preset.stiffness_scale, rolling_arm=preset.rolling_arm)
-    scene.add_wall(Plane(point=(0, 0, 0), normal=(0, 0, 1)), material="steel")
+    if preset.floor_radius is None:
+        scene.add_wall(Plane(point=(0, 0, 0), normal=(0, 0, 1)), material="steel")
+    else:  # a round plate, its top at z = 0
+        scene.add_wall(Plate(center=(0, 0, 0), radius=preset.floor_radius, thickness=PLATE_THICKNESS), material="steel")
     scene.add_wall(Cylinder(center=(0, 0, 0), radius=preset.tube_radius, height=preset.tube_height,
                             thickness=preset.tube_thickness), material="steel",
                    velocity=(0.0, 0.0, preset.lift_speed), start_time=math.inf)
+    if preset.floor_radius is not None:  # the catch floor: stems that leave the plate come to rest there
+        scene.add_wall(Plane(point=(0, 0, -CATCH_DEPTH), normal=(0, 0, 1)), material="steel")
     stem = stem_template(preset) if stem is None else stem
     scene.add_factory(Factory(stem, material="stem", region=Disc(center=(0, 0, preset.fill_height),
                                                                  radius=preset.fill_radius, height=preset.fill_slab),
@@ -92,6 +97,8 @@ class PileResult:
     (at least :data:`DRIFT_WINDOW`, where the settle lasted that long): a pile still creeping shows it.
     ``fill_offset`` is how far the filled bed's centre of mass lay off the tube's axis when the lift
     began, and ``apex_offset`` how far the measured pile axis lies off it (m): a lopsided fill shows.
+    ``fallen_stems`` counts the stems that left a finite floor (``Preset.floor_radius``): they are not
+    part of the measured pile nor of ``final_state``.
     """
 
     angle: float
@@ -118,6 +125,7 @@ class PileResult:
     drift_time: float = math.nan
     fill_offset: float = math.nan
     apex_offset: float = math.nan
+    fallen_stems: int = 0
     final_state: object = field(default=None, repr=False, compare=False)  # WorldState of the final pile
     measurement: object = field(default=None, repr=False, compare=False)  # the full ReposeAngle
 
@@ -139,6 +147,17 @@ def _versions() -> dict:
             "python": platform.python_version()}
 
 
+def _pile(state: WorldState, pr: Preset) -> tuple[WorldState, int]:
+    """The pile the measurement sees in ``state`` (one world's): its existing bodies, less those whose
+    centre of mass lies below the floor's top (z < 0: stems that left a finite floor,
+    ``Preset.floor_radius``), and how many those are."""
+    pile = state.existing()
+    if pr.floor_radius is None:
+        return pile, 0
+    on_floor = pile.centers_of_mass[:, 2] >= 0.0
+    return pile.restricted(on_floor), int(np.count_nonzero(~on_floor))
+
+
 def _measure(positions, radii, pr: Preset, methods=METHODS) -> dict:
     """Every measurement method's :class:`~warpdem.measure.ReposeAngle` of a pile, by method."""
     return repose_angles(positions, radii, methods=methods, floor_z=0.0, sectors=pr.measure_sectors,
@@ -156,8 +175,9 @@ class _Drift:
         shots = self.snapshots.get(w.index)
         return w.phase == "settle" and (not shots or t - shots[-1][0] >= 0.5 * DRIFT_WINDOW)
 
-    def keep(self, w: WorldPhases, t: float, state) -> None:
-        ex = state.existing()
+    def keep(self, w: WorldPhases, t: float, pile: WorldState) -> None:
+        """Keep a snapshot of ``pile`` (the bodies the measurement would see, :func:`_pile`)."""
+        ex = pile
         shots = self.snapshots.setdefault(w.index, [])
         shots.append((t, ex.sphere_positions, ex.sphere_radii))
         while len(shots) > 2 and t - shots[1][0] >= DRIFT_WINDOW:  # keep the latest one at least a window back
@@ -195,6 +215,7 @@ class _Checkpoints:
         self.finished: dict[int, WorldState] = {}  # world -> its final pile (existing bodies)
         self.settled: dict[int, tuple] = {}  # world -> (energy per stem, drift, drift time) at its measurement
         self.fill_offsets: dict[int, float] = {}  # world -> its bed's centre of mass off the axis at the fill's end, m
+        self.fallen: dict[int, int] = {}  # world -> stems that left a finite floor, at its measurement
         self.last_save = time.perf_counter()
 
     def resume(self) -> None:
@@ -212,6 +233,10 @@ class _Checkpoints:
                                                     for v in offsets.values()):
             raise CheckpointError(f"checkpoint {self.path}: its fill offsets are damaged")
         self.fill_offsets = {int(k): float(v) for k, v in offsets.items() if str(k).isdigit()}
+        fallen = extra.get("fallen", {})
+        if not isinstance(fallen, dict) or not all(isinstance(v, int) and v >= 0 for v in fallen.values()):
+            raise CheckpointError(f"checkpoint {self.path}: its fallen-stem counts are damaged")
+        self.fallen = {int(k): int(v) for k, v in fallen.items() if str(k).isdigit()}
         if not isinstance(saved_worlds, list) or len(saved_worlds) != len(self.worlds):
             raise CheckpointError(f"checkpoint {self.path}: its world records do not match the {len(self.worlds)} worlds")
         for w, saved in zip(self.worlds, saved_worlds):
@@ -256,6 +281,7 @@ class _Checkpoints:
             return
         extra = {"run": self.run, "worlds": [w.state_dict() for w in self.worlds],
                  "fill_offsets": {str(i): v for i, v in self.fill_offsets.items()},
+                 "fallen": {str(i): int(v) for i, v in self.fallen.items()},
                  "settled": {str(i): [json_safe(v) for v in vs] for i, vs in self.settled.items()}}
         arrays = {f"{i}_{f.name}": getattr(ws, f.name) for i, ws in self.finished.items()
                   for f in dataclasses.fields(WorldState)}
@@ -391,7 +417,7 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
             tops = sim.sphere_tops() if any(w.lifting for w in worlds) else None
             for i in wanted:
                 if drift.wants(worlds[i], t):
-                    drift.keep(worlds[i], t, states[i])
+                    drift.keep(worlds[i], t, _pile(states[i], pr)[0])
             for w in worlds:
                 if w.done:
                     continue
@@ -404,7 +430,7 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
                 elif action == STOP_LIFT:
                     sim.set_wall_motion(w.index, TUBE, stop_time=t)
                 elif action == MEASURE:
-                    final_states[w.index] = sim.state(w.index).existing()
+                    final_states[w.index], checkpoints.fallen[w.index] = _pile(sim.state(w.index), pr)
                     fs = final_states[w.index]
                     checkpoints.finished[w.index] = fs
                     measurements[w.index] = _measure(fs.sphere_positions, fs.sphere_radii, pr)
@@ -430,11 +456,11 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
     versions = _versions()
     return [_result(sim, w, measurements[w.index], checkpoints.settled.get(w.index, (math.nan,) * 3),
                     checkpoints.fill_offsets.get(w.index, math.nan), final_states[w.index], p, s, pr, device_name, wall,
-                    versions) for w, p, s in zip(worlds, full, seed_list)]
+                    versions, checkpoints.fallen.get(w.index, 0)) for w, p, s in zip(worlds, full, seed_list)]
 
 
 def _result(sim, w: WorldPhases, methods: dict, settled: tuple, fill_offset: float, final_state, params, seed,
-            pr: Preset, device: str, wall: float, versions: dict) -> PileResult:
+            pr: Preset, device: str, wall: float, versions: dict, fallen: int = 0) -> PileResult:
     m = methods[pr.measure_method]
     energy, drift, drift_time = settled
     return PileResult(
@@ -447,7 +473,7 @@ def _result(sim, w: WorldPhases, methods: dict, settled: tuple, fill_offset: flo
         device=device, simulated_time=w.end_time, wall_time=wall, phases=w.phases,
         factory="; ".join(r.summary() for r in sim.factory_reports(w.index)), scaled=pr.demonstration,
         versions=versions, excluded_sectors={str(k): v for k, v in m.excluded.items()},
-        preset_settings=pr.to_dict(), final_state=final_state, measurement=m,
+        preset_settings=pr.to_dict(), final_state=final_state, measurement=m, fallen_stems=int(fallen),
     )
 
 

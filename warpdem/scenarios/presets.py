@@ -5,15 +5,22 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
+from typing import ClassVar
 
 from .._checks import real_in
 from ..materials import ROLLING_ARMS
 from ..measure import METHODS
 
-__all__ = ["PRESETS", "REPEATABILITY", "Preset", "preset_variant"]
+__all__ = ["CATCH_DEPTH", "PLATE_THICKNESS", "PRESETS", "REPEATABILITY", "Preset", "preset_variant"]
 
 #: s: the latest ``Preset.settle_until`` accepted
 MAX_SETTLE_UNTIL = 1e4
+#: m: the largest ``Preset.floor_radius`` accepted
+MAX_FLOOR_RADIUS = 10.0
+#: m: the thickness of a finite floor (``Preset.floor_radius``)
+PLATE_THICKNESS = 0.01
+#: m: how far below the plate's top the catch floor lies, under a finite floor
+CATCH_DEPTH = 0.1
 
 
 @dataclass(frozen=True)
@@ -33,6 +40,10 @@ class Preset:
     paper geometry and the flank fit for the small demonstration piles. ``rolling_arm`` is the
     rolling-torque lever-arm convention of both interactions ("body", EDEM's wording, or "sphere":
     :class:`~warpdem.Interaction`); a preset with another convention is another run.
+    ``floor_radius`` (m; None: an infinite steel floor) makes the floor a round steel plate of that
+    radius (:class:`~warpdem.Plate`, :data:`PLATE_THICKNESS` thick) with a catch floor
+    :data:`CATCH_DEPTH` below its top; stems that leave the plate land there and are left out of
+    the measured pile (a result counts them, ``fallen_stems``).
     """
 
     name: str
@@ -68,11 +79,16 @@ class Preset:
     stem_spheres_per_ring: int | None = None
     stem_stagger: bool = True
     settle_until: float | None = None
+    floor_radius: float | None = None
+
+    #: fields added after campaign stores were committed: left out of :meth:`to_dict` (so of every run
+    #: key) while at their default, so that the keys of runs stored before them still hold
+    _KEY_STABLE: ClassVar[tuple] = ("floor_radius",)
 
     def __post_init__(self):
         for f in dataclasses.fields(self):  # every number: finite and positive (a speed may be 0)
             v, kind = getattr(self, f.name), str(f.type).replace(" ", "")
-            if v is None or kind in ("str", "str|None", "bool") or f.name == "settle_until":  # that one: below
+            if v is None or kind in ("str", "str|None", "bool") or f.name in ("settle_until", "floor_radius"):  # below
                 continue
             if kind.startswith("int"):
                 if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -87,9 +103,16 @@ class Preset:
             raise ValueError(f"rolling_arm must be one of {', '.join(ROLLING_ARMS)}, got {self.rolling_arm!r}")
         if self.settle_until is not None:
             real_in("settle_until", self.settle_until, 0.0, MAX_SETTLE_UNTIL, low_open=True, high_open=False, unit="s")
+        if self.floor_radius is not None:  # the tube stands on the plate
+            real_in("floor_radius", self.floor_radius, self.tube_radius + self.tube_thickness, MAX_FLOOR_RADIUS,
+                    low_open=False, high_open=False, unit="m")
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        d = asdict(self)
+        for name in self._KEY_STABLE:
+            if d[name] is None:
+                del d[name]
+        return d
 
 
 def _parse_field(field: dataclasses.Field, text: str):
