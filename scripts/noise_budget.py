@@ -11,8 +11,9 @@ replicate SD, the 95 % t-interval of the mean, the variance between seeds and be
 one pile (:func:`warpdem.replicates.summarize`), and the wall time (in all and per world).
 ``--point middle --point optimum`` runs both sets as 2 N worlds of one batch (one simulation, so one
 GPU call instead of two) with the same seeds at each point, reports each point as above, and the
-difference optimum - middle with its paired 95 % interval (the same seeds at both points remove the
-seed-to-seed part both share). ``--set`` applies at every point.
+difference of the last point given minus the first (here optimum - middle) with its paired 95 %
+interval (the same seeds at both points remove the seed-to-seed part both share). ``--set`` applies
+at every point.
 ``--override FIELD=VALUE`` changes a field of the preset (e.g. ``stiffness_scale=0.1``, ``stems=250``)
 and names the variant after it. ``--piles`` keeps every world's final pile (each stem's pose, :mod:`warpdem.piles`) so
 the piles can be measured again later by other methods (with several points, one file a point:
@@ -111,9 +112,12 @@ def main(argv=None) -> int:
     if len(points) > 1:
         first, last = names[0], names[-1]
         difference = paired_difference([r.angle for r in by_point[last]], [r.angle for r in by_point[first]])
-        print(f"{last} - {first}: {difference['mean']:+.2f} deg, paired 95 % interval "
-              f"{difference['ci95'][0]:+.2f} .. {difference['ci95'][1]:+.2f} (SD of the differences "
-              f"{difference['sd']:.2f} deg, {difference['n']} seeds)")
+        if difference["sd"] is None:
+            print(f"{last} - {first}: {difference['mean']:+.2f} deg (one seed: no SD or interval)")
+        else:
+            print(f"{last} - {first}: {difference['mean']:+.2f} deg, paired 95 % interval "
+                  f"{difference['ci95'][0]:+.2f} .. {difference['ci95'][1]:+.2f} (SD of the differences "
+                  f"{difference['sd']:.2f} deg, {difference['n']} seeds)")
     print(f"wall time {wall:.1f} s for {worlds} worlds ({wall / worlds:.1f} s per world) on {results[0].device}")
     if args.out:
         import warp as wp

@@ -94,3 +94,10 @@ def test_sphere_tops_reduce_the_existing_spheres_of_each_world_on_the_device():
         assert 0 < len(ex.masses) < len(state.masses)  # some reserved bodies not yet created
         assert tops[w] == np.max(ex.sphere_positions[:, 2] + ex.sphere_radii)
     assert tops[2] == -np.inf
+    kept = tops.copy()
+    sim.step(50)
+    later = sim.sphere_tops()
+    assert later[0] != kept[0]  # world 0 falls under gravity
+    np.testing.assert_array_equal(tops, kept)  # an earlier result is not overwritten by a later call
+    with pytest.raises(ValueError, match="bodies must be a bool array of one flag a body"):
+        sim.state(0).restricted([0, 1])

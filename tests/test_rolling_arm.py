@@ -110,6 +110,13 @@ def test_the_env_the_campaign_and_the_presets_take_the_convention(tmp_path):
     same.close()
     with pytest.raises(ValueError, match="rolling_arm must be one of body, sphere"):
         Campaign(tmp_path / "d.sqlite", preset="tiny", device=DEVICE, rolling_arm="arm", progress=False)
+    # on a variant the arm joins its bracket, the name both overrides at once give
+    stacked = wd.scenarios.preset_variant(wd.scenarios.preset_variant("tiny", ["stems=10"]), ["rolling_arm=sphere"])
+    assert stacked == wd.scenarios.preset_variant("tiny", ["stems=10", "rolling_arm=sphere"])
+    assert stacked.name == "tiny[stems=10,rolling_arm=sphere]"
+    from warpdem import cli
+    with pytest.raises(SystemExit, match="the rolling arm is given twice"):
+        cli.main(["pile", "--preset", "tiny", "--rolling-arm", "body", "--override", "rolling_arm=sphere"])
     # the convention changes the scene the env simulates (and so the run's identity)
     a = wd.scenarios.build_scene(wd.scenarios.PRESETS["tiny"], {}, 0)
     import dataclasses

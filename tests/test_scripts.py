@@ -330,6 +330,12 @@ def test_noise_budget_two_points_in_one_batch(script, tmp_path, capsys):
     assert opt["summary"]["mean"] == pytest.approx(np.mean([r["angle"] for r in opt["runs"]]))
     assert "optimum - middle:" in text and d["wall_time_per_world"] == pytest.approx(d["wall_time"] / 4)
     assert (tmp_path / "piles_middle.npz").exists() and (tmp_path / "piles_optimum.npz").exists()
+    one = tmp_path / "one.json"  # one seed: the difference has no SD or interval, and says so
+    assert script("noise_budget").main(["--preset", "tiny", "--replicates", "1", "--override", "stems=12",
+                                        "--point", "middle", "--point", "optimum", "--device", DEVICE, "--quiet",
+                                        "--out", str(one)]) == 0
+    assert "(one seed: no SD or interval)" in capsys.readouterr().out
+    assert json.loads(one.read_text())["difference"]["sd"] is None
     with pytest.raises(SystemExit, match="give --optimum or --point, not both"):
         script("noise_budget").main(["--preset", "tiny", "--optimum", "--point", "middle"])
 

@@ -153,6 +153,8 @@ def _pile(args) -> int:
         params = scenarios.resolve_parameters(parse_set(args.set))
         preset = scenarios.PRESETS[args.preset]
         overrides = list(args.override or [])
+        if args.rolling_arm is not None and any(o.partition("=")[0].strip() == "rolling_arm" for o in overrides):
+            raise ValueError("the rolling arm is given twice (--rolling-arm and --override rolling_arm=...): give it once")
         if args.rolling_arm is not None and args.rolling_arm != preset.rolling_arm:
             overrides.append(f"rolling_arm={args.rolling_arm}")
         preset = scenarios.preset_variant(preset, overrides)

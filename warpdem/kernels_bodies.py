@@ -1,4 +1,5 @@
-"""Rigid-body kernels: sphere poses from body poses, and the integration of the bodies.
+"""Rigid-body kernels: the walls' and spheres' poses at a step's start (one kernel), the integration of
+the bodies, the creation of factory bodies, and each world's highest sphere top.
 
 Body state is float64 (positions, quaternions (x, y, z, w), velocities, world-frame angular
 velocities); the per-sphere forces come in float32 and are summed per body in float64.

@@ -33,7 +33,8 @@ def device_time(t: float) -> float:
 @wp.struct
 class WallShape:
     """A wall's geometry on the device: ``kind`` (a geometry's code), ``axis`` (unit vector: a plane's
-    normal, a tube's axis) and ``size`` (m: a tube's radius, height and thickness; unused by a plane)."""
+    normal, a tube's axis, a plate's top normal) and ``size`` (m: a tube's radius, height and thickness;
+    a plate's radius and thickness; unused by a plane)."""
 
     kind: wp.int32
     axis: wp.vec3d

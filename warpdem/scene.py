@@ -127,12 +127,12 @@ class Scene:
     # -- walls -----------------------------------------------------------------------------------
     def add_wall(self, geometry, material: str, velocity=(0.0, 0.0, 0.0), start_time: float = 0.0,
                  stop_time: float = math.inf) -> int:
-        """Add a plane or cylinder wall moving with ``velocity`` (m/s) between ``start_time`` and
+        """Add a wall (a :class:`~warpdem.walls.WallGeometry`: plane, cylinder or plate) moving with ``velocity`` (m/s) between ``start_time`` and
         ``stop_time`` (s); ``start_time=math.inf`` keeps it at rest until
         :meth:`Simulation.set_wall_motion` starts it (``stop_time=math.inf``: it never stops; NaN is
         refused). Returns the wall's index in the scene."""
         if not isinstance(geometry, WallGeometry):
-            raise ValueError(f"wall geometry must be a warpdem wall geometry (Plane, Cylinder), got {type(geometry).__name__}")
+            raise ValueError(f"wall geometry must be a warpdem wall geometry (Plane, Cylinder, Plate), got {type(geometry).__name__}")
         self._known(material)
         v = vector("velocity", velocity)
         t0 = time_or_never("start_time", start_time)

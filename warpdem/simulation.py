@@ -216,7 +216,7 @@ class Simulation:
         """Each wall of ``world``'s reference point now (m), (walls, 3), without copying the bodies."""
         world = self._world(world)
         m = self.model
-        return self.state_arrays.wall_origin.numpy()[m.world_wall_start_host[world]:m.world_wall_start_host[world + 1]]
+        return self.state_arrays.wall_origin.numpy()[m.world_wall_start_host[world]:m.world_wall_start_host[world + 1]].copy()
 
     def state_dict(self) -> dict:
         """Everything a continuation of this run depends on, as host data: ``state`` (the changing device
@@ -293,7 +293,7 @@ class Simulation:
             # for this call: 8 B a sphere copied, none held
             radius = wp.array(self.model.sphere_radius_host, dtype=wp.float64, device=self.device)
             launch_sphere_tops(self.model, self.state_arrays, radius, self._tops)
-        return self._tops.numpy()
+        return self._tops.numpy().copy()  # on the CPU numpy() is a view of the buffer the next call refills
 
     def kinetic_energy(self) -> np.ndarray:
         """Kinetic energy (translation and rotation) of each world, J."""
@@ -395,6 +395,8 @@ class Simulation:
             needed = int(s.needed.numpy()[0])
             # a little room above the fullest row: every slot costs 32 B a sphere (two copies of the list)
             capacity = max(self.contact_capacity + self.contact_capacity // 2, needed + 2)
+            if needed <= MAX_CAPACITY:
+                capacity = min(capacity, MAX_CAPACITY)
             if capacity > MAX_CAPACITY:
                 raise ContactCapacityError(
                     f"world {world}, step {step}: a sphere has {needed} neighbours, more than the largest "

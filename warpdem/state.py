@@ -162,7 +162,7 @@ class WorldState:
     velocities (n, 3): of the centre of mass, m/s; angular_velocities (n, 3), rad/s;
     centers_of_mass (n, 3), m; sphere_positions (s, 3), m; sphere_radii (s,), m;
     sphere_body (s,): index of each sphere's body within the world; wall_origins (w, 3): each wall's
-    reference point (a plane's point, a cylinder's bottom centre) now, m; masses (n,): kg; active (n,): whether each
+    reference point (a plane's point, a cylinder's bottom centre, a plate's top centre) now, m; masses (n,): kg; active (n,): whether each
     body exists (a factory's bodies are reserved from the start and exist once created; the others
     are parked far away). :meth:`existing` keeps only the bodies that exist.
     """
@@ -186,7 +186,10 @@ class WorldState:
     def restricted(self, bodies: np.ndarray) -> "WorldState":
         """The same state restricted to the bodies where ``bodies`` (bool, one a body) is true, renumbered
         in order (their ``active`` flags kept)."""
-        bodies = np.asarray(bodies, dtype=bool)
+        bodies = np.asarray(bodies)
+        if bodies.dtype != bool or bodies.shape != self.active.shape:
+            raise ValueError(f"bodies must be a bool array of one flag a body, shape {self.active.shape}, got "
+                             f"{bodies.dtype} of shape {bodies.shape}")
         keep = np.nonzero(bodies)[0]
         spheres = bodies[self.sphere_body]
         renumber = np.cumsum(bodies) - 1

@@ -159,6 +159,11 @@ def _wall_entries() -> list[Entry]:
             "axis": Arg(vectors, unit_ok),
             "radius": _length_arg(), "height": _length_arg(), "thickness": _length_arg(),
         }),
+        Entry("Plate", kwargs_call(wd.Plate, dict(center=(0, 0, 0), radius=0.15, thickness=0.01, axis=(0, 0, 1))), {
+            "center": Arg(vectors, lambda v: vec_ok(v, 3, COORD)),
+            "axis": Arg(vectors, unit_ok),
+            "radius": _length_arg(), "thickness": _length_arg(),
+        }),
         Entry("Box", kwargs_call(wd.Box, dict(lower=(0, 0, 0), upper=(1, 1, 1))), {
             "lower": Arg(vectors, box_ok("lower"), ("upper",)),
             "upper": Arg(vectors, box_ok("upper"), ("lower",)),
@@ -245,8 +250,8 @@ def _scene_entries() -> list[Entry]:
                                lambda v: isinstance(v, wd.Interaction)),
         }),
         Entry("Scene.add_wall", scene_call("add_wall", lambda: dict(geometry=wd.Plane(), material="steel")), {
-            "geometry": Arg(lambda: st.one_of(st.just(wd.Cylinder()), st.just(fixtures().box), junk),
-                            lambda v: isinstance(v, (wd.Plane, wd.Cylinder)), ("wall geometry",)),
+            "geometry": Arg(lambda: st.one_of(st.just(wd.Cylinder()), st.just(wd.Plate()), st.just(fixtures().box), junk),
+                            lambda v: isinstance(v, (wd.Plane, wd.Cylinder, wd.Plate)), ("wall geometry",)),
             "material": Arg(lambda: names, known),
             "velocity": Arg(vectors, vec_ok),
             "start_time": Arg(times, wall_time_ok("start_time")),

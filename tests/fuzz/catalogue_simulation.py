@@ -58,6 +58,7 @@ def _simulation_entries() -> list[Entry]:
             "max_speed": Arg(lambda: reals(0, math.inf, lo_open=True), lambda v: real_ok(v, 0, lo_open=True)),
             "overlap_limit": Arg(lambda: reals(0, 1, lo_open=True), lambda v: real_ok(v, 0, 1, lo_open=True)),
             "check_interval": Arg(lambda: ints(1, INT32, sample_hi=1000), lambda v: int_ok(v, 1, INT32)),
+            "segment_steps": Arg(lambda: ints(1, 1000, sample_hi=40), lambda v: int_ok(v, 1, 1000)),
             "use_graphs": Arg(flags, is_bool),
         }),
         Entry("Simulation.step", method("step", {}), {

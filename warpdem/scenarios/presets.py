@@ -162,7 +162,10 @@ def preset_variant(preset: str | Preset, overrides: Iterable[str]) -> Preset:
     if not changes:
         return pr
     label = ",".join(f"{k}={v!r}" if isinstance(v, float) else f"{k}={v}" for k, v in changes.items())  # exact
-    variant = dataclasses.replace(pr, name=f"{pr.name}[{label}]", **changes)
+    # a variant of a variant joins its bracket: tiny[stems=10] + rolling_arm=sphere is tiny[stems=10,rolling_arm=sphere],
+    # the name (and so the run key) that both overrides at once give
+    name = f"{pr.name[:-1]},{label}]" if pr.name.endswith("]") and "[" in pr.name else f"{pr.name}[{label}]"
+    variant = dataclasses.replace(pr, name=name, **changes)
     from .cylinder_lift import stem_template
     try:
         stem_template(variant)
