@@ -27,7 +27,7 @@ from warpdem.shapes import hollow_stem
 from warpdem.study import MEASURED_ANGLE
 
 SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
-NAMES = ["bench", "compare_calibration", "noise_budget", "optimize_angle", "profile_step", "reanalyse_study_tables", "reliability",
+NAMES = ["bench", "compare_calibration", "fingerprint", "noise_budget", "optimize_angle", "profile_step", "reanalyse_study_tables", "reliability",
          "reproduce_study", "scaling", "study_path"]
 SPHERES_PER_STEM = hollow_stem().sphere_count  # the bench's bed: study stems of 308 spheres
 
@@ -275,6 +275,20 @@ def test_reproduce_study_stand_in(script, tmp_path, capsys):
     assert main(["--stand-in", "--out", str(real)]) == 2
     assert f"was filled with preset 'tiny', this campaign has preset '{LABEL}'" in capsys.readouterr().err
     assert not (real / "summary.json").exists()
+
+
+@pytest.mark.skipif(DEVICE != "cpu", reason="the fingerprint is of CPU results")
+def test_fingerprint_repeats_to_the_bit_and_changes_with_the_physics(script, capsys, monkeypatch):
+    fp = script("fingerprint")
+    assert fp.main(["--only", "ball"]) == 0 and fp.main(["--only", "ball"]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("ball")]
+    assert re.fullmatch(r"ball [0-9a-f]{16}", lines[0]) and lines[0] == lines[1]  # deterministic on the CPU
+    import helpers
+    original = helpers.ball_scene
+    monkeypatch.setattr(helpers, "ball_scene", lambda **kw: original(**{**kw, "restitution": 0.51}))
+    assert fp.fingerprint("ball") != lines[0]  # a coefficient 2 % off: another fingerprint
+    with pytest.raises(SystemExit, match="--only takes scenes of ball, rodstem, batch, tiny, tiny2"):
+        fp.main(["--only", "ball,pile"])
 
 
 def test_noise_budget_tiny(script, tmp_path, capsys):
