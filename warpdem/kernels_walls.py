@@ -93,13 +93,9 @@ def any_perpendicular(a: wp.vec3d):
 
 
 @wp.func
-def cylinder_distance(x: wp.vec3d, base: wp.vec3d, axis: wp.vec3d, radius: wp.float64, height: wp.float64,
-                      thickness: wp.float64):
-    """Unit normal from the tube wall's closest point towards x, and the distance (m, < 0 inside the wall).
-
-    In the plane through the axis the wall is the rectangle [radius, radius + thickness] x [0, height]
-    in (rho, z); the closest point of that rectangle gives faces, rims and rim edges alike.
-    """
+def axial_coordinates(x: wp.vec3d, base: wp.vec3d, axis: wp.vec3d):
+    """x's height along the axis from ``base`` (m), its distance from the axis (m) and the unit radial
+    direction (any perpendicular to the axis on it)."""
     rel = x - base
     z = wp.dot(rel, axis)
     radial = rel - axis * z
@@ -107,6 +103,18 @@ def cylinder_distance(x: wp.vec3d, base: wp.vec3d, axis: wp.vec3d, radius: wp.fl
     e = any_perpendicular(axis)
     if rho > wp.float64(1e-12):
         e = radial / rho
+    return z, rho, e
+
+
+@wp.func
+def cylinder_distance(x: wp.vec3d, base: wp.vec3d, axis: wp.vec3d, radius: wp.float64, height: wp.float64,
+                      thickness: wp.float64):
+    """Unit normal from the tube wall's closest point towards x, and the distance (m, < 0 inside the wall).
+
+    In the plane through the axis the wall is the rectangle [radius, radius + thickness] x [0, height]
+    in (rho, z); the closest point of that rectangle gives faces, rims and rim edges alike.
+    """
+    z, rho, e = axial_coordinates(x, base, axis)
     r_in = radius
     r_out = radius + thickness
     c_rho = wp.clamp(rho, r_in, r_out)
@@ -142,13 +150,7 @@ def plate_distance(x: wp.vec3d, top: wp.vec3d, axis: wp.vec3d, radius: wp.float6
     ``top`` the centre of its top face: the closest point gives the top, the rim's edges, the rim and
     the bottom alike.
     """
-    rel = x - top
-    z = wp.dot(rel, axis)
-    radial = rel - axis * z
-    rho = wp.length(radial)
-    e = any_perpendicular(axis)
-    if rho > wp.float64(1e-12):
-        e = radial / rho
+    z, rho, e = axial_coordinates(x, top, axis)
     d_rho = wp.max(rho - radius, wp.float64(0.0))
     d_z = z - wp.clamp(z, -thickness, wp.float64(0.0))
     dist = wp.sqrt(d_rho * d_rho + d_z * d_z)

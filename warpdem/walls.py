@@ -46,6 +46,16 @@ def _unit(name: str, v) -> np.ndarray:
     return a / float(np.linalg.norm(a))
 
 
+def _check_axial(wall, lengths: tuple) -> None:
+    """A round wall's fields checked and normalised in place: ``center`` (within +-1e6 m), ``axis`` (to unit
+    length) and ``lengths`` (m, in [1e-9, 1e6]: stored in float32 on the device)."""
+    object.__setattr__(wall, "center", tuple(vector("center", wall.center, limit=COORDINATE_LIMIT)))
+    object.__setattr__(wall, "axis", tuple(_unit("axis", wall.axis)))
+    for name in lengths:
+        object.__setattr__(wall, name, real_in(name, getattr(wall, name), *LENGTH_RANGE, low_open=False,
+                                               high_open=False, unit="m"))
+
+
 class WallGeometry(ABC):
     """What every wall geometry provides (see the module docstring)."""
 
@@ -121,11 +131,7 @@ class Cylinder(WallGeometry):
     kind: ClassVar[int] = CYLINDER
 
     def __post_init__(self):
-        object.__setattr__(self, "center", tuple(vector("center", self.center, limit=COORDINATE_LIMIT)))
-        object.__setattr__(self, "axis", tuple(_unit("axis", self.axis)))
-        for name in ("radius", "height", "thickness"):  # stored in float32 on the device
-            object.__setattr__(self, name, real_in(name, getattr(self, name), *LENGTH_RANGE, low_open=False,
-                                                   high_open=False, unit="m"))
+        _check_axial(self, ("radius", "height", "thickness"))
 
     @property
     def origin(self) -> np.ndarray:
@@ -173,11 +179,7 @@ class Plate(WallGeometry):
     kind: ClassVar[int] = PLATE
 
     def __post_init__(self):
-        object.__setattr__(self, "center", tuple(vector("center", self.center, limit=COORDINATE_LIMIT)))
-        object.__setattr__(self, "axis", tuple(_unit("axis", self.axis)))
-        for name in ("radius", "thickness"):  # stored in float32 on the device
-            object.__setattr__(self, name, real_in(name, getattr(self, name), *LENGTH_RANGE, low_open=False,
-                                                   high_open=False, unit="m"))
+        _check_axial(self, ("radius", "thickness"))
 
     @property
     def origin(self) -> np.ndarray:
