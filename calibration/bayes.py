@@ -171,9 +171,13 @@ def calibrate(campaign, target: float = MEASURED_ANGLE, target_sd: float = 0.5, 
     def design(unit: np.ndarray) -> pd.DataFrame:
         return natural_design(lo + unit * (hi - lo), names)
 
+    def point(unit: np.ndarray) -> dict:
+        return dict(zip(names, map(float, lo + unit * (hi - lo))))
+
     xs, ys, history = [], [], []
     spent, i, proposal, best_unit = 0, 0, first, None
     predicted = predicted_sd = math.nan
+    mine = np.array([math.nan])  # the best guess's runs (row 0 of the latest batch), once there is one
     while True:
         size = min(len(proposal), (max_runs - spent) // replicates)
         proposal = proposal[:size]
@@ -189,8 +193,7 @@ def calibrate(campaign, target: float = MEASURED_ANGLE, target_sd: float = 0.5, 
         if best_unit is not None:  # the best guess ran as row 0 of this batch
             mine = runs.loc[runs["row"] == 0, "angle"].to_numpy()
             best_mean = float(mine.mean())
-            history.append(Iteration(f"{name}/{i}", dict(zip(names, map(float, lo + best_unit * (hi - lo)))),
-                                     predicted, predicted_sd, best_mean, spent))
+            history.append(Iteration(f"{name}/{i}", point(best_unit), predicted, predicted_sd, best_mean, spent))
         else:
             history.append(Iteration(f"{name}/{i}", {}, math.nan, math.nan, math.nan, spent))
         if progress:
@@ -227,7 +230,6 @@ def calibrate(campaign, target: float = MEASURED_ANGLE, target_sd: float = 0.5, 
                 chosen.append(int(j))
         proposal = cand[chosen]
         i += 1
-    last = runs.loc[runs["row"] == 0, "angle"].to_numpy() if best_unit is not None else np.array([math.nan])
     draws = rng.choice(len(cand), size=2000, replace=True, p=w)
     nat = lo + cand[draws] * (hi - lo)
     samples = pd.DataFrame(nat, columns=list(names))
@@ -238,7 +240,7 @@ def calibrate(campaign, target: float = MEASURED_ANGLE, target_sd: float = 0.5, 
                           "ci90_low": samples[list(names)].quantile(0.05).to_numpy(),
                           "ci90_high": samples[list(names)].quantile(0.95).to_numpy()}, index=list(names))
     ident["identified"] = ident["ratio"] < IDENTIFIED_RATIO
-    best = dict(zip(names, map(float, lo + best_unit * (hi - lo)))) if best_unit is not None else {}
-    return BayesResult(target, target_sd, tuple(names), best, float(np.mean(last)),
-                       float(np.std(last, ddof=1)) if len(last) > 1 else math.nan, bool(converged), float(tol), spent,
+    best = point(best_unit) if best_unit is not None else {}
+    return BayesResult(target, target_sd, tuple(names), best, float(np.mean(mine)),
+                       float(np.std(mine, ddof=1)) if len(mine) > 1 else math.nan, bool(converged), float(tol), spent,
                        float(noise), samples, ident, history)

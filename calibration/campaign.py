@@ -141,6 +141,10 @@ class WallClock:
     def left(self) -> float | None:
         return None if self.limit is None else self.limit - self.elapsed()
 
+    def spent(self) -> bool:
+        """Whether the limit (if any) has been reached."""
+        return self.limit is not None and self.elapsed() >= self.limit
+
 
 class CampaignPaused(Exception):
     """The campaign's ``wall_limit`` was reached: its finished runs are stored and the batch in flight
@@ -413,11 +417,9 @@ class Campaign:
         self.preset, self.device = preset, device
         if rolling_arm is not None and env_factory is not None:
             raise ValueError("rolling_arm is a setting of the default env factory: give it to your env_factory instead")
-        if env_factory is None:
+        if env_factory is None:  # its preset (a variant, with an arm of its own) names and keys the runs
             self.env_factory = vector_env_factory(config if config is not None else self.preset, device, rolling_arm)
-            if rolling_arm is not None:  # the arm made a variant of the preset: it names and keys the runs
-                config = self.env_factory.preset_config
-                self.preset = self.env_factory.preset
+            self.preset, config = self.env_factory.preset, self.env_factory.preset_config
         else:
             self.env_factory = env_factory
         self.fixed = dict(fixed or {})
@@ -642,9 +644,6 @@ class Campaign:
     def wall_limit(self) -> float | None:
         return self.clock.limit
 
-    def _elapsed(self) -> float:
-        return self.clock.elapsed()
-
     def time_left(self) -> float | None:
         """Seconds left of ``wall_limit`` (negative once spent), or None without a limit."""
         return self.clock.left()
@@ -737,7 +736,7 @@ class Campaign:
         waiting_since, awaited = None, None
         try:
             while True:
-                out_of_time = self.time_left() is not None and self.time_left() <= 0 and self.clock.batches > 0
+                out_of_time = self.clock.spent() and self.clock.batches > 0
                 missing, busy = [], {}
                 while len(inflight) < runner.capacity and not out_of_time and not paused:
                     flying = {p.key for b, _ in inflight.values() for p in b}
@@ -755,7 +754,7 @@ class Campaign:
                         self._release_quietly(batch)
                         raise
                     inflight[ticket] = (planned, t0)
-                    out_of_time = self.time_left() is not None and self.time_left() <= 0
+                    out_of_time = self.clock.spent()
                 if inflight:
                     ticket = runner.wait(list(inflight))
                     planned, t0 = inflight.pop(ticket)
@@ -783,8 +782,8 @@ class Campaign:
                 present = self._present(keys)
                 if len(present) == len(keys):
                     break
-                if paused or (self.time_left() is not None and self.time_left() <= 0):  # waiting counts too
-                    raise CampaignPaused(name, len(present), len(keys), self._elapsed(),
+                if paused or self.clock.spent():  # waiting counts too
+                    raise CampaignPaused(name, len(present), len(keys), self.clock.elapsed(),
                                          paused[0] if paused else None)
                 if waiting_since is None or len(missing) < awaited:
                     waiting_since, awaited = time.monotonic(), len(missing)

@@ -46,7 +46,7 @@ def calibrate_command(args) -> int:
     from warpdem.study import MEASURED_ANGLE
 
     from . import standin
-    from .campaign import Campaign, CampaignPaused, StoreSettingsError
+    from .campaign import CampaignPaused, StoreSettingsError
 
     target = MEASURED_ANGLE if args.target is None else args.target
     if not (math.isfinite(target) and 0 < target < 90):
@@ -90,7 +90,7 @@ def calibrate_command(args) -> int:
                   f"(SD {summary['verification_sd']:.2f}, {len(summary['verification_angles'])} runs) against "
                   f"{target:g} deg")
         else:
-            summary = _bayes(args, out, target, factory, preset, Campaign, executor)
+            summary = _bayes(args, out, target, factory, preset, executor)
     except StoreSettingsError as e:
         print(f"warpdem calibrate: {e}", file=sys.stderr)
         return 2
@@ -106,8 +106,9 @@ def calibrate_command(args) -> int:
     return 0
 
 
-def _bayes(args, out: Path, target: float, factory, preset, Campaign, executor=None) -> dict:
+def _bayes(args, out: Path, target: float, factory, preset, executor=None) -> dict:
     from . import bayes
+    from .campaign import Campaign
     from .plots import consistent_set_plot
 
     per_batch = args.batch * args.replicates  # one design per iteration: split over the Ray tasks

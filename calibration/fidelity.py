@@ -41,7 +41,7 @@ class PathPoint:
 
 def _path() -> tuple[PathPoint, ...]:
     names = [BBD_NAMES[k] for k in "ABC"]
-    centre = PathPoint("centre", {n: float(sum(STUDY_SPACE.ranges[n]) / 2) for n in names}, float(TABLE3[12, 11]),
+    centre = PathPoint("centre", {n: STUDY_SPACE.resolve({})[n] for n in names}, float(TABLE3[12, 11]),
                        None)
     steps = tuple(PathPoint(str(i + 1), dict(zip(names, map(float, row[:3]))), float(row[3]), i + 1)
                   for i, row in enumerate(TABLE5))

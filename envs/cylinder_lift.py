@@ -77,6 +77,10 @@ class CylinderLiftVectorEnv(VectorEnv):
         target_angle = real_in("target_angle", target_angle, 0.0, 90.0, low_open=False, high_open=False,
                                unit="degrees")
         self.preset_config = self._check_preset(preset)
+        # the preset the runs simulate: with another rolling arm, its variant (built once: it builds the template)
+        self._run_preset = self.preset_config
+        if rolling_arm is not None and self.preset_config is not None and rolling_arm != self.preset_config.rolling_arm:
+            self._run_preset = preset_variant(self.preset_config, [f"rolling_arm={rolling_arm}"])
         warp_device("device", device)
         if checkpoint_dir is not None and (not isinstance(checkpoint_dir, (str, Path)) or not str(checkpoint_dir)):
             raise ValueError(f"checkpoint_dir must be a folder path, got {checkpoint_dir!r}")
@@ -206,9 +210,7 @@ class CylinderLiftVectorEnv(VectorEnv):
     def _run(self, params: list[dict], seeds: list[int]) -> list:
         """One whole test per parameter set (all eight coefficients) and seed, as worlds of one simulation:
         the :class:`~warpdem.scenarios.cylinder_lift.PileResult` of each."""
-        preset = self.preset_config
-        if self.rolling_arm is not None and self.rolling_arm != preset.rolling_arm:
-            preset = preset_variant(preset, [f"rolling_arm={self.rolling_arm}"])
+        preset = self._run_preset
         path = None
         if self.checkpoint_dir is not None:
             Path(self.checkpoint_dir).mkdir(parents=True, exist_ok=True)

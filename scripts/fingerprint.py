@@ -34,6 +34,9 @@ import numpy as np
 import warpdem as wd
 
 SCENES = ("ball", "rodstem", "batch", "tiny", "tiny2")
+TESTS = str(Path(__file__).resolve().parent.parent / "tests")  # the scenes' helpers
+if TESTS not in sys.path:
+    sys.path.insert(0, TESTS)
 
 
 def digest(*arrays) -> str:
@@ -51,7 +54,6 @@ def _state(sim, world: int = 0) -> str:
 
 def fingerprint(name: str) -> str:
     """The line of scene ``name`` (one of :data:`SCENES`)."""
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
     from helpers import ball_scene, rod, rod_stack_scene
 
     if name == "ball":

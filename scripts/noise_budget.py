@@ -41,7 +41,7 @@ import warpdem as wd
 from warpdem.cli import parse_set
 from warpdem.identity import json_safe
 from warpdem.piles import save_piles
-from warpdem.replicates import summarize, t_interval
+from warpdem.replicates import summarize
 from warpdem.scenarios import PRESETS, RunPaused, cylinder_lift_batch, preset_variant, stem_template
 from warpdem.study import STUDY_OPTIMUM, STUDY_SPACE
 
@@ -144,10 +144,8 @@ def main(argv=None) -> int:
 def paired_difference(a, b) -> dict:
     """Mean, SD, 95 % t-interval and count of the seed-by-seed differences a - b (deg; the same seeds at
     both points); the SD and the interval are None from one seed."""
-    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
-    if len(d) < 2:
-        return {"mean": float(np.mean(d)), "sd": None, "ci95": [None, None], "n": len(d)}
-    return {"mean": float(np.mean(d)), "sd": float(np.std(d, ddof=1)), "ci95": list(t_interval(d)), "n": len(d)}
+    s = summarize(np.asarray(a, dtype=float) - np.asarray(b, dtype=float))
+    return json_safe({"mean": s.mean, "sd": s.sd, "ci95": list(s.ci95), "n": s.n})
 
 
 if __name__ == "__main__":

@@ -173,8 +173,8 @@ def _pile(args) -> int:
     for ph in result.phases:
         print(f"  {ph['name']:<7} {ph['start']:7.3f} -> {ph['end']:7.3f} s  ({ph['reason']})")
     print(f"  factory: {result.factory}")
-    if result.preset_settings.get("floor_radius") is not None:
-        print(f"  floor: a plate of radius {result.preset_settings['floor_radius'] * 1e3:.0f} mm; "
+    if preset.floor_radius is not None:
+        print(f"  floor: a plate of radius {preset.floor_radius * 1e3:.0f} mm; "
               f"{result.fallen_stems} stem(s) left it and are not in the measured pile")
     if result.limits_reached:
         print(f"  time limit reached in: {', '.join(result.limits_reached)}")

@@ -151,7 +151,7 @@ class Simulation:
         self._clean_chunks = 0
         #: steps redone because a sphere outran the skin within a segment (a diagnostic)
         self.stale_rebuilds = 0
-        self._tops = None  # sphere_tops' result on the device (one top a world), made on first use
+        self._tops = wp.zeros(self.num_worlds, dtype=wp.float64, device=self.device)  # sphere_tops' result
 
     # -- public ------------------------------------------------------------------------------------------
     @property
@@ -216,7 +216,12 @@ class Simulation:
         """Each wall of ``world``'s reference point now (m), (walls, 3), without copying the bodies."""
         world = self._world(world)
         m = self.model
-        return self.state_arrays.wall_origin.numpy()[m.world_wall_start_host[world]:m.world_wall_start_host[world + 1]].copy()
+        return self.batch_wall_origins()[m.world_wall_start_host[world]:m.world_wall_start_host[world + 1]]
+
+    def batch_wall_origins(self) -> np.ndarray:
+        """Every wall's reference point now (m), (all walls, 3), world by world in one copy
+        (``model.world_wall_start_host`` says where each world's start)."""
+        return self.state_arrays.wall_origin.numpy().copy()
 
     def state_dict(self) -> dict:
         """Everything a continuation of this run depends on, as host data: ``state`` (the changing device
@@ -285,8 +290,6 @@ class Simulation:
     def sphere_tops(self) -> np.ndarray:
         """Each world's highest sphere top now, max of z + r over its existing bodies' spheres (m; -inf for a
         world without any), reduced on the device: one number a world comes back, not the spheres."""
-        if self._tops is None:
-            self._tops = wp.zeros(self.num_worlds, dtype=wp.float64, device=self.device)
         self._update_spheres()
         with wp.ScopedDevice(self.device):
             # the radii as the scene gave them (float64, as the host's states carry them), on the device only
@@ -394,14 +397,11 @@ class Simulation:
         if code == CONTACT_OVERFLOW:  # a neighbour-list row was full: the live copy is intact, the step is redone
             needed = int(s.needed.numpy()[0])
             # a little room above the fullest row: every slot costs 32 B a sphere (two copies of the list)
-            capacity = max(self.contact_capacity + self.contact_capacity // 2, needed + 2)
-            if needed <= MAX_CAPACITY:
-                capacity = min(capacity, MAX_CAPACITY)
-            if capacity > MAX_CAPACITY:
+            if needed > MAX_CAPACITY:
                 raise ContactCapacityError(
                     f"world {world}, step {step}: a sphere has {needed} neighbours, more than the largest "
                     f"neighbour list ({MAX_CAPACITY} per sphere); bodies are likely packed into each other")
-            s.grow(capacity)
+            s.grow(min(MAX_CAPACITY, max(self.contact_capacity + self.contact_capacity // 2, needed + 2)))
             self._graphs.clear()  # the list arrays are new
             s.status.zero_()
             s.needed.zero_()

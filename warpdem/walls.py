@@ -56,6 +56,22 @@ def _check_axial(wall, lengths: tuple) -> None:
                                                high_open=False, unit="m"))
 
 
+def _axial(points, origin, axis) -> tuple[np.ndarray, np.ndarray]:
+    """Points' (n, 3) heights along ``axis`` from ``origin`` and distances from the axis (m): the host twin
+    of ``kernels_walls.axial_coordinates``."""
+    rel = np.asarray(points) - np.asarray(origin)
+    a = np.asarray(axis)
+    z = rel @ a
+    return z, np.linalg.norm(rel - z[:, None] * a, axis=1)
+
+
+def _round_box(origin, span, reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """The box holding a round wall: ``reach`` (m) around the segment from ``origin`` to ``origin + span``."""
+    c = np.asarray(origin)
+    end = c + span
+    return np.minimum(c, end) - reach, np.maximum(c, end) + reach
+
+
 class WallGeometry(ABC):
     """What every wall geometry provides (see the module docstring)."""
 
@@ -139,17 +155,11 @@ class Cylinder(WallGeometry):
 
     def bounds(self, origin) -> tuple[np.ndarray, np.ndarray]:
         """A box holding the tube: the outer radius around the bottom centre, and the top centre."""
-        reach = self.radius + self.thickness
-        c = np.asarray(origin)
-        top = c + np.asarray(self.axis) * self.height
-        return np.minimum(c, top) - reach, np.maximum(c, top) + reach
+        return _round_box(origin, np.asarray(self.axis) * self.height, self.radius + self.thickness)
 
     def distance(self, points: np.ndarray, origin) -> np.ndarray:
         """Distance (m), negative inside the wall material (host twin of ``kernels_walls.cylinder_distance``)."""
-        rel = np.asarray(points) - np.asarray(origin)
-        a = np.asarray(self.axis)
-        z = rel @ a
-        rho = np.linalg.norm(rel - z[:, None] * a, axis=1)
+        z, rho = _axial(points, origin, self.axis)
         r_in, r_out = self.radius, self.radius + self.thickness
         d_rho = rho - np.clip(rho, r_in, r_out)
         d_z = z - np.clip(z, 0.0, self.height)
@@ -187,16 +197,11 @@ class Plate(WallGeometry):
 
     def bounds(self, origin) -> tuple[np.ndarray, np.ndarray]:
         """A box holding the plate: its radius around the top centre and the bottom centre."""
-        c = np.asarray(origin)
-        bottom = c - np.asarray(self.axis) * self.thickness
-        return np.minimum(c, bottom) - self.radius, np.maximum(c, bottom) + self.radius
+        return _round_box(origin, -np.asarray(self.axis) * self.thickness, self.radius)
 
     def distance(self, points: np.ndarray, origin) -> np.ndarray:
         """Distance (m), negative inside the plate (host twin of ``kernels_walls.plate_distance``)."""
-        rel = np.asarray(points) - np.asarray(origin)
-        a = np.asarray(self.axis)
-        z = rel @ a
-        rho = np.linalg.norm(rel - z[:, None] * a, axis=1)
+        z, rho = _axial(points, origin, self.axis)
         d_rho = np.maximum(rho - self.radius, 0.0)
         d_z = z - np.clip(z, -self.thickness, 0.0)
         outside = np.hypot(d_rho, d_z)

@@ -177,9 +177,8 @@ class _Drift:
 
     def keep(self, w: WorldPhases, t: float, pile: WorldState) -> None:
         """Keep a snapshot of ``pile`` (the bodies the measurement would see, :func:`_pile`)."""
-        ex = pile
         shots = self.snapshots.setdefault(w.index, [])
-        shots.append((t, ex.sphere_positions, ex.sphere_radii))
+        shots.append((t, pile.sphere_positions, pile.sphere_radii))
         while len(shots) > 2 and t - shots[1][0] >= DRIFT_WINDOW:  # keep the latest one at least a window back
             shots.pop(0)
 
@@ -312,17 +311,25 @@ class _Recorder:
         self.logger.close()
 
 
-def _observe(sim: Simulation, w: WorldPhases, t: float, energy: np.ndarray, tops: np.ndarray | None) -> Observation:
-    """What the phases see of world ``w`` after a check: ``tops`` (each world's highest sphere top, m, from
-    :meth:`Simulation.sphere_tops`) while it lifts, else None."""
+def _lift_view(sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
+    """Each world's pile top (its highest sphere top, m, reduced on the device; 0 for a world without
+    spheres) and its tube's bottom z (m), from one copy of each."""
+    tops = sim.sphere_tops()
+    walls = sim.batch_wall_origins()
+    starts = sim.model.world_wall_start_host[:-1]
+    return np.where(np.isfinite(tops), tops, 0.0), walls[starts + TUBE, 2]
+
+
+def _observe(sim: Simulation, w: WorldPhases, t: float, energy: np.ndarray, lift) -> Observation:
+    """What the phases see of world ``w`` after a check: ``lift`` (:func:`_lift_view`) while it lifts, else None."""
     reports = sim.factory_reports(w.index)
     placed = int(sum(r.placed for r in reports))
     filled = all(r.done for r in reports)
-    if tops is None:
+    if lift is None:
         return Observation(t, float(energy[w.index]), placed, filled)
-    top = float(tops[w.index]) if np.isfinite(tops[w.index]) else 0.0
-    return Observation(t, float(energy[w.index]), placed, filled, pile_top=top,
-                       tube_bottom=float(sim.wall_origins(w.index)[TUBE][2]))
+    tops, tube_bottoms = lift
+    return Observation(t, float(energy[w.index]), placed, filled, pile_top=float(tops[w.index]),
+                       tube_bottom=float(tube_bottoms[w.index]))
 
 
 def _check_arguments(params_list, preset, seeds, device, log, progress, log_world, checkpoint_interval, wall_limit,
@@ -414,14 +421,13 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
             # lift needs one number a world (its pile top), reduced on the device
             wanted = [w.index for w in worlds if drift.wants(w, t)]
             states = dict(zip(wanted, sim.states(wanted))) if wanted else {}
-            tops = sim.sphere_tops() if any(w.lifting for w in worlds) else None
+            lift = _lift_view(sim) if any(w.lifting for w in worlds) else None
             for i in wanted:
-                if drift.wants(worlds[i], t):
-                    drift.keep(worlds[i], t, _pile(states[i], pr)[0])
+                drift.keep(worlds[i], t, _pile(states[i], pr)[0])
             for w in worlds:
                 if w.done:
                     continue
-                action = w.advance(_observe(sim, w, t, energy, tops if w.lifting else None))
+                action = w.advance(_observe(sim, w, t, energy, lift if w.lifting else None))
                 if action == START_LIFT:
                     sim.set_wall_motion(w.index, TUBE, start_time=t)
                     bed = sim.state(w.index).existing()  # how far the filled bed's centre of mass is off the axis
