@@ -20,6 +20,12 @@ the piles can be measured again later by other methods (with several points, one
 ``piles_optimum.npz`` beside ``piles.npz``'s name). With ``--checkpoint`` a run cut off by ``--wall-limit``
 (exit code 3) continues where it stopped when run again with the same arguments.
 
+``--merge A.json B.json ... --out C.json`` joins budgets run as separate batches (seeds 0-3 in one GPU
+slot, 4-7 in the next: ``--seed 4``) into one, as if one batch had run them all: every run must be of
+the same preset settings and, point by point, the same parameters, and no seed may appear twice; the
+statistics are computed again from every run's angle and sectors, and the record lists the files,
+devices and dates behind it and the summed wall time. Nothing is run.
+
 Tiny mode on a CPU (a few seconds):
 
     python scripts/noise_budget.py --preset tiny --replicates 2 --override stems=8 --device cpu --quiet
@@ -66,7 +72,21 @@ def main(argv=None) -> int:
     ap.add_argument("--checkpoint", default=None)
     ap.add_argument("--wall-limit", type=float, default=None)
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--merge", nargs="+", default=None, metavar="BUDGET.json",
+                    help="join these budgets (other batches of the same preset and points) into --out; runs nothing")
     args = ap.parse_args(argv)
+    if args.merge:
+        if not args.out:
+            raise SystemExit("noise_budget: --merge needs --out for the joined budget")
+        try:
+            record = json_safe(merge_budgets(args.merge))
+        except (OSError, ValueError, KeyError) as e:
+            raise SystemExit(f"noise_budget: --merge: {e}") from None
+        report(record)
+        with open(args.out, "w") as fh:
+            json.dump(json_safe(record), fh, indent=2)
+        print(f"written to {args.out}")
+        return 0
     if args.replicates < 1:
         raise SystemExit(f"noise_budget: --replicates must be >= 1, got {args.replicates}")
     if args.point and args.optimum:
@@ -139,6 +159,90 @@ def main(argv=None) -> int:
             save_piles(path, [r.final_state for r in runs], stem_template(pr), seeds)
             print(f"final piles written to {path}")
     return 0
+
+
+def _points_of(record: dict) -> dict:
+    """{point name: {"params", "runs"}} of a budget record (one point: named after POINTS if it is one)."""
+    if "points" in record:
+        return {name: {"params": p["params"], "runs": p["runs"]} for name, p in record["points"].items()}
+    name = next((n for n, p in POINTS.items() if STUDY_SPACE.resolve(p) == record["params"]), "point")
+    return {name: {"params": record["params"], "runs": record["runs"]}}
+
+
+def merge_budgets(paths) -> dict:
+    """One budget record from the budgets in ``paths`` (JSON files this script wrote): the same preset
+    settings everywhere, the same parameters at each point, no seed twice at a point; summaries and the
+    paired difference computed again from the runs. Raises ValueError naming the file and the field that
+    differs."""
+    records = []
+    for path in paths:
+        with open(path) as fh:
+            records.append((str(path), json.load(fh)))
+    first_path, first = records[0]
+    settings = first["preset_settings"]
+    points: dict[str, dict] = {}
+    for path, rec in records:
+        if rec["preset_settings"] != settings:
+            diff = sorted(k for k in set(settings) | set(rec["preset_settings"])
+                          if settings.get(k) != rec["preset_settings"].get(k))
+            raise ValueError(f"{path}: preset settings differ from {first_path}'s in {', '.join(diff)}")
+        for name, point in _points_of(rec).items():
+            joined = points.setdefault(name, {"params": point["params"], "runs": [], "from": first_path})
+            if point["params"] != joined["params"]:
+                diff = sorted(k for k in point["params"] if point["params"][k] != joined["params"].get(k))
+                raise ValueError(f"{path}: point {name!r} has other parameters than in {joined['from']} "
+                                 f"({', '.join(diff)})")
+            for run in point["runs"]:
+                if run["params"] != point["params"] or run["preset_settings"] != settings:
+                    raise ValueError(f"{path}: the run of seed {run['seed']} is not of its budget's parameters "
+                                     f"and preset")
+                if any(r["seed"] == run["seed"] for r in joined["runs"]):
+                    raise ValueError(f"{path}: seed {run['seed']} at point {name!r} is already in another budget")
+                joined["runs"].append(run)
+    for point in points.values():
+        point["runs"].sort(key=lambda r: r["seed"])
+        point["summary"] = summarize([r["angle"] for r in point["runs"]],
+                                     [r["sector_angles"] for r in point["runs"]]).to_dict()
+        del point["from"]
+    worlds = sum(len(p["runs"]) for p in points.values())
+    wall = sum(rec["wall_time"] for _, rec in records)
+    seeds = sorted({r["seed"] for p in points.values() for r in p["runs"]})
+    record = {"preset": first["preset"], "preset_settings": settings, "seeds": seeds,
+              "device": ", ".join(dict.fromkeys(rec["device"] for _, rec in records)),
+              "wall_time": wall, "wall_time_per_world": wall / worlds,
+              "date": ", ".join(dict.fromkeys(rec["date"] for _, rec in records)),
+              "warp": ", ".join(dict.fromkeys(rec["warp"] for _, rec in records)),
+              "warpdem": ", ".join(dict.fromkeys(rec["warpdem"] for _, rec in records)),
+              "merged_from": [{"file": Path(path).name, "seeds": rec["seeds"], "device": rec["device"],
+                               "date": rec["date"], "wall_time": rec["wall_time"]} for path, rec in records]}
+    if len(points) == 1:
+        record.update(next(iter(points.values())))
+    else:
+        record["points"] = points
+        names = list(points)
+        first_name, last_name = names[0], names[-1]
+        a = {r["seed"]: r["angle"] for r in points[last_name]["runs"]}
+        b = {r["seed"]: r["angle"] for r in points[first_name]["runs"]}
+        common = sorted(set(a) & set(b))
+        if common:
+            record["difference"] = {"of": f"{last_name} - {first_name}",
+                                    **paired_difference([a[k] for k in common], [b[k] for k in common])}
+    return record
+
+
+def report(record: dict) -> None:
+    """Print a merged budget: each point's angle line and the paired difference."""
+    points = record.get("points") or {"": record}
+    for name, p in points.items():
+        s = p["summary"]
+        ci = f"{s['ci95'][0]:.2f}-{s['ci95'][1]:.2f}" if s["ci95"][0] is not None else "-"
+        sd = f"{s['sd']:.2f}" if s["sd"] is not None else "-"
+        print(f"{('point ' + name + ': ') if name else ''}angle {s['mean']:.2f} deg, replicate SD {sd} deg, "
+              f"95 % CI of the mean {ci} deg ({s['n']} seeds: {[r['seed'] for r in p['runs']]})")
+    if "difference" in record:
+        d = record["difference"]
+        print(f"{d['of']}: {d['mean']:+.2f} deg ({d['n']} seeds in common)")
+    print(f"from {len(record['merged_from'])} budgets on {record['device']}; wall time {record['wall_time']:.1f} s")
 
 
 def paired_difference(a, b) -> dict:

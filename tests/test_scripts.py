@@ -350,6 +350,30 @@ def test_noise_budget_two_points_in_one_batch(script, tmp_path, capsys):
                                         "--out", str(one)]) == 0
     assert "(one seed: no SD or interval)" in capsys.readouterr().out
     assert json.loads(one.read_text())["difference"]["sd"] is None
+    # --merge: the seed-0 batch and the seeds-3-4 batch joined are one budget of seeds 0, 3, 4 at each point
+    joined = tmp_path / "joined.json"
+    assert script("noise_budget").main(["--merge", str(one), str(out), "--out", str(joined)]) == 0
+    j, o = json.loads(joined.read_text()), json.loads(one.read_text())
+    assert j["seeds"] == [0, 3, 4] and [m["file"] for m in j["merged_from"]] == ["one.json", "budget.json"]
+    for name in ("middle", "optimum"):
+        angles = [o["points"][name]["runs"][0]["angle"]] + [r["angle"] for r in d["points"][name]["runs"]]
+        assert [r["seed"] for r in j["points"][name]["runs"]] == [0, 3, 4]
+        assert j["points"][name]["summary"]["mean"] == pytest.approx(np.mean(angles))
+        assert j["points"][name]["summary"]["sd"] == pytest.approx(np.std(angles, ddof=1))
+    assert j["difference"]["n"] == 3 and j["wall_time"] == pytest.approx(d["wall_time"] + o["wall_time"])
+    with pytest.raises(SystemExit, match="seed 3 at point 'middle' is already in another budget"):
+        script("noise_budget").main(["--merge", str(out), str(out), "--out", str(joined)])
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({**o, "preset_settings": {**o["preset_settings"], "stems": 13}}))
+    with pytest.raises(SystemExit, match="preset settings differ from .* in stems"):
+        script("noise_budget").main(["--merge", str(out), str(other), "--out", str(joined)])
+    moved = {**o, "points": {**o["points"], "optimum": {**o["points"]["optimum"], "params": {
+        **o["points"]["optimum"]["params"], "stem_stem_static_friction": 0.3}}}}
+    other.write_text(json.dumps(moved))
+    with pytest.raises(SystemExit, match="point 'optimum' has other parameters .*stem_stem_static_friction"):
+        script("noise_budget").main(["--merge", str(out), str(other), "--out", str(joined)])
+    with pytest.raises(SystemExit, match="--merge needs --out"):
+        script("noise_budget").main(["--merge", str(out)])
     with pytest.raises(SystemExit, match="give --optimum or --point, not both"):
         script("noise_budget").main(["--preset", "tiny", "--optimum", "--point", "middle"])
 
