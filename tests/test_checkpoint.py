@@ -187,14 +187,24 @@ def test_a_run_killed_while_checkpointing_resumes_to_the_same_pile(tmp_path):
     ref = wd.scenarios.cylinder_lift({"stem_stem_static_friction": 0.5}, preset="tiny", seed=1, device=DEVICE,
                                      progress=False)
     path = tmp_path / "run.npz"
-    for delay in (1.5, 2.0, 2.5):  # each kill lands somewhere else; the file grows older runs' state
+
+    def saved_at():
+        return path.stat().st_mtime_ns if path.exists() else None
+
+    # Each kill lands at another moment after one of the process's own saves (the start-up, which on a
+    # fresh GPU machine loads CUDA and the kernels for seconds, is not counted): right after it, in the
+    # next save's interval, or about when the next save writes; the file grows older runs' state.
+    for offset in (0.0, 0.1, 0.19):
+        before = saved_at()
         proc = subprocess.Popen([sys.executable, "-c", code, str(path)], env=dict(os.environ))
-        time.sleep(delay)
-        proc.send_signal(signal.SIGKILL)
+        deadline = time.monotonic() + 180.0
+        while saved_at() == before and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert saved_at() != before, "the process saved no checkpoint"
+        time.sleep(offset)
+        proc.send_signal(signal.SIGKILL)  # no-op if the run has finished on its own
         proc.wait()
-        if path.exists():
-            read_checkpoint(path)  # a whole, valid checkpoint (the write is a rename)
-    assert path.exists()
+        read_checkpoint(path)  # a whole, valid checkpoint (the write is a rename)
     resumed = wd.scenarios.cylinder_lift({"stem_stem_static_friction": 0.5}, preset="tiny", seed=1, device=DEVICE,
                                          progress=False, checkpoint=path)
     if DEVICE == "cpu":
