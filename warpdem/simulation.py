@@ -41,8 +41,11 @@ _CAUSES = {
 }
 #: the largest time step, as a fraction of a world's Rayleigh step, accepted without allow_large_dt
 MAX_RAYLEIGH_FRACTION = 0.4
-#: default steps a segment (one grid build, at most one list rebuild, one captured graph)
-SEGMENT_STEPS = 10
+#: default steps a segment (one grid build, at most one list rebuild, one captured graph). 40, not 10:
+#: a settled bed rebuilds its list about every 140 steps, yet every segment builds the grid; one paper
+#: world on an H100 took 65 us a step at 40 against 74 at 10, 5.3-5.5 ms against 5.8-5.9 on the CPU
+#: (docs/performance.md, 2026-12-15); the results are the same bits
+SEGMENT_STEPS = 40
 #: the longest segment a Simulation takes
 MAX_SEGMENT_STEPS = 1000
 _MAX_CELLS = {"cpu": 1 << 21, "cuda": 1 << 23}
