@@ -2,7 +2,7 @@
 apart, so they are in contact after the warm-up), beside Warp's own
 ``warp.examples.core.example_dem`` kernels run in the same process at the same sphere count.
 
-    python scripts/bench.py [--device D] [--worlds W] [--stems N] [--steps K] [--skin S] [--segment-steps N]
+    python scripts/bench.py [--device D] [--worlds W] [--stems N] [--steps K] [--skin S] [--segment-steps N] [--grid-on-demand on|off]
         [--checkpoint PATH]
 
 The last line reads ``sphere-steps/s: X  baseline: Y  ratio: X/Y``. The baseline runs
@@ -149,6 +149,9 @@ def main(argv=None) -> int:
     ap.add_argument("--skin", type=float, default=0.5, help="neighbour-list skin, in smallest sphere radii")
     ap.add_argument("--segment-steps", type=int, default=SEGMENT_STEPS,
                     help="steps a segment (a grid build each; Simulation(segment_steps=...))")
+    ap.add_argument("--grid-on-demand", choices=["on", "off"], default=None,
+                    help="build the grid only when a list rebuild is due (Simulation(grid_on_demand=...); "
+                         "default: the Simulation's, on for the CPU, off on CUDA)")
     ap.add_argument("--checkpoint", default=None, metavar="PATH",
                     help="resume the bed from PATH if it exists, and save it there after the timed steps")
     args = ap.parse_args(argv)
@@ -162,7 +165,9 @@ def main(argv=None) -> int:
 
     sim, spheres, elapsed, builds, used = run_warpdem(device, args.worlds, args.stems, steps, warmup, args.seed,
                                                       args.checkpoint, gap=args.gap, skin=args.skin,
-                                                      segment_steps=args.segment_steps)
+                                                      segment_steps=args.segment_steps,
+                                                      grid_on_demand=None if args.grid_on_demand is None
+                                                      else args.grid_on_demand == "on")
     ours = spheres * steps / elapsed
     base, graphed = run_example_dem(device, spheres, frames)
     name = device.name if cuda else platform.processor() or "cpu"
@@ -171,7 +176,7 @@ def main(argv=None) -> int:
           f"dt {sim.dt:.4g} s; {steps} steps in {elapsed:.3f} s ({elapsed / steps * 1e3:.3f} ms/step, "
           f"{elapsed / (steps * sim.dt):.4g} s wall per simulated s); neighbour slots {sim.contact_capacity}, "
           f"{builds} list builds in the timed steps (skin {sim.skin * 1e3:.3g} mm; segments of {sim.segment_steps} "
-          f"steps, {sim.stale_rebuilds} steps redone)")
+          f"steps, {sim.stale_rebuilds} steps redone; grid {'on demand' if sim.grid_on_demand else 'every segment'})")
     i, j, _ = sim.state_arrays.neighbors.pairs()
     x = sim.state_arrays.sphere_x.numpy()
     r = sim.model.sphere_radius_host

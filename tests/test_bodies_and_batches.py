@@ -114,19 +114,26 @@ def test_neighbor_list_skin_changes_the_speed_not_the_result():
 
 
 def test_segment_length_changes_the_speed_not_the_result():
-    """Segments of 1, 10 (the default), 37 and 200 steps build the grid at different steps (and a long one
-    may make a sphere outrun the skin within it, so that the step is redone): the runs agree to the last bit."""
-    runs = []
-    for segment in (1, 10, 37, 200):
-        sim = wd.Simulation(_scenes(), device=DEVICE, segment_steps=segment)
+    """Segments of 1, 10, 37, 40 (the default) and 200 steps build the grid at different steps (and a long
+    one may make a sphere outrun the skin within it, so that the step is redone), and with grid_on_demand
+    only when the list is rebuilt (a conditional node of the captured graph): the runs agree to the last
+    bit, and grid_on_demand rebuilds the list as often as the grid built every segment does."""
+    runs, builds = [], {}
+    for segment, on_demand in ((1, False), (10, False), (37, False), (40, False), (200, False), (1, True), (40, True)):
+        sim = wd.Simulation(_scenes(), device=DEVICE, segment_steps=segment, grid_on_demand=on_demand)
         sim.step(1200)
         runs.append([sim.state(w) for w in range(3)])
+        builds[segment, on_demand] = (sim.neighbor_builds, sim.stale_rebuilds)
+    assert builds[1, True] == builds[1, False] and builds[40, True] == builds[40, False]
+    assert builds[40, True][0] > 1
     for states in runs[1:]:
         for a, b in zip(runs[0], states):
             np.testing.assert_array_equal(a.centers_of_mass, b.centers_of_mass)
             np.testing.assert_array_equal(a.angular_velocities, b.angular_velocities)
     with pytest.raises(ValueError, match=r"segment_steps"):
         wd.Simulation(_scenes(), device=DEVICE, segment_steps=0)
+    with pytest.raises(ValueError, match=r"grid_on_demand must be True or False"):
+        wd.Simulation(_scenes(), device=DEVICE, grid_on_demand=1)
 
 
 def test_same_input_gives_the_same_result():

@@ -91,16 +91,24 @@ class Simulation:
             while). The results do not depend on it (only the speed does).
         use_graphs: replay captured graphs of steps (CUDA graphs, or Warp's CPU graphs), which
             removes the Python cost of launching each kernel; results are the same as without.
+        grid_on_demand: in a captured segment, build the grid only when a list rebuild is due (a
+            conditional node on the list's rebuild flag, ``wp.capture_if``; CUDA 12.4+ on a GPU) instead of
+            at every segment's start. The grid is read only by the rebuild, so the results are the same
+            bits. None (the default): on for the CPU, where it is measured (docs/performance.md), off on
+            CUDA until it is measured there.
     """
 
     def __init__(self, scenes, device=None, *, dt=None, rayleigh_fraction=0.2, contact_capacity=6,
                  skin=0.5, cell_size_factor=2.5, max_speed=100.0, overlap_limit=0.5, check_interval=200, use_graphs=True,
-                 allow_large_dt=False, max_initial_overlap=0.1, energy_tolerance=0.05, segment_steps=SEGMENT_STEPS):
+                 allow_large_dt=False, max_initial_overlap=0.1, energy_tolerance=0.05, segment_steps=SEGMENT_STEPS,
+                 grid_on_demand=None):
         if isinstance(scenes, Scene):
             scenes = [scenes]
         scenes = sequence("scenes", scenes, "a warpdem.Scene or a list of them")
         wp.init()
         self.device = warp_device("device", device if device is not None else default_device())
+        self.grid_on_demand = (not self.device.is_cuda) if grid_on_demand is None else \
+            boolean("grid_on_demand", grid_on_demand)
         self.rayleigh_fraction = real_in("rayleigh_fraction", rayleigh_fraction, 0.0, MAX_RAYLEIGH_FRACTION,
                                          low_open=True, high_open=False)
         max_initial_overlap = real_in("max_initial_overlap", max_initial_overlap, 0.0, 0.5, low_open=False,
@@ -358,18 +366,21 @@ class Simulation:
         """Record a segment of ``length`` steps as a graph. Everything a step reads lives in device arrays
         updated in place (the live copy of the neighbour list included), so replays see the current values."""
         with wp.ScopedCapture(device=self.device, force_module_load=True) as capture:
-            self._launch_segment(length)
+            self._launch_segment(length, captured=True)
         return capture.graph
 
-    def _launch_segment(self, length: int):
+    def _launch_segment(self, length: int, captured: bool = False):
         """``length`` steps. The first builds the grid and, if a sphere has moved a quarter of the skin,
-        the neighbour list; in the others a sphere beyond 0.45 skin stops the step (the host then
-        rebuilds the list and redoes it)."""
+        the neighbour list (with ``grid_on_demand`` in a captured segment, the grid too only then); in
+        the others a sphere beyond 0.45 skin stops the step (the host then rebuilds the list and redoes it)."""
         m, s = self.model, self.state_arrays
         for k in range(length):
             first = k == 0
             launch_spheres_from_bodies(m, s, self.dt, 0.25 * self.skin, math.inf if first else 0.45 * self.skin)
-            if first:
+            if first and captured and self.grid_on_demand:
+                wp.capture_if(s.neighbors.rebuild, on_true=launch_rebuild, model=m, state=s, grid=self.grid,
+                              cell_size=self.cell_size, skin=self.skin)
+            elif first:
                 launch_rebuild(m, s, self.grid, self.cell_size, self.skin)
             launch_sphere_contacts(m, s, self.dt, self.overlap_limit)
             launch_integrate_bodies(m, s, self.dt, self.max_speed, self.wall_margin)
