@@ -5,7 +5,9 @@ surfaces were closer than ``skin`` (m) when the list was built, sorted by sphere
 each its tangential displacement (m). The list is rebuilt (grid build, then one query per sphere)
 when some sphere has moved more than a quarter of ``skin`` since the last build, at the start of
 the next segment of steps (the host launches steps in segments, each starting with a grid build,
-so that a captured graph holds no data-dependent allocation). No pair that was outside the list
+so that a captured graph holds no data-dependent allocation; with ``Simulation(grid_on_demand=True)``
+the grid build and the list build sit in a conditional node on ``rebuild`` instead, so a segment with
+no rebuild due builds nothing). No pair that was outside the list
 can come into contact before some sphere has moved half the skin; a step that finds a sphere
 beyond 0.45 ``skin`` stops before its contacts and the host rebuilds the list and redoes it
 (0.05 ``skin`` is left for rounding). Row i is sphere i's (a body's spheres are consecutive, so the
