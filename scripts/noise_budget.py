@@ -79,12 +79,12 @@ def main(argv=None) -> int:
         if not args.out:
             raise SystemExit("noise_budget: --merge needs --out for the joined budget")
         try:
-            record = json_safe(merge_budgets(args.merge))
+            record = json_safe(merge_budgets(args.merge))  # JSON-safe once, for the report and the file
         except (OSError, ValueError, KeyError) as e:
             raise SystemExit(f"noise_budget: --merge: {e}") from None
         report(record)
         with open(args.out, "w") as fh:
-            json.dump(json_safe(record), fh, indent=2)
+            json.dump(record, fh, indent=2)
         print(f"written to {args.out}")
         return 0
     if args.replicates < 1:
@@ -132,12 +132,7 @@ def main(argv=None) -> int:
     if len(points) > 1:
         first, last = names[0], names[-1]
         difference = paired_difference([r.angle for r in by_point[last]], [r.angle for r in by_point[first]])
-        if difference["sd"] is None:
-            print(f"{last} - {first}: {difference['mean']:+.2f} deg (one seed: no SD or interval)")
-        else:
-            print(f"{last} - {first}: {difference['mean']:+.2f} deg, paired 95 % interval "
-                  f"{difference['ci95'][0]:+.2f} .. {difference['ci95'][1]:+.2f} (SD of the differences "
-                  f"{difference['sd']:.2f} deg, {difference['n']} seeds)")
+        print(difference_line(f"{last} - {first}", difference))
     print(f"wall time {wall:.1f} s for {worlds} worlds ({wall / worlds:.1f} s per world) on {results[0].device}")
     if args.out:
         import warp as wp
@@ -234,15 +229,19 @@ def report(record: dict) -> None:
     """Print a merged budget: each point's angle line and the paired difference."""
     points = record.get("points") or {"": record}
     for name, p in points.items():
-        s = p["summary"]
-        ci = f"{s['ci95'][0]:.2f}-{s['ci95'][1]:.2f}" if s["ci95"][0] is not None else "-"
-        sd = f"{s['sd']:.2f}" if s["sd"] is not None else "-"
-        print(f"{('point ' + name + ': ') if name else ''}angle {s['mean']:.2f} deg, replicate SD {sd} deg, "
-              f"95 % CI of the mean {ci} deg ({s['n']} seeds: {[r['seed'] for r in p['runs']]})")
+        summary = summarize([r["angle"] for r in p["runs"]])
+        print(f"{('point ' + name + ': ') if name else ''}angle {summary.line()}; seeds {[r['seed'] for r in p['runs']]}")
     if "difference" in record:
-        d = record["difference"]
-        print(f"{d['of']}: {d['mean']:+.2f} deg ({d['n']} seeds in common)")
+        print(difference_line(record["difference"]["of"], record["difference"]))
     print(f"from {len(record['merged_from'])} budgets on {record['device']}; wall time {record['wall_time']:.1f} s")
+
+
+def difference_line(of: str, d: dict) -> str:
+    """The printed line of a paired difference ``d`` (:func:`paired_difference`) named ``of``."""
+    if d["sd"] is None:
+        return f"{of}: {d['mean']:+.2f} deg (one seed: no SD or interval)"
+    return (f"{of}: {d['mean']:+.2f} deg, paired 95 % interval {d['ci95'][0]:+.2f} .. {d['ci95'][1]:+.2f} "
+            f"(SD of the differences {d['sd']:.2f} deg, {d['n']} seeds)")
 
 
 def paired_difference(a, b) -> dict:
