@@ -37,7 +37,6 @@ import argparse
 import datetime
 import json
 import sys
-import time
 
 from pathlib import Path
 
@@ -103,7 +102,6 @@ def main(argv=None) -> int:
         print(f"noise budget: preset {pr.name!r}, {args.replicates} seeds ({seeds[0]}..{seeds[-1]}), "
               + (f"point {name}: " if len(points) > 1 else "") + ", ".join(f"{k}={v:g}" for k, v in params.items()),
               flush=True)
-    t0 = time.perf_counter()
     try:
         results = cylinder_lift_batch([p for p in points.values() for _ in seeds], preset=pr, seeds=seeds * len(points),
                                       device=args.device, progress=not args.quiet, checkpoint=args.checkpoint,
@@ -111,7 +109,7 @@ def main(argv=None) -> int:
     except RunPaused as paused:
         print(f"paused: {paused}")
         return 3
-    wall = time.perf_counter() - t0
+    wall = results[0].wall_time  # the batch's, with the wall time of the runs it resumed from
     worlds = len(results)
     by_point = {name: results[k * len(seeds):(k + 1) * len(seeds)] for k, name in enumerate(points)}
     records = {}

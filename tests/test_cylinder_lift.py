@@ -2,6 +2,7 @@
 
 import json
 import math
+import time
 
 import numpy as np
 import pytest
@@ -131,12 +132,16 @@ def test_scenario_refuses_bad_parameters():
 def test_a_paused_run_resumes_from_its_checkpoint_to_the_same_pile(tiny_run, tmp_path):
     ref, _ = tiny_run
     path = tmp_path / "tiny.npz"
+    limit = min(1.0, 0.3 * ref.wall_time)
     with pytest.raises(wd.scenarios.RunPaused) as paused:
         wd.scenarios.cylinder_lift({"stem_stem_static_friction": 0.5}, preset="tiny", seed=1, device=DEVICE,
-                                   progress=False, checkpoint=path, wall_limit=min(1.0, 0.3 * ref.wall_time))
+                                   progress=False, checkpoint=path, wall_limit=limit)
     assert path.exists() and 0 < paused.value.simulated_time < ref.simulated_time
+    t0 = time.perf_counter()
     resumed = wd.scenarios.cylinder_lift({"stem_stem_static_friction": 0.5}, preset="tiny", seed=1, device=DEVICE,
                                          progress=False, checkpoint=path)
+    # the result's wall time is the whole run's: the paused leg's (>= the limit) and the resumed one's
+    assert resumed.wall_time >= time.perf_counter() - t0 + 0.5 * limit
     if DEVICE == "cpu":  # the CPU is deterministic: the same pile to the last bit
         assert resumed.angle == ref.angle and resumed.phases == ref.phases
     else:

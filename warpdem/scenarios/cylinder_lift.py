@@ -111,7 +111,7 @@ class PileResult:
     seed: int
     device: str
     simulated_time: float
-    wall_time: float
+    wall_time: float  # s: the batch's, including the legs it resumed from (up to their last save)
     phases: list
     factory: str
     scaled: str | None
@@ -215,6 +215,7 @@ class _Checkpoints:
         self.settled: dict[int, tuple] = {}  # world -> (energy per stem, drift, drift time) at its measurement
         self.fill_offsets: dict[int, float] = {}  # world -> its bed's centre of mass off the axis at the fill's end, m
         self.fallen: dict[int, int] = {}  # world -> stems that left a finite floor, at its measurement
+        self.wall_before = 0.0  # s of wall time the runs resumed from had spent (up to their last save)
         self.last_save = time.perf_counter()
 
     def resume(self) -> None:
@@ -236,6 +237,10 @@ class _Checkpoints:
         if not isinstance(fallen, dict) or not all(isinstance(v, int) and v >= 0 for v in fallen.values()):
             raise CheckpointError(f"checkpoint {self.path}: its fallen-stem counts are damaged")
         self.fallen = {int(k): int(v) for k, v in fallen.items() if str(k).isdigit()}
+        before = extra.get("wall_time", 0.0)  # absent from checkpoints written before it was kept
+        if not isinstance(before, (int, float)) or not (math.isfinite(before) and before >= 0):
+            raise CheckpointError(f"checkpoint {self.path}: its wall time is damaged")
+        self.wall_before = float(before)
         if not isinstance(saved_worlds, list) or len(saved_worlds) != len(self.worlds):
             raise CheckpointError(f"checkpoint {self.path}: its world records do not match the {len(self.worlds)} worlds")
         for w, saved in zip(self.worlds, saved_worlds):
@@ -275,10 +280,14 @@ class _Checkpoints:
             self.save()
             raise RunPaused(self.path, self.sim.time)
 
+    def wall_time(self) -> float:
+        """s of wall time behind the run so far: this process's and that of the runs it resumed."""
+        return self.wall_before + time.perf_counter() - self.wall0
+
     def save(self) -> None:
         if self.path is None:
             return
-        extra = {"run": self.run, "worlds": [w.state_dict() for w in self.worlds],
+        extra = {"run": self.run, "worlds": [w.state_dict() for w in self.worlds], "wall_time": self.wall_time(),
                  "fill_offsets": {str(i): v for i, v in self.fill_offsets.items()},
                  "fallen": {str(i): int(v) for i, v in self.fallen.items()},
                  "settled": {str(i): [json_safe(v) for v in vs] for i, vs in self.settled.items()}}
@@ -458,7 +467,7 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
         if i not in measurements:
             final_states[i] = fs
             measurements[i] = _measure(fs.sphere_positions, fs.sphere_radii, pr)
-    wall = time.perf_counter() - wall0
+    wall = checkpoints.wall_time()
     versions = _versions()
     return [_result(sim, w, measurements[w.index], checkpoints.settled.get(w.index, (math.nan,) * 3),
                     checkpoints.fill_offsets.get(w.index, math.nan), final_states[w.index], p, s, pr, device_name, wall,
