@@ -19,6 +19,8 @@ import numpy as np
 import pytest
 import warp as wp
 
+import warpdem as wd
+
 from calibration import study_tables
 from calibration.standin import LABEL, NOISE_SD, SIGNIFICANT, known_response
 from helpers import DEVICE
@@ -27,7 +29,7 @@ from warpdem.shapes import hollow_stem
 from warpdem.study import MEASURED_ANGLE
 
 SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
-NAMES = ["bench", "compare_calibration", "fingerprint", "noise_budget", "optimize_angle", "profile_step", "reanalyse_study_tables", "reliability",
+NAMES = ["bench", "compare_calibration", "fingerprint", "host_profile", "noise_budget", "optimize_angle", "profile_step", "reanalyse_study_tables", "reliability",
          "reproduce_study", "scaling", "study_path"]
 SPHERES_PER_STEM = hollow_stem().sphere_count  # the bench's bed: study stems of 308 spheres
 
@@ -160,6 +162,36 @@ def test_profile_step_tiny(script, capsys):
     per_step = float(re.match(r"device time per step ([\d.]+) us", lines[-1])[1])
     assert per_step > 0 and per_step == pytest.approx(sum(r[1] for r in rows.values()) / 3 * 1e3,
                                                       abs=0.5e-3 * len(rows) / 3 * 1e3 + 0.01)
+
+
+def test_host_profile_tiny(script, tmp_path, capsys):
+    """The breakdown of a profiled tiny pile: each row within its parent, two legs added up."""
+    import cProfile
+
+    pr = wd.scenarios.preset_variant("tiny", ["stems=6"])
+    prof = cProfile.Profile()
+    prof.runcall(wd.scenarios.cylinder_lift, preset=pr, seed=0, device=DEVICE, progress=False,
+                 checkpoint=tmp_path / "ck.npz")
+    prof.dump_stats(tmp_path / "a.pstats")
+    mod = script("host_profile")
+    assert mod.main([str(tmp_path / "a.pstats"), str(tmp_path / "a.pstats"), "--top", "3"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    rows = {}
+    for line in lines[2:]:
+        m = re.fullmatch(r"( *)(\S.{0,50}?) +([\d.]+) +([\d.]+)% +(\d+)", line)
+        if m:
+            rows[m[2]] = (len(m[1]) // 2, float(m[3]), float(m[4]), int(m[5]))
+    run = rows["the run (cylinder_lift_batch)"]
+    step = rows["Simulation.step"]
+    settle = rows["waiting for a chunk and checking it (_settle)"]
+    assert run[3] == 2 and run[2] == 100.0  # one call in each of the two files
+    assert 0 < settle[1] <= step[1] <= run[1] and rows["checkpoint saves"][3] >= 2
+    assert rows["factories (_run_factories)"][3] >= 12  # placement rounds: at least one a stem, in each file
+    assert all(0 <= share <= 100.0 for _, _, share, _ in rows.values())
+    assert lines[-4] == "the 3 functions of most own time:" and all("s own" in line for line in lines[-3:])
+    (tmp_path / "bad.pstats").write_text("not a profile")
+    with pytest.raises(SystemExit, match="bad.pstats is not a readable cProfile file"):
+        mod.main([str(tmp_path / "bad.pstats")])
 
 
 def test_reanalyse_study_tables_reproduces_table4(script, tmp_path, capsys):
