@@ -36,7 +36,9 @@ gputests() {
   bench g16on 90 --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand on --checkpoint $HOME/bed16.npz &&
   bench g16off 90 --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --checkpoint $HOME/bed16.npz &&
   gputests &&
-  nb opt_s0 optimum 0 4 && nb opt_s4 optimum 4 4 && nb mid_s0 middle 0 4 && nb mid_s4 middle 4 4
+  nb opt_s0 optimum 0 4 && nb opt_s4 optimum 4 4 &&
+  nb one_s0 optimum 0 1 &&  # issue 13: one paper world's wall time (fill, lift, settle) and its host work
+  nb mid_s0 middle 0 4 && nb mid_s4 middle 4 4
 } || log "stopped with $(left) s left"
 ls $D >> $OUT/times.txt; cat $OUT/times.txt
 for f in $OUT/nb_*.log; do [ -e "$f" ] && { echo "--- $f"; tail -20 "$f"; }; done
