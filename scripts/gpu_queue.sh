@@ -7,27 +7,30 @@
 #
 # A task that is done leaves a mark in $HOME/done; a noise budget that pauses at its wall-time limit
 # continues from its checkpoint in $HOME at the next call (a held machine only: checkpoints of paper
-# worlds are too large to come back). Results, logs and profiles go to $OUT (times.txt: one line a task).
+# worlds are too large to come back). $OUT gets times.txt (one line a task), log.txt (every task's
+# output) and a tar of each finished piece's budget, piles and profiles (at most 8 files come back a call).
 set -u
 export PYTHONUNBUFFERED=1 PYTHONPATH=$HOME/.warp-site:$PWD
 T0=$(date +%s); BUDGET=${1:-540}; D=$HOME/done; RES=$HOME/res; mkdir -p $D $RES
 { nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader; date -u; git log -1 --format=%h 2>/dev/null; } >> $OUT/times.txt
 left() { echo $(( BUDGET - ($(date +%s) - T0) )); }
 log() { echo "$(date -u +%FT%TZ) $*" >> $OUT/times.txt; }
-timed() { # timed LOG SECONDS cmd...: the command's output to $OUT/LOG, its rc and duration to times.txt
-  local lg=$1 s=$2 t=$(date +%s); shift 2; timeout $s "$@" >> $OUT/$lg 2>&1; log "$lg rc=$? $(( $(date +%s) - t )) s: $*"; }
+timed() { # timed NAME SECONDS cmd...: the command's output to $OUT/log.txt, its rc and duration to times.txt
+  local n=$1 s=$2 t=$(date +%s); shift 2; echo "=== $n: $*" >> $OUT/log.txt
+  timeout $s "$@" >> $OUT/log.txt 2>&1; log "$n rc=$? $(( $(date +%s) - t )) s: $*"; }
 nb() { # nb NAME POINT SEED REPLICATES: a paper noise budget piece, profiled, checkpointed
   local n=$1 p=$2 sd=$3 k=$4 l; [ -e $D/$n ] && return 0; l=$(left); [ $l -lt 240 ] && return 1
-  timed nb_$n.log $(( l - 10 )) python -m cProfile -o $RES/prof_$n.$(date +%s).pstats scripts/noise_budget.py \
+  timed $n $(( l - 10 )) python -m cProfile -o $RES/prof_$n.$(date +%s).pstats scripts/noise_budget.py \
     --preset paper --replicates $k --seed $sd --point $p --device cuda --checkpoint $HOME/$n.npz \
     --wall-limit $(( l - 40 )) --out $RES/$n.json --piles $RES/${n}_piles.npz
-  [ -e $RES/$n.json ] && touch $D/$n; cp $RES/prof_$n.* $RES/$n.json $RES/${n}_piles.npz $OUT/ 2>/dev/null; [ -e $D/$n ]; }
+  [ -e $RES/$n.json ] || return 1
+  touch $D/$n; tar -C $RES -cf $OUT/$n.tar $(cd $RES && ls $n.json ${n}_piles.npz prof_$n.*); }
 bench() { # bench NAME SECONDS args...: one bench line
   local n=$1 s=$2; shift 2; [ -e $D/$n ] && return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
-  echo "=== $n" >> $OUT/bench.log; timed bench.log $s python scripts/bench.py --device cuda --stems 500 "$@"; touch $D/$n; }
+  timed $n $s python scripts/bench.py --device cuda --stems 500 "$@"; touch $D/$n; }
 gputests() {
   [ -e $D/gputests ] && return 0; [ $(left) -lt 160 ] && return 1
-  WARPDEM_TEST_DEVICE=cuda timed gputests.log 150 python -m pytest -q -x tests/test_normal_contact.py tests/test_friction.py \
+  WARPDEM_TEST_DEVICE=cuda timed gputests 150 python -m pytest -q -x tests/test_normal_contact.py tests/test_friction.py \
     tests/test_bodies_and_batches.py tests/test_wall_prefilter.py tests/test_checkpoint.py; touch $D/gputests; }
 {
   bench g1off 150 --steps 4000 --grid-on-demand off --checkpoint $HOME/bed1.npz &&
@@ -40,8 +43,6 @@ gputests() {
   nb one_s0 optimum 0 1 &&  # issue 13: one paper world's wall time (fill, lift, settle) and its host work
   nb mid_s0 middle 0 4 && nb mid_s4 middle 4 4
 } || log "stopped with $(left) s left"
-ls $D >> $OUT/times.txt; cat $OUT/times.txt
-for f in $OUT/nb_*.log; do [ -e "$f" ] && { echo "--- $f"; tail -20 "$f"; }; done
-[ -e $OUT/bench.log ] && grep -E "===|sphere-steps|bed:|memory|ms/step|rror" $OUT/bench.log | head -40
-[ -e $OUT/gputests.log ] && tail -5 $OUT/gputests.log
+ls $D | tr '\n' ' ' >> $OUT/times.txt; echo >> $OUT/times.txt; cat $OUT/times.txt
+[ -e $OUT/log.txt ] && grep -E "^===|sphere-steps|bed:|memory|ms/step|rror|^angle|^wall time|paused|passed|failed" $OUT/log.txt | tail -60
 true
