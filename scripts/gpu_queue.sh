@@ -20,7 +20,7 @@ timed() { # timed NAME SECONDS cmd...: the command's output to $OUT/log.txt, its
   timeout $s "$@" >> $OUT/log.txt 2>&1; log "$n rc=$? $(( $(date +%s) - t )) s: $*"; }
 nb() { # nb NAME POINT SEED REPLICATES: a paper noise budget piece, profiled, checkpointed
   local n=$1 p=$2 sd=$3 k=$4 l; [ -e $D/$n ] && return 0; l=$(left); [ $l -lt 240 ] && return 1
-  timed $n $(( l - 10 )) python -m cProfile -o $RES/prof_$n.$(date +%s).pstats scripts/noise_budget.py \
+  timed $n $(( l - 10 )) python -m cProfile -o $RES/prof_$n.$(date +%s%N).pstats scripts/noise_budget.py \
     --preset paper --replicates $k --seed $sd --point $p --device cuda --checkpoint $HOME/$n.npz \
     --wall-limit $(( l - 40 )) --out $RES/$n.json --piles $RES/${n}_piles.npz
   [ -e $RES/$n.json ] || return 1

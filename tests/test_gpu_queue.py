@@ -1,0 +1,98 @@
+"""scripts/gpu_queue.sh with a stand-in ``python``: the order of its tasks, what a finished, a
+paused and an out-of-budget task leave, and that a second call runs only what is left."""
+
+import os
+import stat
+import subprocess
+import tarfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+QUEUE = ROOT / "scripts" / "gpu_queue.sh"
+
+# records each call; a noise budget writes its --out and --piles unless PAUSE is set (then it pauses)
+FAKE_PYTHON = """#!/usr/bin/env bash
+echo "$*" >> "$CALLS"
+args=("$@")
+for ((i = 0; i < ${#args[@]}; i++)); do
+  case "${args[$i]}" in
+    -o) touch "${args[$((i + 1))]}" ;;
+    --out|--piles) [ -z "${PAUSE:-}" ] && touch "${args[$((i + 1))]}" ;;
+  esac
+done
+[ -n "${PAUSE:-}" ] && echo "paused: stand-in"
+exit 0
+"""
+
+TASKS = ["g1off", "g1on", "g16lay", "g16on", "g16off", "gputests", "opt_s0", "opt_s4", "one_s0", "mid_s0", "mid_s4"]
+
+
+@pytest.fixture
+def queue(tmp_path):
+    bin_dir, home = tmp_path / "bin", tmp_path / "home"
+    bin_dir.mkdir()
+    home.mkdir()
+    for name, text in (("python", FAKE_PYTHON), ("nvidia-smi", "#!/bin/sh\necho stand-in GPU, 0, 0 MiB\n")):
+        (bin_dir / name).write_text(text)
+        (bin_dir / name).chmod(stat.S_IRWXU)
+
+    def run(budget, pause=False):
+        out = tmp_path / f"out{len(list(tmp_path.glob('out*')))}"
+        out.mkdir()
+        calls = out / "calls.txt"
+        env = dict(os.environ, HOME=str(home), OUT=str(out), CALLS=str(calls), PATH=f"{bin_dir}:{os.environ['PATH']}")
+        if pause:
+            env["PAUSE"] = "1"
+        subprocess.run(["bash", str(QUEUE), str(budget)], cwd=ROOT, env=env, check=True, capture_output=True, timeout=60)
+        lines = calls.read_text().splitlines() if calls.exists() else []
+        return out, lines, sorted(p.name for p in (home / "done").iterdir())
+
+    return run
+
+
+def _task(line):
+    """The queue's task of a recorded call."""
+    if line.startswith("-m pytest"):
+        return "gputests"
+    if "noise_budget.py" in line:
+        return line.split("--checkpoint ")[1].split()[0].rsplit("/", 1)[1][:-4]
+    return None
+
+
+def test_the_queue_runs_every_task_once_in_order(queue):
+    out, calls, done = queue(600)
+    assert done == sorted(TASKS)
+    benches = [c for c in calls if "bench.py" in c]
+    assert "--steps 4000 --grid-on-demand off" in benches[0] and benches[0].endswith("/bed1.npz")
+    assert "--worlds 16" in benches[2] and "--grid-on-demand on" in benches[3]
+    order = [t for t in (_task(c) for c in calls) if t]
+    assert order == ["gputests", "opt_s0", "opt_s4", "one_s0", "mid_s0", "mid_s4"]
+    assert sum("bench.py" in c for c in calls) == 5 and all("--device cuda" in c for c in calls if "bench.py" in c)
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(["calls.txt", "log.txt", "times.txt"] + [f"{t}.tar" for t in TASKS[6:]])
+    assert len(names) - 1 <= 8  # at most 8 files come back from a call (calls.txt is the test's)
+    with tarfile.open(out / "opt_s4.tar") as tar:
+        members = sorted(tar.getnames())
+    assert members[:2] == ["opt_s4.json", "opt_s4_piles.npz"] and members[2].startswith("prof_opt_s4.")
+    assert "--replicates 4 --seed 4 --point optimum" in next(c for c in calls if _task(c) == "opt_s4")
+    _, again, _ = queue(600)
+    assert again == []  # nothing is left to run
+
+
+def test_a_paused_piece_stops_the_queue_and_runs_again_next_call(queue):
+    out, calls, done = queue(600, pause=True)
+    assert "opt_s0" not in done and _task(calls[-1]) == "opt_s0"
+    assert not list(out.glob("*.tar")) and "paused: stand-in" in (out / "log.txt").read_text()
+    out, calls, done = queue(600)
+    assert [_task(c) for c in calls][0] == "opt_s0" and "opt_s0" in done
+    with tarfile.open(out / "opt_s0.tar") as tar:  # the profiles of both legs
+        assert sum(n.startswith("prof_opt_s0.") for n in tar.getnames()) == 2
+
+
+def test_a_piece_starts_only_with_time_for_it(queue):
+    out, calls, done = queue(200)
+    assert done == sorted(TASKS[:6])  # the benches and the tests fit, no piece does
+    assert not any("noise_budget" in c for c in calls)
+    assert "stopped with" in (out / "times.txt").read_text()
