@@ -68,25 +68,28 @@ def cumulative(stats: pstats.Stats, suffix: str, name: str) -> tuple[float, int]
     return seconds, calls
 
 
-def breakdown(stats: pstats.Stats) -> list[tuple[str, int, float, int]]:
-    """(label, depth, seconds, calls) for each row of :data:`ROWS` that the profile holds."""
-    rows = []
+def breakdown(stats: pstats.Stats) -> dict[str, tuple[str, int, float, int]]:
+    """{function name: (label, depth, seconds, calls)} for each row of :data:`ROWS` that the profile
+    holds, in the rows' order (the names in ROWS are distinct)."""
+    rows = {}
     for label, suffix, name, depth in ROWS:
         seconds, calls = cumulative(stats, suffix, name)
         if calls:
-            rows.append((label, depth, seconds, calls))
+            rows[name] = (label, depth, seconds, calls)
     return rows
 
 
 def report(stats: pstats.Stats, top: int) -> str:
     rows = breakdown(stats)
     total = stats.total_tt
-    run = next((s for label, _, s, _ in rows if label.startswith("the run")), total)
+
+    def seconds(name, default=0.0):
+        return rows[name][2] if name in rows else default
+
+    run, step, settle = seconds("cylinder_lift_batch", total), seconds("step"), seconds("_settle")
     lines = [f"profiled: {total:.1f} s in all; the run {run:.1f} s", f"{'':52s} {'s':>9s} {'of run':>7s} {'calls':>9s}"]
-    for label, depth, seconds, calls in rows:
-        lines.append(f"{'  ' * depth + label:52s} {seconds:9.2f} {seconds / run:7.1%} {calls:9d}")
-    step = next((s for label, _, s, _ in rows if label == "Simulation.step"), 0.0)
-    settle = next((s for label, _, s, _ in rows if label.startswith("waiting for a chunk")), 0.0)
+    for label, depth, secs, calls in rows.values():
+        lines.append(f"{'  ' * depth + label:52s} {secs:9.2f} {secs / run:7.1%} {calls:9d}")
     if run > 0:
         lines.append(f"outside Simulation.step: {run - step:.2f} s ({(run - step) / run:.1%} of the run); "
                      f"outside the waits for the chunks (_settle): {run - settle:.2f} s ({(run - settle) / run:.1%})")
