@@ -4,6 +4,12 @@
 #
 #   source .gpu2/activate && bash scripts/gpu_queue.sh BUDGET   # the first call after the stage
 #   bash scripts/gpu_queue.sh BUDGET                              # the next calls on the same warm machine
+#   bash scripts/gpu_queue.sh BUDGET TASK...                      # only these tasks, in this order
+#
+# The default order puts first what the session can least do without: the GPU tests, then the paper
+# optimum's two pieces (issue 12), then issue 13's one-world figures, the 16-world grid check and the
+# middle's pieces. With little device time left, name the tasks that can finish in it: a paper piece
+# that pauses is lost when the machine goes back.
 #
 # A task that is done leaves a mark in $HOME/done; a noise budget that pauses at its wall-time limit
 # continues from its checkpoint in $HOME at the next call (a held machine only: checkpoints of paper
@@ -32,17 +38,26 @@ gputests() {
   [ -e $D/gputests ] && return 0; [ $(left) -lt 160 ] && return 1
   WARPDEM_TEST_DEVICE=cuda timed gputests 150 python -m pytest -q -x tests/test_normal_contact.py tests/test_friction.py \
     tests/test_bodies_and_batches.py tests/test_wall_prefilter.py tests/test_checkpoint.py; touch $D/gputests; }
-{
-  bench g1off 150 --steps 4000 --grid-on-demand off --checkpoint $HOME/bed1.npz &&
-  bench g1on 60 --steps 4000 --grid-on-demand on --checkpoint $HOME/bed1.npz &&
-  bench g16lay 120 --worlds 16 --steps 1000 --grid-on-demand off --checkpoint $HOME/bed16.npz &&
-  bench g16on 90 --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand on --checkpoint $HOME/bed16.npz &&
-  bench g16off 90 --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --checkpoint $HOME/bed16.npz &&
-  gputests &&
-  nb opt_s0 optimum 0 4 && nb opt_s4 optimum 4 4 &&
-  nb one_s0 optimum 0 1 &&  # issue 13: one paper world's wall time (fill, lift, settle) and its host work
-  nb mid_s0 middle 0 4 && nb mid_s4 middle 4 4
-} || log "stopped with $(left) s left"
+task() { # task NAME: one task of the queue (1 when it did not finish)
+  case $1 in
+    g1off) bench g1off 150 --steps 4000 --grid-on-demand off --checkpoint $HOME/bed1.npz ;;
+    g1on) bench g1on 60 --steps 4000 --grid-on-demand on --checkpoint $HOME/bed1.npz ;;
+    g16lay) bench g16lay 120 --worlds 16 --steps 1000 --grid-on-demand off --checkpoint $HOME/bed16.npz ;;
+    g16on) bench g16on 90 --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand on --checkpoint $HOME/bed16.npz ;;
+    g16off) bench g16off 90 --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --checkpoint $HOME/bed16.npz ;;
+    gputests) gputests ;;
+    opt_s0) nb opt_s0 optimum 0 4 ;;
+    opt_s4) nb opt_s4 optimum 4 4 ;;
+    one_s0) nb one_s0 optimum 0 1 ;;  # issue 13: one paper world's wall time (fill, lift, settle) and its host work
+    mid_s0) nb mid_s0 middle 0 4 ;;
+    mid_s4) nb mid_s4 middle 4 4 ;;
+    *) log "no task $1"; return 1 ;;
+  esac; }
+shift || true
+ORDER=${*:-gputests opt_s0 opt_s4 g1off g1on one_s0 g16lay g16on g16off mid_s0 mid_s4}
+(
+  for name in $ORDER; do task $name || exit 1; done
+) || log "stopped with $(left) s left"
 ls $D | tr '\n' ' ' >> $OUT/times.txt; echo >> $OUT/times.txt; cat $OUT/times.txt
 [ -e $OUT/log.txt ] && grep -E "^===|sphere-steps|bed:|memory|ms/step|rror|^angle|^wall time|paused|passed|failed" $OUT/log.txt | tail -60
 true

@@ -26,7 +26,8 @@ done
 exit 0
 """
 
-TASKS = ["g1off", "g1on", "g16lay", "g16on", "g16off", "gputests", "opt_s0", "opt_s4", "one_s0", "mid_s0", "mid_s4"]
+TASKS = ["gputests", "opt_s0", "opt_s4", "g1off", "g1on", "one_s0", "g16lay", "g16on", "g16off", "mid_s0", "mid_s4"]
+PIECES = ["opt_s0", "opt_s4", "one_s0", "mid_s0", "mid_s4"]
 
 
 @pytest.fixture
@@ -38,14 +39,14 @@ def queue(tmp_path):
         (bin_dir / name).write_text(text)
         (bin_dir / name).chmod(stat.S_IRWXU)
 
-    def run(budget, pause=False):
+    def run(budget, *tasks, pause=False):
         out = tmp_path / f"out{len(list(tmp_path.glob('out*')))}"
         out.mkdir()
         calls = out / "calls.txt"
         env = dict(os.environ, HOME=str(home), OUT=str(out), CALLS=str(calls), PATH=f"{bin_dir}:{os.environ['PATH']}")
         if pause:
             env["PAUSE"] = "1"
-        subprocess.run(["bash", str(QUEUE), str(budget)], cwd=ROOT, env=env, check=True, capture_output=True, timeout=60)
+        subprocess.run(["bash", str(QUEUE), str(budget), *tasks], cwd=ROOT, env=env, check=True, capture_output=True, timeout=60)
         lines = calls.read_text().splitlines() if calls.exists() else []
         return out, lines, sorted(p.name for p in (home / "done").iterdir())
 
@@ -71,7 +72,7 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert order == ["gputests", "opt_s0", "opt_s4", "one_s0", "mid_s0", "mid_s4"]
     assert sum("bench.py" in c for c in calls) == 5 and all("--device cuda" in c for c in calls if "bench.py" in c)
     names = sorted(p.name for p in out.iterdir())
-    assert names == sorted(["calls.txt", "log.txt", "times.txt"] + [f"{t}.tar" for t in TASKS[6:]])
+    assert names == sorted(["calls.txt", "log.txt", "times.txt"] + [f"{t}.tar" for t in PIECES])
     assert len(names) - 1 <= 8  # at most 8 files come back from a call (calls.txt is the test's)
     with tarfile.open(out / "opt_s4.tar") as tar:
         members = sorted(tar.getnames())
@@ -93,6 +94,15 @@ def test_a_paused_piece_stops_the_queue_and_runs_again_next_call(queue):
 
 def test_a_piece_starts_only_with_time_for_it(queue):
     out, calls, done = queue(200)
-    assert done == sorted(TASKS[:6])  # the benches and the tests fit, no piece does
-    assert not any("noise_budget" in c for c in calls)
+    assert done == ["gputests"]  # the tests fit, the first piece does not, and the queue stops there
+    assert not any("noise_budget" in c or "bench.py" in c for c in calls)
     assert "stopped with" in (out / "times.txt").read_text()
+
+
+def test_named_tasks_run_alone_in_the_order_given(queue):
+    out, calls, done = queue(600, "one_s0", "g1off", "g1on")
+    assert done == ["g1off", "g1on", "one_s0"]
+    assert _task(calls[0]) == "one_s0" and "--replicates 1 --seed 0 --point optimum" in calls[0]
+    assert "--grid-on-demand off" in calls[1] and "--grid-on-demand on" in calls[2]
+    out, calls, done = queue(600, "nonsense", "g16lay")
+    assert calls == [] and "no task nonsense" in (out / "times.txt").read_text()
