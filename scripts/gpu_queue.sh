@@ -8,8 +8,10 @@
 #
 # The default order puts first what the session can least do without: the GPU tests, then the paper
 # optimum's two pieces (issue 12), then issue 13's one-world figures, the 16-world grid check and the
-# middle's pieces. With little device time left, name the tasks that can finish in it: a paper piece
-# that pauses is lost when the machine goes back.
+# middle's pieces. Beside the 1- and 16-world benches of this tree run the same lines on a baseline
+# tree (g1base, g16base), where one came in .base (`git archive COMMIT warpdem scripts | tar -x -C .base`,
+# carried; docs/gpu_plan.md names the commit). With little device time left, name the tasks that can
+# finish in it: a paper piece that pauses is lost when the machine goes back.
 #
 # A task that is done leaves a mark in $HOME/done; a noise budget that pauses at its wall-time limit
 # continues from its checkpoint in $HOME at the next call (a held machine only: checkpoints of paper
@@ -17,7 +19,7 @@
 # output) and a tar of each finished piece's budget, piles and profiles (at most 8 files come back a call).
 set -u
 export PYTHONUNBUFFERED=1 PYTHONPATH=$HOME/.warp-site:$PWD
-T0=$(date +%s); BUDGET=${1:-540}; D=$HOME/done; RES=$HOME/res; mkdir -p $D $RES
+T0=$(date +%s); BUDGET=${1:-540}; D=$HOME/done; RES=$HOME/res; BASE=${BASE:-$PWD/.base}; mkdir -p $D $RES
 { nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader; date -u; git log -1 --format=%h 2>/dev/null; } >> $OUT/times.txt
 left() { echo $(( BUDGET - ($(date +%s) - T0) )); }
 log() { echo "$(date -u +%FT%TZ) $*" >> $OUT/times.txt; }
@@ -34,6 +36,11 @@ nb() { # nb NAME POINT SEED REPLICATES: a paper noise budget piece, profiled, ch
 bench() { # bench NAME SECONDS args...: one bench line
   local n=$1 s=$2; shift 2; [ -e $D/$n ] && return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
   timed $n $s python scripts/bench.py --device cuda --stems 500 "$@"; touch $D/$n; }
+benchbase() { # benchbase NAME SECONDS args...: the same bench line on the baseline tree in $BASE, if it came
+  local n=$1 s=$2; shift 2; [ -e $D/$n ] && return 0
+  [ -d $BASE/warpdem ] || { log "$n: no baseline tree in $BASE"; touch $D/$n; return 0; }
+  [ $(left) -lt $(( s + 5 )) ] && return 1
+  PYTHONPATH=$HOME/.warp-site:$BASE timed $n $s python $BASE/scripts/bench.py --device cuda --stems 500 "$@"; touch $D/$n; }
 gputests() {
   [ -e $D/gputests ] && return 0; [ $(left) -lt 160 ] && return 1
   WARPDEM_TEST_DEVICE=cuda timed gputests 150 python -m pytest -q -x tests/test_normal_contact.py tests/test_friction.py \
@@ -41,10 +48,12 @@ gputests() {
 task() { # task NAME: one task of the queue (1 when it did not finish)
   case $1 in
     g1off) bench g1off 150 --steps 4000 --grid-on-demand off --checkpoint $HOME/bed1.npz ;;
+    g1base) benchbase g1base 60 --steps 4000 --grid-on-demand off --checkpoint $HOME/bed1.npz ;;
     g1on) bench g1on 60 --steps 4000 --grid-on-demand on --checkpoint $HOME/bed1.npz ;;
     g16lay) bench g16lay 120 --worlds 16 --steps 1000 --grid-on-demand off --checkpoint $HOME/bed16.npz ;;
     g16on) bench g16on 90 --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand on --checkpoint $HOME/bed16.npz ;;
     g16off) bench g16off 90 --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --checkpoint $HOME/bed16.npz ;;
+    g16base) benchbase g16base 90 --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --checkpoint $HOME/bed16.npz ;;
     gputests) gputests ;;
     opt_s0) nb opt_s0 optimum 0 4 ;;
     opt_s4) nb opt_s4 optimum 4 4 ;;
@@ -54,7 +63,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests opt_s0 opt_s4 g1off g1on one_s0 g16lay g16on g16off mid_s0 mid_s4}
+ORDER=${*:-gputests opt_s0 opt_s4 g1off g1base g1on one_s0 g16lay g16off g16base g16on mid_s0 mid_s4}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

@@ -97,6 +97,27 @@ def test_a_creep_below_float32_resolution_still_rebuilds_a_zero_skin_list():
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
+def test_the_rebuild_test_follows_spheres_that_a_spinning_body_carries():
+    """A rod spins about its resting centre: only its spheres move, its centre of mass does not. The
+    list is rebuilt each time its end sphere has moved a quarter of the skin from where the last build
+    saw it (the test compares each sphere with where its body's pose at the build puts it)."""
+    scene = ball_scene(restitution=0.7, friction=0.4, gravity=(0, 0, 0))
+    omega, r = 10.0, 2e-3
+    scene.add_particles(rod(5, radius=r), "glass", positions=[[0, 0, 0.1]], angular_velocities=[[0, 0, omega]])
+    sim = wd.Simulation(scene, device=DEVICE, skin=0.5, segment_steps=1)
+    steps = int(round(0.5 / (omega * sim.dt)))  # half a radian
+    sim.step(steps)
+    arm = 2 * 1.6 * r  # the end sphere's distance from the axis, m
+    expected, ref = 1, 0.0  # the first step builds the list
+    for k in range(1, steps):
+        angle = omega * sim.dt * k
+        if 2 * arm * np.sin(0.5 * (angle - ref)) > 0.25 * sim.skin:
+            expected, ref = expected + 1, angle
+    assert expected >= 10
+    assert abs(sim.neighbor_builds - expected) <= 1
+    np.testing.assert_allclose(sim.state().centers_of_mass, [[0, 0, 0.1]], atol=1e-12)
+
+
 def test_neighbor_list_skin_changes_the_speed_not_the_result():
     """Skin 0 rebuilds the list at every step that moves a sphere; a wide skin seldom does. Rows are
     sorted and idle pairs carry no displacement, so the runs agree to the last bit."""

@@ -14,7 +14,7 @@ QUEUE = ROOT / "scripts" / "gpu_queue.sh"
 
 # records each call; a noise budget writes its --out and --piles unless PAUSE is set (then it pauses)
 FAKE_PYTHON = """#!/usr/bin/env bash
-echo "$*" >> "$CALLS"
+echo "$* [PYTHONPATH=$PYTHONPATH]" >> "$CALLS"
 args=("$@")
 for ((i = 0; i < ${#args[@]}; i++)); do
   case "${args[$i]}" in
@@ -26,7 +26,8 @@ done
 exit 0
 """
 
-TASKS = ["gputests", "opt_s0", "opt_s4", "g1off", "g1on", "one_s0", "g16lay", "g16on", "g16off", "mid_s0", "mid_s4"]
+TASKS = ["gputests", "opt_s0", "opt_s4", "g1off", "g1base", "g1on", "one_s0", "g16lay", "g16off", "g16base", "g16on",
+         "mid_s0", "mid_s4"]
 PIECES = ["opt_s0", "opt_s4", "one_s0", "mid_s0", "mid_s4"]
 
 
@@ -39,11 +40,15 @@ def queue(tmp_path):
         (bin_dir / name).write_text(text)
         (bin_dir / name).chmod(stat.S_IRWXU)
 
-    def run(budget, *tasks, pause=False):
+    base = tmp_path / "base"
+    (base / "warpdem").mkdir(parents=True)
+
+    def run(budget, *tasks, pause=False, with_base=True):
         out = tmp_path / f"out{len(list(tmp_path.glob('out*')))}"
         out.mkdir()
         calls = out / "calls.txt"
-        env = dict(os.environ, HOME=str(home), OUT=str(out), CALLS=str(calls), PATH=f"{bin_dir}:{os.environ['PATH']}")
+        env = dict(os.environ, HOME=str(home), OUT=str(out), CALLS=str(calls), PATH=f"{bin_dir}:{os.environ['PATH']}",
+                   BASE=str(base if with_base else tmp_path / "none"))
         if pause:
             env["PAUSE"] = "1"
         subprocess.run(["bash", str(QUEUE), str(budget), *tasks], cwd=ROOT, env=env, check=True, capture_output=True, timeout=60)
@@ -66,11 +71,15 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     out, calls, done = queue(600)
     assert done == sorted(TASKS)
     benches = [c for c in calls if "bench.py" in c]
-    assert "--steps 4000 --grid-on-demand off" in benches[0] and benches[0].endswith("/bed1.npz")
-    assert "--worlds 16" in benches[2] and "--grid-on-demand on" in benches[3]
+    assert len(benches) == 7 and all("--device cuda" in c for c in benches)
+    assert "--steps 4000 --grid-on-demand off" in benches[0] and "/bed1.npz [" in benches[0]
+    # the baseline tree's bench, on the same bed, with the baseline's package first on the path
+    base = next(c for c in benches if "/base/scripts/bench.py" in c)
+    assert base == benches[1] and "/bed1.npz [" in base and base.split("PYTHONPATH=")[1].endswith("/base]")
+    assert not any("/base" in c.split("PYTHONPATH=")[1] for c in benches if c is not base and "/base/" not in c)
+    assert "--worlds 16" in benches[3] and "/base/scripts/bench.py" in benches[5] and "--grid-on-demand on" in benches[6]
     order = [t for t in (_task(c) for c in calls) if t]
     assert order == ["gputests", "opt_s0", "opt_s4", "one_s0", "mid_s0", "mid_s4"]
-    assert sum("bench.py" in c for c in calls) == 5 and all("--device cuda" in c for c in calls if "bench.py" in c)
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted(["calls.txt", "log.txt", "times.txt"] + [f"{t}.tar" for t in PIECES])
     assert len(names) - 1 <= 8  # at most 8 files come back from a call (calls.txt is the test's)
@@ -106,3 +115,10 @@ def test_named_tasks_run_alone_in_the_order_given(queue):
     assert "--grid-on-demand off" in calls[1] and "--grid-on-demand on" in calls[2]
     out, calls, done = queue(600, "nonsense", "g16lay")
     assert calls == [] and "no task nonsense" in (out / "times.txt").read_text()
+
+
+def test_without_a_baseline_tree_its_benches_are_skipped_and_said_so(queue):
+    out, calls, done = queue(600, "g1off", "g1base", "g1on", with_base=False)
+    assert done == ["g1base", "g1off", "g1on"]
+    assert len(calls) == 2 and not any("/none/" in c.split(" [")[0] for c in calls)
+    assert "g1base: no baseline tree in" in (out / "times.txt").read_text()

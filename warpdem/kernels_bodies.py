@@ -48,7 +48,8 @@ def spheres_from_bodies(
     body_w: wp.array(dtype=wp.vec3d),
     sphere_body: wp.array(dtype=wp.int32),
     sphere_local: wp.array(dtype=wp.vec3d),
-    x_ref: wp.array(dtype=wp.vec3d),
+    body_x_ref: wp.array(dtype=wp.vec3d),
+    body_q_ref: wp.array(dtype=wp.quatd),
     soon: wp.float64,
     late: wp.float64,
     step: wp.array(dtype=wp.int32),
@@ -58,7 +59,6 @@ def spheres_from_bodies(
     wall_start: wp.array(dtype=wp.float64),
     wall_stop: wp.array(dtype=wp.float64),
     sphere_x: wp.array(dtype=wp.vec3d),
-    sphere_x32: wp.array(dtype=wp.vec3f),
     sphere_v: wp.array(dtype=wp.vec3f),
     rebuild: wp.array(dtype=wp.int32),
     wall_origin: wp.array(dtype=wp.vec3d),
@@ -68,7 +68,8 @@ def spheres_from_bodies(
     :func:`kernels_walls.move_wall`), then every sphere's x_s = X + R(q) p_local (m),
     v_s = V + w x (x_s - X) (m/s) (launched over the larger of the two counts).
 
-    A sphere farther than ``soon`` (m) from where the neighbour list was built raises ``rebuild`` (the
+    A sphere farther than ``soon`` (m) from where the neighbour list was built (where its body's pose at
+    the build puts it, computed as above, so the same bits as its position then) raises ``rebuild`` (the
     next segment of steps rebuilds it); farther than ``late`` (m) the list may miss a contact, so the
     step stops with STALE_NEIGHBORS and the host rebuilds the list and redoes it."""
     s = wp.tid()
@@ -77,12 +78,12 @@ def spheres_from_bodies(
     if s >= sphere_body.shape[0] or status[0] != OK:
         return
     b = sphere_body[s]
-    arm = wp.quat_rotate(body_q[b], sphere_local[s])
+    local = sphere_local[s]
+    arm = wp.quat_rotate(body_q[b], local)
     x = body_x[b] + arm
     sphere_x[s] = x
-    x32 = wp.vec3f(x)
-    sphere_x32[s] = x32
-    moved = wp.length(x - x_ref[s])  # in float64: a creep below float32 resolution still counts
+    # in float64: a creep below float32 resolution still counts
+    moved = wp.length(x - (body_x_ref[b] + wp.quat_rotate(body_q_ref[b], local)))
     if moved > soon:
         rebuild[0] = 1
         if moved > late:
@@ -264,9 +265,9 @@ def launch_spheres_from_bodies(model: Model, state: State, dt: float, soon: floa
         return
     wp.launch(spheres_from_bodies, dim=dim, device=m.device,
               inputs=[s.status, s.body_x, s.body_q, s.body_v, s.body_w, m.sphere_body, m.sphere_local,
-                      nl.x_ref, wp.float64(soon), wp.float64(late), s.step, wp.float64(dt), m.wall_origin0,
-                      m.wall_velocity0, s.wall_start, s.wall_stop],
-              outputs=[s.sphere_x, s.sphere_x32, s.sphere_v, nl.rebuild, s.wall_origin, s.wall_velocity])
+                      nl.body_x_ref, nl.body_q_ref, wp.float64(soon), wp.float64(late), s.step, wp.float64(dt),
+                      m.wall_origin0, m.wall_velocity0, s.wall_start, s.wall_stop],
+              outputs=[s.sphere_x, s.sphere_v, nl.rebuild, s.wall_origin, s.wall_velocity])
 
 
 def launch_integrate_bodies(model: Model, state: State, dt: float, max_speed: float, wall_margin: float) -> None:

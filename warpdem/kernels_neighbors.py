@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from .model import Model
     from .state import State
 
-__all__ = ["build_neighbors", "finish_build", "launch_rebuild"]
+__all__ = ["build_neighbors", "finish_build", "grid_points", "launch_build_grid", "launch_rebuild"]
 
 
 @wp.func
@@ -68,23 +68,31 @@ def build_neighbors(
     sphere_world: wp.array(dtype=wp.int32),
     body_local: wp.array(dtype=wp.int32),
     body_active: wp.array(dtype=wp.int32),
+    body_x: wp.array(dtype=wp.vec3d),
+    body_q: wp.array(dtype=wp.quatd),
     count: wp.array2d(dtype=wp.int32),
     nbr: wp.array3d(dtype=wp.int32),
     spring: wp.array3d(dtype=wp.vec3f),
-    x_ref: wp.array(dtype=wp.vec3d),
+    body_x_ref: wp.array(dtype=wp.vec3d),
+    body_q_ref: wp.array(dtype=wp.quatd),
     needed: wp.array(dtype=wp.int32),
 ):
     """If ``rebuild[0]`` is raised: write the list of copy 1 - current[0] from the grid just built,
-    carrying displacements over from copy current[0]; a row with more neighbours than slots flags
-    CONTACT_OVERFLOW."""
+    carrying displacements over from copy current[0], and keep each body's pose (thread t keeps body
+    t's: the spheres' positions follow from it, for the next rebuild test); a row with more neighbours
+    than slots flags CONTACT_OVERFLOW. Launched over the larger of the sphere and body counts."""
     t = wp.tid()
     if status[0] != OK or rebuild[0] == 0:
+        return
+    if t < body_x.shape[0]:
+        body_x_ref[t] = body_x[t]
+        body_q_ref[t] = body_q[t]
+    if t >= sphere_x.shape[0]:
         return
     i = wp.hash_grid_point_id(grid, t)
     old = current[0]
     new = 1 - old
     capacity = nbr.shape[1]
-    x_ref[i] = sphere_x[i]
     b_i = sphere_body[i]
     if body_active[b_i] == 0:
         count[new, i] = 0
@@ -128,14 +136,31 @@ def finish_build(status: wp.array(dtype=wp.int32), current: wp.array(dtype=wp.in
         builds[0] = builds[0] + 1
 
 
+@wp.kernel
+def grid_points(sphere_x: wp.array(dtype=wp.vec3d), sphere_x32: wp.array(dtype=wp.vec3f)):
+    """The grid's points: each sphere's current position in float32 (m). Written only before a grid build
+    (the step itself reads the float64 positions), so a step writes 12 B a sphere fewer."""
+    s = wp.tid()
+    sphere_x32[s] = wp.vec3f(sphere_x[s])
+
+
+def launch_build_grid(model: Model, state: State, grid: wp.HashGrid, cell_size: float) -> None:
+    """The hash grid (cells of ``cell_size`` m, one group a world) on the spheres' current positions."""
+    if model.num_spheres:
+        wp.launch(grid_points, dim=model.num_spheres, device=model.device, inputs=[state.sphere_x],
+                  outputs=[state.sphere_x32])
+    grid.build(state.sphere_x32, cell_size, groups=state.sphere_group)
+
+
 def launch_rebuild(model: Model, state: State, grid: wp.HashGrid, cell_size: float, skin: float) -> None:
     """The grid on the current spheres, then, if the device asks for it, the other copy of the
     neighbour list from it (pairs closer than ``skin``, m)."""
     m, s = model, state
     nl = s.neighbors
-    grid.build(s.sphere_x32, cell_size, groups=s.sphere_group)
-    wp.launch(build_neighbors, dim=m.num_spheres, device=m.device, inputs=[
+    launch_build_grid(m, s, grid, cell_size)
+    wp.launch(build_neighbors, dim=max(m.num_spheres, m.num_bodies), device=m.device, inputs=[
         grid.id, s.status, s.step, nl.current, nl.rebuild, float(skin), float(m.max_radius),
         s.sphere_x, s.sphere_x32, m.sphere_radius, m.sphere_body, m.sphere_world, m.body_local, s.body_active,
-    ], outputs=[nl.count, nl.nbr, nl.spring, nl.x_ref, s.needed])
+        s.body_x, s.body_q,
+    ], outputs=[nl.count, nl.nbr, nl.spring, nl.body_x_ref, nl.body_q_ref, s.needed])
     wp.launch(finish_build, dim=1, device=m.device, inputs=[s.status, nl.current], outputs=[nl.rebuild, nl.builds])

@@ -405,6 +405,7 @@ class Simulation:
             self._segment = max(1, self._segment // 2)
             self.stale_rebuilds += 1
             s.status.zero_()
+            self._update_spheres()  # the stopped step left the spheres after the stopping one where they were
             with wp.ScopedDevice(self.device):
                 launch_rebuild(self.model, s, self.grid, self.cell_size, self.skin)
             return

@@ -18,6 +18,7 @@ from ._quat import quat_multiply, quat_rotate
 from .factory import Factory, FactoryReport, random_quaternions
 from .kernels_bodies import launch_activate_bodies
 from .kernels_contact import launch_placement_overlaps
+from .kernels_neighbors import launch_build_grid
 
 __all__ = ["Spawner"]
 
@@ -89,7 +90,7 @@ class Spawner:
 
         def grid_check(world, spheres, radii):
             if not built:
-                grid.build(state.sphere_x32, cell_size, groups=state.sphere_group)
+                launch_build_grid(m, state, grid, cell_size)
                 built.append(True)
             return launch_placement_overlaps(m, state, grid, world, spheres, radii)
 

@@ -31,19 +31,22 @@ class NeighborList:
     Row i is sphere i's. ``count`` (i32, 2 x S): entries per row; ``nbr`` (i32, 2 x K x S): partner
     spheres, sorted; ``spring``
     (vec3f, 2 x K x S): tangential displacement of each entry, m; ``current`` (i32, 1): the live copy;
-    ``rebuild`` (i32, 1): set when the list must be rebuilt before the next contacts; ``x_ref`` (vec3d,
-    S): sphere positions at the last build, m; ``builds`` (i32, 1): builds so far; ``wall_spring``
+    ``rebuild`` (i32, 1): set when the list must be rebuilt before the next contacts; ``body_x_ref``
+    (vec3d, B) and ``body_q_ref`` (quatd, B): each body's pose at the last build (m; x, y, z, w), from
+    which a sphere's position then follows exactly as the step computes it, so the rebuild test reads
+    56 B a body instead of 24 B a sphere; ``builds`` (i32, 1): builds so far; ``wall_spring``
     (vec3f, S x walls): tangential displacement of each (sphere, wall of its world) contact, m.
     """
 
-    def __init__(self, num_spheres: int, capacity: int, num_walls: int, device):
+    def __init__(self, num_spheres: int, num_bodies: int, capacity: int, num_walls: int, device):
         self.count = wp.zeros((2, num_spheres), dtype=wp.int32, device=device)
         self.nbr = wp.full((2, capacity, num_spheres), -1, dtype=wp.int32, device=device)
         self.spring = wp.zeros((2, capacity, num_spheres), dtype=wp.vec3f, device=device)
         self.current = wp.zeros(1, dtype=wp.int32, device=device)
         self.rebuild = wp.ones(1, dtype=wp.int32, device=device)
         self.builds = wp.zeros(1, dtype=wp.int32, device=device)
-        self.x_ref = wp.zeros(num_spheres, dtype=wp.vec3d, device=device)
+        self.body_x_ref = wp.zeros(num_bodies, dtype=wp.vec3d, device=device)
+        self.body_q_ref = wp.zeros(num_bodies, dtype=wp.quatd, device=device)
         self.wall_spring = wp.zeros((num_spheres, num_walls), dtype=wp.vec3f, device=device)
 
     @property
@@ -83,7 +86,8 @@ class NeighborList:
 
     def resized(self, capacity: int) -> "NeighborList":
         """A copy with ``capacity`` slots per row holding the same live entries, a rebuild pending."""
-        new = NeighborList(self.nbr.shape[2], capacity, self.wall_spring.shape[1], self.nbr.device)
+        new = NeighborList(self.nbr.shape[2], self.body_x_ref.shape[0], capacity, self.wall_spring.shape[1],
+                           self.nbr.device)
         new.assign_pairs(*self.pairs())
         wp.copy(new.wall_spring, self.wall_spring)
         wp.copy(new.builds, self.builds)
@@ -107,12 +111,12 @@ class State:
         self.sphere_group = wp.array(model.initial_sphere_group, dtype=wp.int32, device=d)
         n = model.num_spheres
         self.sphere_x = wp.zeros(n, dtype=wp.vec3d, device=d)
-        self.sphere_x32 = wp.zeros(n, dtype=wp.vec3f, device=d)
+        self.sphere_x32 = wp.zeros(n, dtype=wp.vec3f, device=d)  # the grid's points, written before each grid build
         self.sphere_v = wp.zeros(n, dtype=wp.vec3f, device=d)
         self.sphere_force = wp.zeros(n, dtype=wp.vec3f, device=d)
         self.sphere_torque = wp.zeros(n, dtype=wp.vec3f, device=d)
         self.sphere_rolling = wp.zeros(n, dtype=wp.float32, device=d)
-        self.neighbors = NeighborList(n, capacity, model.max_walls_per_world, d)
+        self.neighbors = NeighborList(n, model.num_bodies, capacity, model.max_walls_per_world, d)
         self.wall_origin = wp.array(model.wall_origin0.numpy(), dtype=wp.vec3d, device=d)
         self.wall_velocity = wp.zeros(model.num_walls, dtype=wp.vec3f, device=d)
         self.wall_start = wp.array(model.wall_start.numpy(), dtype=wp.float64, device=d)
@@ -146,7 +150,8 @@ class State:
         nl = self.neighbors
         capacity = int(d["capacity"])
         if capacity != nl.capacity:
-            self.neighbors = nl = NeighborList(nl.nbr.shape[2], capacity, nl.wall_spring.shape[1], nl.nbr.device)
+            self.neighbors = nl = NeighborList(nl.nbr.shape[2], nl.body_x_ref.shape[0], capacity,
+                                               nl.wall_spring.shape[1], nl.nbr.device)
         nl.assign_pairs(d["pair_i"], d["pair_j"], d["pair_spring"])
         nl.wall_spring.assign(d["wall_spring"])
         self.body_wall_mask.fill_(ALL_WALLS)  # derived: every wall near until the next step's test
