@@ -3,7 +3,11 @@
 import numpy as np
 import pytest
 
+import warp as wp
+
 import warpdem as wd
+from warpdem._quat import quat_multiply
+from warpdem.kernels_bodies import moved_bound
 from warpdem.state import WorldState
 from helpers import DEVICE, ball_scene, rod, rod_stack_scene
 
@@ -116,6 +120,47 @@ def test_the_rebuild_test_follows_spheres_that_a_spinning_body_carries():
     assert expected >= 10
     assert abs(sim.neighbor_builds - expected) <= 1
     np.testing.assert_allclose(sim.state().centers_of_mass, [[0, 0, 0.1]], atol=1e-12)
+
+
+@wp.kernel
+def _bounds_and_moves(x: wp.array(dtype=wp.vec3d), q: wp.array(dtype=wp.quatd), x_ref: wp.array(dtype=wp.vec3d),
+                      q_ref: wp.array(dtype=wp.quatd), p: wp.array(dtype=wp.vec3d), extent: wp.float64,
+                      bound: wp.array(dtype=wp.float64), moved: wp.array2d(dtype=wp.float64)):
+    k = wp.tid()
+    bound[k] = moved_bound(x[k], q[k], x_ref[k], q_ref[k], extent)
+    for s in range(p.shape[0]):  # each sphere as spheres_from_bodies measures it
+        moved[k, s] = wp.length(x[k] + wp.quat_rotate(q[k], p[s]) - (x_ref[k] + wp.quat_rotate(q_ref[k], p[s])))
+
+
+def test_the_moved_bound_is_never_below_a_sphere_s_measured_move():
+    """The body-level bound that lets the rebuild test skip a body's spheres is at least the move the
+    test would measure for each of them: for poses moved by nothing, by rounding, by small and by large
+    translations and rotations (both signs of the quaternion), far from the origin and near it."""
+    rng = np.random.default_rng(7)
+    n, extent = 4000, 0.0128
+    p = rng.normal(size=(24, 3))
+    p *= rng.uniform(0, extent, (24, 1)) / np.linalg.norm(p, axis=1, keepdims=True)
+    x_ref = rng.normal(size=(n, 3)) * rng.choice([1e-3, 0.1, 10.0], (n, 1))
+    q_ref = rng.normal(size=(n, 4))
+    q_ref /= np.linalg.norm(q_ref, axis=1, keepdims=True)
+    step = rng.choice([0.0, 1e-16, 1e-9, 1e-5, 1e-2, 1.0], (n, 1))
+    x = x_ref + rng.normal(size=(n, 3)) * step * rng.choice([0.0, 1.0], (n, 1))
+    axis = rng.normal(size=(n, 3))
+    half = 0.5 * step[:, 0] * rng.choice([0.0, 1.0], n)
+    r = np.concatenate([axis / np.linalg.norm(axis, axis=1, keepdims=True) * np.sin(half)[:, None], np.cos(half)[:, None]], 1)
+    q = quat_multiply(r, q_ref) * rng.choice([-1.0, 1.0], (n, 1))
+    bound = wp.zeros(n, dtype=wp.float64, device=DEVICE)
+    moved = wp.zeros((n, len(p)), dtype=wp.float64, device=DEVICE)
+    arrays = [wp.array(a, dtype=d, device=DEVICE) for a, d in ((x, wp.vec3d), (q, wp.quatd), (x_ref, wp.vec3d),
+                                                              (q_ref, wp.quatd), (p, wp.vec3d))]
+    wp.launch(_bounds_and_moves, dim=n, inputs=[*arrays, extent], outputs=[bound, moved], device=DEVICE)
+    bound, moved = bound.numpy(), moved.numpy()
+    assert np.all(bound >= moved.max(axis=1))
+    assert np.all(bound > 0)  # a bound of zero would hide a zero-skin list's first move
+    still = (step[:, 0] == 0)
+    assert still.any() and np.all(moved[still] == 0)
+    big = step[:, 0] >= 1e-5
+    assert np.all(bound[big] <= 1.0001 * (np.linalg.norm(x - x_ref, axis=1)[big] + 2 * np.abs(np.sin(half[big])) * extent) + 1e-12)
 
 
 def test_neighbor_list_skin_changes_the_speed_not_the_result():

@@ -36,7 +36,7 @@ class vec7d(wp.types.vector(length=7, dtype=wp.float64)):
     """A body's force (3), torque (3) and rolling moment (1) sums, float64."""
 
 __all__ = ["ALL_WALLS", "BODY_BLOCK", "MASKED_WALLS", "activate_bodies", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
-           "launch_sphere_tops", "launch_spheres_from_bodies", "sphere_tops", "spheres_from_bodies"]
+           "launch_sphere_tops", "launch_spheres_from_bodies", "moved_bound", "sphere_tops", "spheres_from_bodies"]
 
 
 @wp.kernel
@@ -50,6 +50,7 @@ def spheres_from_bodies(
     sphere_local: wp.array(dtype=wp.vec3d),
     body_x_ref: wp.array(dtype=wp.vec3d),
     body_q_ref: wp.array(dtype=wp.quatd),
+    body_moved: wp.array(dtype=wp.float64),
     soon: wp.float64,
     late: wp.float64,
     step: wp.array(dtype=wp.int32),
@@ -71,7 +72,10 @@ def spheres_from_bodies(
     A sphere farther than ``soon`` (m) from where the neighbour list was built (where its body's pose at
     the build puts it, computed as above, so the same bits as its position then) raises ``rebuild`` (the
     next segment of steps rebuilds it); farther than ``late`` (m) the list may miss a contact, so the
-    step stops with STALE_NEIGHBORS and the host rebuilds the list and redoes it."""
+    step stops with STALE_NEIGHBORS and the host rebuilds the list and redoes it. A sphere is measured
+    only where its body's ``body_moved`` bound (m, :func:`moved_bound`) exceeds ``soon``: elsewhere no
+    sphere of the body can have moved that far, so the test would find nothing, and a settled bed's
+    step skips it for nearly every sphere."""
     s = wp.tid()
     if s < wall_origin.shape[0]:
         move_wall(s, step[0], dt, wall_origin0, wall_velocity0, wall_start, wall_stop, wall_origin, wall_velocity)
@@ -82,13 +86,27 @@ def spheres_from_bodies(
     arm = wp.quat_rotate(body_q[b], local)
     x = body_x[b] + arm
     sphere_x[s] = x
-    # in float64: a creep below float32 resolution still counts
-    moved = wp.length(x - (body_x_ref[b] + wp.quat_rotate(body_q_ref[b], local)))
-    if moved > soon:
-        rebuild[0] = 1
-        if moved > late:
-            raise_status(status, STALE_NEIGHBORS, 0, step[0], s)
+    if body_moved[b] > soon:
+        # in float64: a creep below float32 resolution still counts
+        moved = wp.length(x - (body_x_ref[b] + wp.quat_rotate(body_q_ref[b], local)))
+        if moved > soon:
+            rebuild[0] = 1
+            if moved > late:
+                raise_status(status, STALE_NEIGHBORS, 0, step[0], s)
     sphere_v[s] = wp.vec3f(body_v[b] + wp.cross(body_w[b], arm))
+
+
+@wp.func
+def moved_bound(x: wp.vec3d, q: wp.quatd, x_ref: wp.vec3d, q_ref: wp.quatd, extent: wp.float64):
+    """An upper bound (m) on how far any sphere centre of a body at pose (x, q) lies from where the pose
+    (x_ref, q_ref) put it: |x - x_ref| + 2 sin(theta / 2) ``extent``, theta the angle of the rotation
+    from q_ref to q (|R p - p| = 2 sin(theta / 2) |p_perp| <= 2 sin(theta / 2) |p|), plus a margin
+    of a few float64 roundings of the positions, so that a computed distance above zero is never
+    hidden. ``extent`` (m) bounds |p| over the body's spheres."""
+    r = q * wp.quat_inverse(q_ref)
+    sin_half = wp.length(wp.vec3d(r[0], r[1], r[2]))
+    eps = wp.float64(1.0e-15) * (wp.length(x) + wp.length(x_ref) + extent + wp.float64(1.0e-3))
+    return wp.length(x - x_ref) + wp.float64(2.0) * sin_half * extent + eps
 
 
 @wp.func
@@ -130,11 +148,14 @@ def integrate_bodies(
     wall_shape: wp.array(dtype=WallShape),
     wall_origin: wp.array(dtype=wp.vec3d),
     wall_margin: wp.float64,
+    body_x_ref: wp.array(dtype=wp.vec3d),
+    body_q_ref: wp.array(dtype=wp.quatd),
     body_x: wp.array(dtype=wp.vec3d),
     body_q: wp.array(dtype=wp.quatd),
     body_v: wp.array(dtype=wp.vec3d),
     body_w: wp.array(dtype=wp.vec3d),
     body_wall_mask: wp.array(dtype=wp.int32),
+    body_moved: wp.array(dtype=wp.float64),
 ):
     """Semi-implicit Euler for translation; Euler's equations with the gyroscopic term in the
     principal frame, then the rolling resistance, then q <- normalize(q + dt/2 (w, 0) q).
@@ -145,7 +166,8 @@ def integrate_bodies(
     measured from, so a clear bit means that no sphere of the body touches wall k in the next step
     (the spheres sit at this pose then, the wall moves less than ``wall_margin``) and that none
     touched it in this one (so its wall spring is already zero); ``sphere_contacts`` skips the walls
-    whose bit is clear, which changes no result.
+    whose bit is clear, which changes no result. ``body_moved`` gets the bound of :func:`moved_bound`
+    between the new pose and the pose at the last list build, for the next step's rebuild test.
 
     Launched tiled, one block per body: the block's threads sum strided parts of the body's
     spheres and a tile reduction adds the parts (a fixed order, so runs repeat exactly; on the CPU
@@ -196,6 +218,7 @@ def integrate_bodies(
     body_v[b] = v
     body_w[b] = w
     body_q[b] = q
+    body_moved[b] = moved_bound(x, q, body_x_ref[b], body_q_ref[b], body_extent[b])
     world = body_world[b]
     first = world_wall_start[world]
     mask = wp.int32(ALL_WALLS)
@@ -239,12 +262,15 @@ def activate_bodies(
     body_active: wp.array(dtype=wp.int32),
     sphere_group: wp.array(dtype=wp.int32),
     body_wall_mask: wp.array(dtype=wp.int32),
+    body_moved: wp.array(dtype=wp.float64),
 ):
     """Bring reserved bodies into the run: pose, velocity, and their spheres into their world's grid
-    group; every wall near until their first step."""
+    group; every wall near until their first step, and their spheres measured by the next rebuild test
+    (``body_moved`` infinite: the bound is of the pose they had)."""
     k = wp.tid()
     b = ids[k]
     body_wall_mask[b] = ALL_WALLS
+    body_moved[b] = wp.float64(wp.inf)
     body_x[b] = com[k]
     body_q[b] = q[k]
     body_v[b] = v[k]
@@ -265,7 +291,8 @@ def launch_spheres_from_bodies(model: Model, state: State, dt: float, soon: floa
         return
     wp.launch(spheres_from_bodies, dim=dim, device=m.device,
               inputs=[s.status, s.body_x, s.body_q, s.body_v, s.body_w, m.sphere_body, m.sphere_local,
-                      nl.body_x_ref, nl.body_q_ref, wp.float64(soon), wp.float64(late), s.step, wp.float64(dt),
+                      nl.body_x_ref, nl.body_q_ref, nl.body_moved, wp.float64(soon), wp.float64(late), s.step,
+                      wp.float64(dt),
                       m.wall_origin0, m.wall_velocity0, s.wall_start, s.wall_stop],
               outputs=[s.sphere_x, s.sphere_v, nl.rebuild, s.wall_origin, s.wall_velocity])
 
@@ -278,8 +305,8 @@ def launch_integrate_bodies(model: Model, state: State, dt: float, max_speed: fl
         s.status, s.step, wp.float64(dt), wp.float64(max_speed), m.body_sphere_start, m.body_world,
         m.body_local, s.body_active, m.body_mass, m.body_inertia, m.body_extent, m.world_gravity,
         s.sphere_force, s.sphere_torque, s.sphere_rolling, m.world_wall_start, m.wall_shape, s.wall_origin,
-        wp.float64(wall_margin),
-    ], outputs=[s.body_x, s.body_q, s.body_v, s.body_w, s.body_wall_mask])
+        wp.float64(wall_margin), s.neighbors.body_x_ref, s.neighbors.body_q_ref,
+    ], outputs=[s.body_x, s.body_q, s.body_v, s.body_w, s.body_wall_mask, s.neighbors.body_moved])
 
 
 def launch_sphere_tops(model: Model, state: State, radius: wp.array, top: wp.array) -> None:
@@ -303,4 +330,4 @@ def launch_activate_bodies(model: Model, state: State, ids, coms, quats, velocit
         wp.array(np.asarray(velocities), dtype=wp.vec3d, device=d),
         model.body_sphere_start, model.body_world,
     ], outputs=[state.body_x, state.body_q, state.body_v, state.body_w, state.body_active, state.sphere_group,
-                state.body_wall_mask])
+                state.body_wall_mask, state.neighbors.body_moved])

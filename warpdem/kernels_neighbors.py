@@ -75,6 +75,7 @@ def build_neighbors(
     spring: wp.array3d(dtype=wp.vec3f),
     body_x_ref: wp.array(dtype=wp.vec3d),
     body_q_ref: wp.array(dtype=wp.quatd),
+    body_moved: wp.array(dtype=wp.float64),
     needed: wp.array(dtype=wp.int32),
 ):
     """If ``rebuild[0]`` is raised: write the list of copy 1 - current[0] from the grid just built,
@@ -87,6 +88,7 @@ def build_neighbors(
     if t < body_x.shape[0]:
         body_x_ref[t] = body_x[t]
         body_q_ref[t] = body_q[t]
+        body_moved[t] = wp.float64(0.0)
     if t >= sphere_x.shape[0]:
         return
     i = wp.hash_grid_point_id(grid, t)
@@ -162,5 +164,5 @@ def launch_rebuild(model: Model, state: State, grid: wp.HashGrid, cell_size: flo
         grid.id, s.status, s.step, nl.current, nl.rebuild, float(skin), float(m.max_radius),
         s.sphere_x, s.sphere_x32, m.sphere_radius, m.sphere_body, m.sphere_world, m.body_local, s.body_active,
         s.body_x, s.body_q,
-    ], outputs=[nl.count, nl.nbr, nl.spring, nl.body_x_ref, nl.body_q_ref, s.needed])
+    ], outputs=[nl.count, nl.nbr, nl.spring, nl.body_x_ref, nl.body_q_ref, nl.body_moved, s.needed])
     wp.launch(finish_build, dim=1, device=m.device, inputs=[s.status, nl.current], outputs=[nl.rebuild, nl.builds])

@@ -34,7 +34,9 @@ class NeighborList:
     ``rebuild`` (i32, 1): set when the list must be rebuilt before the next contacts; ``body_x_ref``
     (vec3d, B) and ``body_q_ref`` (quatd, B): each body's pose at the last build (m; x, y, z, w), from
     which a sphere's position then follows exactly as the step computes it, so the rebuild test reads
-    56 B a body instead of 24 B a sphere; ``builds`` (i32, 1): builds so far; ``wall_spring``
+    56 B a body instead of 24 B a sphere; ``body_moved`` (f64, B): a bound on how far the body's spheres
+    are from there (m; infinite where not known), below which the test skips them (kernels_bodies);
+    ``builds`` (i32, 1): builds so far; ``wall_spring``
     (vec3f, S x walls): tangential displacement of each (sphere, wall of its world) contact, m.
     """
 
@@ -47,6 +49,7 @@ class NeighborList:
         self.builds = wp.zeros(1, dtype=wp.int32, device=device)
         self.body_x_ref = wp.zeros(num_bodies, dtype=wp.vec3d, device=device)
         self.body_q_ref = wp.zeros(num_bodies, dtype=wp.quatd, device=device)
+        self.body_moved = wp.full(num_bodies, np.inf, dtype=wp.float64, device=device)
         self.wall_spring = wp.zeros((num_spheres, num_walls), dtype=wp.vec3f, device=device)
 
     @property
@@ -83,6 +86,7 @@ class NeighborList:
         self.count.assign(counts)
         self.current.zero_()
         self.rebuild.fill_(1)
+        self.body_moved.fill_(np.inf)  # the poses may be others than the last build's
 
     def resized(self, capacity: int) -> "NeighborList":
         """A copy with ``capacity`` slots per row holding the same live entries, a rebuild pending."""
