@@ -38,6 +38,44 @@ def test_resumed_run_matches_an_uninterrupted_one(tmp_path):
     assert first.factory_reports(0)[0].placed < 6  # bodies were created after the resume too
 
 
+def test_only_the_displacements_that_are_not_zero_are_saved_and_format_2_files_still_resume(tmp_path):
+    """A format-3 file keeps the listed pairs and (sphere, wall) entries whose displacement is not zero,
+    compressed; a format-2 file (every listed pair, every wall entry, uncompressed) resumes to the
+    same bits as the format-3 file of the same state and as a run that never stopped."""
+    from warpdem.checkpoint import _checksum
+    straight = wd.Simulation(_scenes(), device=DEVICE)
+    straight.step(1200)
+    first = wd.Simulation(_scenes(), device=DEVICE)
+    first.step(600)
+    state = first.state_dict()["state"]
+    path = first.save_checkpoint(tmp_path / "run.npz")
+    with np.load(path) as data:
+        saved = {k: data[k] for k in data.files}
+    touching = np.any(state["pair_spring"] != 0, axis=1)
+    assert 0 < touching.sum() < len(touching)  # some listed pairs touch, some do not
+    np.testing.assert_array_equal(saved["pair_i"], state["pair_i"][touching])
+    np.testing.assert_array_equal(saved["pair_spring"], state["pair_spring"][touching])
+    walls = state["wall_spring"].reshape(-1, 3)
+    np.testing.assert_array_equal(saved["wall_spring_index"], np.flatnonzero(np.any(walls != 0, axis=1)))
+    assert "wall_spring" not in saved and 0 < len(saved["wall_spring_index"]) < len(walls)
+    # the same state as format 2
+    old = {k: v for k, v in saved.items() if not k.startswith("wall_spring_") and k != "meta"}
+    for k in ("pair_i", "pair_j", "pair_spring", "wall_spring"):
+        old[k] = state[k]
+    meta = json.loads(bytes(saved["meta"]).decode())
+    meta["format"], meta["checksum"] = 2, _checksum(old)
+    old["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    np.savez(tmp_path / "v2.npz", **old)
+    assert (tmp_path / "v2.npz").stat().st_size > path.stat().st_size
+    for p in (path, tmp_path / "v2.npz"):
+        resumed = wd.Simulation(_scenes(), device=DEVICE)
+        resumed.load_checkpoint(p)
+        resumed.step(600)
+        for w in range(2):
+            np.testing.assert_array_equal(resumed.state(w).centers_of_mass, straight.state(w).centers_of_mass)
+            np.testing.assert_array_equal(resumed.state(w).angular_velocities, straight.state(w).angular_velocities)
+
+
 def test_checkpoint_of_another_model_is_refused(tmp_path):
     sim = wd.Simulation(_scenes(), device=DEVICE)
     path = sim.save_checkpoint(tmp_path / "run.npz")
@@ -61,9 +99,9 @@ def test_checkpoint_of_an_older_version_is_refused_clearly(tmp_path):
         wd.Simulation(_scenes(), device=DEVICE).load_checkpoint(tmp_path / "old.npz")
 
 
-def _saved(tmp_path):
+def _saved(tmp_path, steps=150):
     sim = wd.Simulation(_scenes(), device=DEVICE)
-    sim.step(150)
+    sim.step(steps)
     return sim.save_checkpoint(tmp_path / "run.npz")
 
 
@@ -124,13 +162,18 @@ def test_files_that_are_not_checkpoints_are_refused_clearly(tmp_path):
 
 
 def test_checkpoints_with_wrong_arrays_are_refused_before_use(tmp_path):
-    good = _saved(tmp_path)
+    good = _saved(tmp_path, steps=600)  # rods touching each other and the walls
     with np.load(good) as data:
-        body_x, wall_spring, pair_j = data["body_x"], data["wall_spring"], data["pair_j"]
-        wall_start = data["wall_start"]
+        body_x, wall_index, pair_j = data["body_x"], data["wall_spring_index"], data["pair_j"]
+        wall_value, wall_start = data["wall_spring_value"], data["wall_start"]
+    assert len(wall_index) > 0 and len(pair_j) > 0  # the cases below change real entries
     cases = {
         "short_body_x": ({}, {"body_x": body_x[:-1]}, "body_x has shape"),
-        "wall_spring": ({}, {"wall_spring": wall_spring[:, :1]}, "wall_spring has shape"),
+        "wall_index_beyond": ({}, {"wall_spring_index": wall_index + 10**9}, "wall_spring_index must hold increasing"),
+        "wall_index_twice": ({}, {"wall_spring_index": np.repeat(wall_index[:1], len(wall_index))},
+                             "wall_spring_index must hold increasing"),
+        "wall_value_short": ({}, {"wall_spring_value": wall_value[:-1]}, "wall displacements .* inconsistent"),
+        "wall_value_nan": ({}, {"wall_spring_value": np.full_like(wall_value, np.nan)}, "wall_spring holds non-finite"),
         "pair_j": ({}, {"pair_j": pair_j + 10**6}, "names spheres outside"),
         "nan_wall_start": ({}, {"wall_start": np.where(np.arange(len(wall_start)) == 0, np.nan, wall_start)},
                            "wall_start holds non-finite"),

@@ -3,7 +3,8 @@
 Saved: :meth:`Simulation.state_dict` (every changing device array, the contact history, the step
 count, the time step, the factories' reports and random-generator states), the run's identity
 (:func:`warpdem.identity.scene_identity` of every world: materials, interactions, gravity, walls,
-particles, factories with their seeds), the format version and a SHA-256 checksum of the arrays. A
+particles, factories with their seeds), the format version and a SHA-256 checksum of the arrays, in a
+compressed file that keeps of the contact history only its displacements that are not zero. A
 checkpoint is resumed only by a simulation of the same run: anything else is refused with a
 :class:`~warpdem.CheckpointError` that names the first difference, as is a file that is not a
 checkpoint, is truncated or altered, or holds an array of the wrong shape, type or range. A resumed
@@ -23,11 +24,15 @@ from .errors import CheckpointError
 from .identity import first_difference
 from .state import MAX_CAPACITY, MAX_STEPS, RUN_ARRAYS
 
-__all__ = ["FORMAT_VERSION", "load_checkpoint", "read_checkpoint", "save_checkpoint"]
+__all__ = ["FORMAT_VERSION", "READABLE_FORMATS", "load_checkpoint", "read_checkpoint", "save_checkpoint"]
 
-#: version of the checkpoint format (1: before the run identity, the checksum and the validation)
-FORMAT_VERSION = 2
-_HISTORY = ("pair_i", "pair_j", "pair_spring", "wall_spring", "capacity")
+#: version of the checkpoint format (1: before the run identity, the checksum and the validation; 2: every
+#: listed pair and every (sphere, wall) displacement, uncompressed; 3: only the displacements that are not
+#: zero, compressed)
+FORMAT_VERSION = 3
+#: formats this version resumes
+READABLE_FORMATS = (2, 3)
+_HISTORY = ("pair_i", "pair_j", "pair_spring", "capacity")
 
 
 def _checksum(arrays: dict) -> str:
@@ -47,7 +52,7 @@ def save_checkpoint(sim, path, extra: dict | None = None, extra_arrays: dict | N
     own progress) and come back from :func:`load_checkpoint`.
     """
     d = sim.state_dict()
-    arrays = dict(d["state"])
+    arrays = _sparse_history(d["state"])
     arrays["spawner_active"] = d["spawner"]["active"]
     for k, v in (d["energy"] or {}).items():
         arrays[f"energy_{k}"] = v
@@ -59,9 +64,41 @@ def save_checkpoint(sim, path, extra: dict | None = None, extra_arrays: dict | N
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, **arrays)
+    np.savez_compressed(tmp, **arrays)
     tmp.replace(path)
     return path
+
+
+def _sparse_history(state: dict) -> dict:
+    """The state's arrays with the contact history reduced to its displacements that are not zero (bit
+    for bit: a -0.0 is kept). A listed pair whose displacement is zero is found again by the rebuild that
+    follows every load, with a zero displacement, so the resumed run is the same; most listed pairs of a
+    pile touch nothing, and most (sphere, wall) entries are zero, so a paper world's file shrinks from
+    about 30 MB to a few."""
+    arrays = dict(state)
+    keep = np.any(arrays["pair_spring"].view(np.uint32) != 0, axis=1)
+    for k in ("pair_i", "pair_j", "pair_spring"):
+        arrays[k] = arrays[k][keep]
+    walls = arrays.pop("wall_spring")
+    flat = walls.reshape(-1, 3)
+    index = np.flatnonzero(np.any(flat.view(np.uint32) != 0, axis=1))
+    arrays["wall_spring_index"], arrays["wall_spring_value"] = index.astype(np.int64), flat[index]
+    return arrays
+
+
+def _dense_wall_springs(arrays: dict, shape: tuple, bad) -> np.ndarray:
+    """The (sphere, wall) displacements of a format-3 checkpoint as the full array of ``shape``, checked."""
+    index, value = arrays.get("wall_spring_index"), arrays.get("wall_spring_value")
+    if index is None or value is None:
+        raise bad("arrays ['wall_spring_index', 'wall_spring_value'] are missing")
+    size = int(np.prod(shape[:-1]))
+    if index.ndim != 1 or index.dtype.kind not in "iu" or value.shape != (len(index), 3) or value.dtype != np.float32:
+        raise bad("the wall displacements (wall_spring_index, wall_spring_value) have inconsistent shapes or types")
+    if len(index) and (index.min() < 0 or index.max() >= size or np.any(np.diff(index) <= 0)):
+        raise bad(f"wall_spring_index must hold increasing indices in [0, {size - 1}]")
+    dense = np.zeros((size, 3), dtype=np.float32)
+    dense[index] = value
+    return dense.reshape(shape)
 
 
 def read_checkpoint(path) -> tuple[dict, dict]:
@@ -83,9 +120,10 @@ def read_checkpoint(path) -> tuple[dict, dict]:
     if not isinstance(meta, dict):
         raise CheckpointError(f"checkpoint {path}: its meta record is not a mapping")
     version = meta.get("format", 1)
-    if version != FORMAT_VERSION:
+    if version not in READABLE_FORMATS:
         raise CheckpointError(f"checkpoint {path} was written by an older warpdem (checkpoint format {version!r}, this "
-                              f"version reads format {FORMAT_VERSION}); it cannot be resumed: rerun from the start")
+                              f"version reads formats {', '.join(map(str, READABLE_FORMATS))}); it cannot be "
+                              f"resumed: rerun from the start")
     if meta.get("checksum") != _checksum(arrays):
         raise CheckpointError(f"checkpoint {path} is damaged: its arrays do not match the checksum it was saved with")
     return meta, arrays
@@ -118,9 +156,12 @@ def _validated(sim, path, meta: dict, arrays: dict) -> dict:
 
     here = sim.state_dict()
     m = sim.model
-    missing = [k for k in (*RUN_ARRAYS, *_HISTORY, "spawner_active") if k not in arrays]
+    missing = [k for k in (*RUN_ARRAYS, *_HISTORY, "spawner_active") + (("wall_spring",) if meta["format"] == 2 else ())
+               if k not in arrays]
     if missing:
         raise bad(f"arrays {missing} are missing")
+    if meta["format"] == 3:
+        arrays = {**arrays, "wall_spring": _dense_wall_springs(arrays, here["state"]["wall_spring"].shape, bad)}
     for name in (*RUN_ARRAYS, "wall_spring"):
         want, got = here["state"][name], arrays[name]
         if got.shape != want.shape or got.dtype != want.dtype:
@@ -180,6 +221,6 @@ def _validated(sim, path, meta: dict, arrays: dict) -> dict:
             if got is None or got.shape != want.shape or got.dtype != want.dtype or not np.all(np.isfinite(got)):
                 raise bad(f"the energy record energy_{k} is missing or damaged")
             energy[k] = got
-    state = {name: arrays[name] for name in (*RUN_ARRAYS, *_HISTORY)}
+    state = {name: arrays[name] for name in (*RUN_ARRAYS, *_HISTORY, "wall_spring")}
     return {"state": state, "spawner": {"active": active, "runs": runs}, "energy": energy, "steps": steps,
             "dt": meta["dt"]}
