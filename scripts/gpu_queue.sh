@@ -14,24 +14,43 @@
 # finish in it: a paper piece that pauses is lost when the machine goes back.
 #
 # A task that is done leaves a mark in $HOME/done; a noise budget that pauses at its wall-time limit
-# continues from its checkpoint in $HOME at the next call (a held machine only: checkpoints of paper
-# worlds are too large to come back). $OUT gets times.txt (one line a task), log.txt (every task's
-# output) and a tar of each finished piece's budget, piles and profiles (at most 8 files come back a call).
+# continues from its checkpoint in $HOME at the next call on the same machine, and its checkpoint and
+# profiles come back as NAME.paused.tar (in parts of 15 MiB, NAME.paused.tar.part-NN, if larger): put
+# them in .resume (ignored) and carry it, and a later machine resumes the piece from there (with the same
+# commit: a checkpoint records the run, not the code). $OUT gets times.txt (one line a task), log.txt
+# (every task's output) and a tar of each finished piece's budget, piles and profiles (at most 8 files
+# come back a call).
 set -u
 export PYTHONUNBUFFERED=1 PYTHONPATH=$HOME/.warp-site:$PWD
-T0=$(date +%s); BUDGET=${1:-540}; D=$HOME/done; RES=$HOME/res; BASE=${BASE:-$PWD/.base}; mkdir -p $D $RES
+T0=$(date +%s); BUDGET=${1:-540}; D=$HOME/done; RES=$HOME/res; BASE=${BASE:-$PWD/.base}
+RESUME=${RESUME:-$PWD/.resume}; mkdir -p $D $RES
 { nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader; date -u; git log -1 --format=%h 2>/dev/null; } >> $OUT/times.txt
 left() { echo $(( BUDGET - ($(date +%s) - T0) )); }
 log() { echo "$(date -u +%FT%TZ) $*" >> $OUT/times.txt; }
 timed() { # timed NAME SECONDS cmd...: the command's output to $OUT/log.txt, its rc and duration to times.txt
   local n=$1 s=$2 t=$(date +%s); shift 2; echo "=== $n: $*" >> $OUT/log.txt
   timeout $s "$@" >> $OUT/log.txt 2>&1; log "$n rc=$? $(( $(date +%s) - t )) s: $*"; }
+unpack() { # unpack NAME: a paused piece's checkpoint and profiles carried from an earlier machine, if any
+  local n=$1; [ -e $HOME/$n.npz ] && return 0
+  if ls $RESUME/$n.paused.tar.part-* > /dev/null 2>&1; then cat $RESUME/$n.paused.tar.part-* > $RES/$n.paused.tar
+  elif [ -e $RESUME/$n.paused.tar ]; then cp $RESUME/$n.paused.tar $RES/$n.paused.tar
+  else return 0; fi
+  tar -C $RES -xf $RES/$n.paused.tar && mv $RES/$n.npz $HOME/$n.npz && log "$n: resumes the carried $n.paused.tar"
+  rm -f $RES/$n.paused.tar; }
+pack_paused() { # pack_paused NAME: a paused piece's checkpoint and profiles into $OUT (parts of 15 MiB if larger)
+  local n=$1; [ -e $HOME/$n.npz ] || return 0
+  cp $HOME/$n.npz $RES/$n.npz; tar -C $RES -cf $OUT/$n.paused.tar $(cd $RES && ls $n.npz prof_$n.* 2>/dev/null)
+  rm -f $RES/$n.npz
+  if [ $(stat -c %s $OUT/$n.paused.tar) -gt 15728640 ]; then
+    split -b 15M -d $OUT/$n.paused.tar $OUT/$n.paused.tar.part- && rm $OUT/$n.paused.tar; fi
+  log "$n: paused; back in $OUT: $(cd $OUT && ls $n.paused.tar* | tr '\n' ' ')"; }
 nb() { # nb NAME POINT SEED REPLICATES: a paper noise budget piece, profiled, checkpointed
   local n=$1 p=$2 sd=$3 k=$4 l; [ -e $D/$n ] && return 0; l=$(left); [ $l -lt 240 ] && return 1
+  unpack $n
   timed $n $(( l - 10 )) python -m cProfile -o $RES/prof_$n.$(date +%s%N).pstats scripts/noise_budget.py \
     --preset paper --replicates $k --seed $sd --point $p --device cuda --checkpoint $HOME/$n.npz \
     --wall-limit $(( l - 40 )) --out $RES/$n.json --piles $RES/${n}_piles.npz
-  [ -e $RES/$n.json ] || return 1
+  [ -e $RES/$n.json ] || { pack_paused $n; return 1; }
   touch $D/$n; tar -C $RES -cf $OUT/$n.tar $(cd $RES && ls $n.json ${n}_piles.npz prof_$n.*); }
 bench() { # bench NAME SECONDS args...: one bench line
   local n=$1 s=$2; shift 2; [ -e $D/$n ] && return 0; [ $(left) -lt $(( s + 5 )) ] && return 1

@@ -14,14 +14,17 @@ QUEUE = ROOT / "scripts" / "gpu_queue.sh"
 
 # records each call; a noise budget writes its --out and --piles unless PAUSE is set (then it pauses)
 FAKE_PYTHON = """#!/usr/bin/env bash
-echo "$* [PYTHONPATH=$PYTHONPATH]" >> "$CALLS"
 args=("$@")
+ck=no
 for ((i = 0; i < ${#args[@]}; i++)); do
   case "${args[$i]}" in
     -o) touch "${args[$((i + 1))]}" ;;
     --out|--piles) [ -z "${PAUSE:-}" ] && touch "${args[$((i + 1))]}" ;;
+    --checkpoint) c="${args[$((i + 1))]}"; [ -e "$c" ] && ck="$(cat "$c")"
+                  [ -n "${PAUSE:-}" ] && { [ -n "${BIG:-}" ] && head -c 20000000 /dev/zero > "$c" || echo "saved by $$" > "$c"; } ;;
   esac
 done
+echo "$* [PYTHONPATH=$PYTHONPATH] [checkpoint=$ck]" >> "$CALLS"
 [ -n "${PAUSE:-}" ] && echo "paused: stand-in"
 exit 0
 """
@@ -43,17 +46,21 @@ def queue(tmp_path):
     base = tmp_path / "base"
     (base / "warpdem").mkdir(parents=True)
 
-    def run(budget, *tasks, pause=False, with_base=True):
+    def run(budget, *tasks, pause=False, with_base=True, home_dir=None, resume=None, big=False):
         out = tmp_path / f"out{len(list(tmp_path.glob('out*')))}"
         out.mkdir()
         calls = out / "calls.txt"
-        env = dict(os.environ, HOME=str(home), OUT=str(out), CALLS=str(calls), PATH=f"{bin_dir}:{os.environ['PATH']}",
-                   BASE=str(base if with_base else tmp_path / "none"))
+        h = home if home_dir is None else home_dir
+        h.mkdir(exist_ok=True)
+        env = dict(os.environ, HOME=str(h), OUT=str(out), CALLS=str(calls), PATH=f"{bin_dir}:{os.environ['PATH']}",
+                   BASE=str(base if with_base else tmp_path / "none"), RESUME=str(resume or tmp_path / "no_resume"))
+        if big:
+            env["BIG"] = "1"
         if pause:
             env["PAUSE"] = "1"
         subprocess.run(["bash", str(QUEUE), str(budget), *tasks], cwd=ROOT, env=env, check=True, capture_output=True, timeout=60)
         lines = calls.read_text().splitlines() if calls.exists() else []
-        return out, lines, sorted(p.name for p in (home / "done").iterdir())
+        return out, lines, sorted(p.name for p in (h / "done").iterdir())
 
     return run
 
@@ -75,7 +82,7 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert "--steps 4000 --grid-on-demand off" in benches[0] and "/bed1.npz [" in benches[0]
     # the baseline tree's bench, on the same bed, with the baseline's package first on the path
     base = next(c for c in benches if "/base/scripts/bench.py" in c)
-    assert base == benches[1] and "/bed1.npz [" in base and base.split("PYTHONPATH=")[1].endswith("/base]")
+    assert base == benches[1] and "/bed1.npz [" in base and base.split("PYTHONPATH=")[1].split("]")[0].endswith("/base")
     assert not any("/base" in c.split("PYTHONPATH=")[1] for c in benches if c is not base and "/base/" not in c)
     assert "--worlds 16" in benches[3] and "/base/scripts/bench.py" in benches[5] and "--grid-on-demand on" in benches[6]
     order = [t for t in (_task(c) for c in calls) if t]
@@ -94,7 +101,8 @@ def test_the_queue_runs_every_task_once_in_order(queue):
 def test_a_paused_piece_stops_the_queue_and_runs_again_next_call(queue):
     out, calls, done = queue(600, pause=True)
     assert "opt_s0" not in done and _task(calls[-1]) == "opt_s0"
-    assert not list(out.glob("*.tar")) and "paused: stand-in" in (out / "log.txt").read_text()
+    assert [p.name for p in out.glob("*.tar")] == ["opt_s0.paused.tar"]  # its checkpoint, not a result
+    assert "paused: stand-in" in (out / "log.txt").read_text()
     out, calls, done = queue(600)
     assert [_task(c) for c in calls][0] == "opt_s0" and "opt_s0" in done
     with tarfile.open(out / "opt_s0.tar") as tar:  # the profiles of both legs
@@ -122,3 +130,34 @@ def test_without_a_baseline_tree_its_benches_are_skipped_and_said_so(queue):
     assert done == ["g1base", "g1off", "g1on"]
     assert len(calls) == 2 and not any("/none/" in c.split(" [")[0] for c in calls)
     assert "g1base: no baseline tree in" in (out / "times.txt").read_text()
+
+
+def test_a_paused_piece_comes_back_and_a_later_machine_resumes_it_from_the_carried_file(queue, tmp_path):
+    out, calls, done = queue(600, "opt_s0", pause=True)
+    assert "[checkpoint=no]" in calls[0]
+    with tarfile.open(out / "opt_s0.paused.tar") as tar:
+        names = sorted(tar.getnames())
+        saved = tar.extractfile("opt_s0.npz").read()
+    assert names[0] == "opt_s0.npz" and names[1].startswith("prof_opt_s0.") and len(names) == 2
+    assert "opt_s0: paused; back in" in (out / "times.txt").read_text()
+    resume = tmp_path / "carried"
+    resume.mkdir()
+    (resume / "opt_s0.paused.tar").write_bytes((out / "opt_s0.paused.tar").read_bytes())
+    out, calls, done = queue(600, "opt_s0", home_dir=tmp_path / "fresh", resume=resume)  # another machine
+    assert done == ["opt_s0"] and f"[checkpoint={saved.decode().strip()}]" in calls[0]
+    assert "resumes the carried opt_s0.paused.tar" in (out / "times.txt").read_text()
+    with tarfile.open(out / "opt_s0.tar") as tar:  # both legs' profiles
+        assert sum(n.startswith("prof_opt_s0.") for n in tar.getnames()) == 2
+
+
+def test_a_large_paused_checkpoint_comes_back_in_parts_that_a_later_machine_joins(queue, tmp_path):
+    out, calls, done = queue(600, "mid_s0", pause=True, big=True)
+    parts = sorted(out.glob("mid_s0.paused.tar.part-*"))
+    assert len(parts) == 2 and not (out / "mid_s0.paused.tar").exists()
+    assert all(p.stat().st_size <= 15 * 2**20 for p in parts)
+    resume = tmp_path / "carried"
+    resume.mkdir()
+    for p in parts:
+        (resume / p.name).write_bytes(p.read_bytes())
+    out, calls, done = queue(600, "mid_s0", home_dir=tmp_path / "fresh", resume=resume)
+    assert done == ["mid_s0"] and "[checkpoint=no]" not in calls[0]
