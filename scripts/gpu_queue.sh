@@ -10,8 +10,7 @@
 # optimum's two pieces (issue 12), then issue 13's one-world figures, the 16-world grid check and the
 # middle's pieces. Beside the 1- and 16-world benches of this tree run the same lines on a baseline
 # tree (g1base, g16base), where one came in .base (`git archive COMMIT warpdem scripts | tar -x -C .base`,
-# carried; docs/gpu_plan.md names the commit). With little device time left, name the tasks that can
-# finish in it: a paper piece that pauses is lost when the machine goes back.
+# carried; docs/gpu_plan.md names the commit). Name tasks after BUDGET to run only those, in that order.
 #
 # A task that is done leaves a mark in $HOME/done; a noise budget that pauses at its wall-time limit
 # continues from its checkpoint in $HOME at the next call on the same machine, and its checkpoint and
