@@ -137,9 +137,9 @@ def test_the_moved_bound_is_never_below_a_sphere_s_measured_move():
     test would measure for each of them: for poses moved by nothing, by rounding, by small and by large
     translations and rotations (both signs of the quaternion), far from the origin and near it."""
     rng = np.random.default_rng(7)
-    n, extent = 4000, 0.0128
+    n, extent = 20000, 0.0128
     p = rng.normal(size=(24, 3))
-    p *= rng.uniform(0, extent, (24, 1)) / np.linalg.norm(p, axis=1, keepdims=True)
+    p *= np.r_[rng.uniform(0, extent, 12), rng.uniform(0.8 * extent, extent, 12)][:, None] / np.linalg.norm(p, axis=1, keepdims=True)
     x_ref = rng.normal(size=(n, 3)) * rng.choice([1e-3, 0.1, 10.0], (n, 1))
     q_ref = rng.normal(size=(n, 4))
     q_ref /= np.linalg.norm(q_ref, axis=1, keepdims=True)
@@ -149,6 +149,19 @@ def test_the_moved_bound_is_never_below_a_sphere_s_measured_move():
     half = 0.5 * step[:, 0] * rng.choice([0.0, 1.0], n)
     r = np.concatenate([axis / np.linalg.norm(axis, axis=1, keepdims=True) * np.sin(half)[:, None], np.cos(half)[:, None]], 1)
     q = quat_multiply(r, q_ref) * rng.choice([-1.0, 1.0], (n, 1))
+    # a step that moved nothing but the rounding: one component of q_ref a few ulps off, renormalised as
+    # integrate_bodies does, the body at rest, half of them at the origin
+    nudged = rng.random(n) < 0.5
+    k = rng.integers(0, 4, n)
+    q[nudged] = q_ref[nudged]
+    rows = np.flatnonzero(nudged)
+    for _ in range(3):
+        q[rows, k[rows]] = np.nextafter(q[rows, k[rows]], 2.0 * rng.choice([-1.0, 1.0], len(rows)))
+    q[nudged] /= np.linalg.norm(q[nudged], axis=1, keepdims=True)
+    x[nudged] = x_ref[nudged]
+    origin = nudged & (rng.random(n) < 0.5)
+    x[origin] = x_ref[origin] = 0.0
+    step[nudged] = -1.0  # neither still nor moved
     bound = wp.zeros(n, dtype=wp.float64, device=DEVICE)
     moved = wp.zeros((n, len(p)), dtype=wp.float64, device=DEVICE)
     arrays = [wp.array(a, dtype=d, device=DEVICE) for a, d in ((x, wp.vec3d), (q, wp.quatd), (x_ref, wp.vec3d),
@@ -156,6 +169,7 @@ def test_the_moved_bound_is_never_below_a_sphere_s_measured_move():
     wp.launch(_bounds_and_moves, dim=n, inputs=[*arrays, extent], outputs=[bound, moved], device=DEVICE)
     bound, moved = bound.numpy(), moved.numpy()
     assert np.all(bound >= moved.max(axis=1))
+    assert np.any(moved[nudged] > 0)  # the rounding did move some spheres
     assert np.all(bound > 0)  # a bound of zero would hide a zero-skin list's first move
     still = (step[:, 0] == 0)
     assert still.any() and np.all(moved[still] == 0)

@@ -101,11 +101,12 @@ def moved_bound(x: wp.vec3d, q: wp.quatd, x_ref: wp.vec3d, q_ref: wp.quatd, exte
     """An upper bound (m) on how far any sphere centre of a body at pose (x, q) lies from where the pose
     (x_ref, q_ref) put it: |x - x_ref| + 2 sin(theta / 2) ``extent``, theta the angle of the rotation
     from q_ref to q (|R p - p| = 2 sin(theta / 2) |p_perp| <= 2 sin(theta / 2) |p|), plus a margin
-    of a few float64 roundings of the positions, so that a computed distance above zero is never
-    hidden. ``extent`` (m) bounds |p| over the body's spheres."""
+    of about a hundred float64 roundings of the positions (m), above the rounding of both the bound
+    and the distance it stands for (a rotation of one rounding moves a sphere by more than 1e-15
+    ``extent``). ``extent`` (m) bounds |p| over the body's spheres."""
     r = q * wp.quat_inverse(q_ref)
     sin_half = wp.length(wp.vec3d(r[0], r[1], r[2]))
-    eps = wp.float64(1.0e-15) * (wp.length(x) + wp.length(x_ref) + extent + wp.float64(1.0e-3))
+    eps = wp.float64(1.0e-14) * (wp.length(x) + wp.length(x_ref) + extent + wp.float64(1.0e-3))
     return wp.length(x - x_ref) + wp.float64(2.0) * sin_half * extent + eps
 
 

@@ -85,7 +85,7 @@ def build_neighbors(
     t = wp.tid()
     if status[0] != OK or rebuild[0] == 0:
         return
-    if t < body_x.shape[0]:
+    if t < body_x.shape[0]:  # (a build that overflows leaves these written: the list is then replaced, State.grow)
         body_x_ref[t] = body_x[t]
         body_q_ref[t] = body_q[t]
         body_moved[t] = wp.float64(0.0)
