@@ -8,8 +8,9 @@
 #
 # The default order puts first what the session can least do without: the GPU tests, then the paper
 # optimum's two pieces (issue 12), then issue 13's one-world figures, the 16-world grid check and the
-# middle's pieces. Beside the 1- and 16-world benches of this tree run the same lines on a baseline
-# tree (g1base, g16base), where one came in .base (`git archive COMMIT warpdem scripts | tar -x -C .base`,
+# middle's pieces. The benches lay their bed once (g1lay, g16lay) and time a fresh copy of it for each
+# line: this tree with the grid every segment and on demand, and the baseline tree (g1base, g16base),
+# where one came in .base (`git archive COMMIT warpdem scripts | tar -x -C .base`,
 # carried; docs/gpu_plan.md names the commit). Name tasks after BUDGET to run only those, in that order.
 #
 # A task that is done leaves a mark in $HOME/done; a noise budget that pauses at its wall-time limit
@@ -51,27 +52,37 @@ nb() { # nb NAME POINT SEED REPLICATES: a paper noise budget piece, profiled, ch
     --wall-limit $(( l - 40 )) --out $RES/$n.json --piles $RES/${n}_piles.npz
   [ -e $RES/$n.json ] || { pack_paused $n; return 1; }
   touch $D/$n; tar -C $RES -cf $OUT/$n.tar $(cd $RES && ls $n.json ${n}_piles.npz prof_$n.*); }
-bench() { # bench NAME SECONDS args...: one bench line
-  local n=$1 s=$2; shift 2; [ -e $D/$n ] && return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
-  timed $n $s python scripts/bench.py --device cuda --stems 500 "$@"; touch $D/$n; }
-benchbase() { # benchbase NAME SECONDS args...: the same bench line on the baseline tree in $BASE, if it came
-  local n=$1 s=$2; shift 2; [ -e $D/$n ] && return 0
-  [ -d $BASE/warpdem ] || { log "$n: no baseline tree in $BASE"; touch $D/$n; return 0; }
+lay() { # lay NAME SECONDS BED args...: the benches' bed, laid once (20,000 steps) into $HOME/BED.npz, by the
+  # baseline tree where one came (its checkpoint format is one both trees read)
+  local n=$1 s=$2 bed=$3 py=$PWD pp=$PYTHONPATH; shift 3; [ -e $D/$n ] && return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
+  [ -d $BASE/warpdem ] && { py=$BASE; pp=$HOME/.warp-site:$BASE; }
+  PYTHONPATH=$pp timed $n $s python $py/scripts/bench.py --device cuda --stems 500 --steps 10 --checkpoint $HOME/$bed.npz "$@"
+  [ -e $HOME/$bed.npz ] || log "$n: no bed was laid"; touch $D/$n; }
+bench() { # bench NAME SECONDS BED this|base args...: one bench line of this tree or the baseline tree in $BASE,
+  # from a fresh copy of the laid bed, so that every line times the same bed
+  local n=$1 s=$2 bed=$3 tree=$4 py=$PWD pp=$PYTHONPATH; shift 4; [ -e $D/$n ] && return 0
+  if [ $tree = base ]; then
+    [ -d $BASE/warpdem ] || { log "$n: no baseline tree in $BASE"; touch $D/$n; return 0; }
+    py=$BASE; pp=$HOME/.warp-site:$BASE; fi
+  [ -e $HOME/$bed.npz ] || { log "$n: no bed $bed to time"; touch $D/$n; return 0; }
   [ $(left) -lt $(( s + 5 )) ] && return 1
-  PYTHONPATH=$HOME/.warp-site:$BASE timed $n $s python $BASE/scripts/bench.py --device cuda --stems 500 "$@"; touch $D/$n; }
+  cp $HOME/$bed.npz $HOME/run_$bed.npz
+  PYTHONPATH=$pp timed $n $s python $py/scripts/bench.py --device cuda --stems 500 --checkpoint $HOME/run_$bed.npz "$@"
+  touch $D/$n; }
 gputests() {
   [ -e $D/gputests ] && return 0; [ $(left) -lt 160 ] && return 1
   WARPDEM_TEST_DEVICE=cuda timed gputests 150 python -m pytest -q -x tests/test_normal_contact.py tests/test_friction.py \
     tests/test_bodies_and_batches.py tests/test_wall_prefilter.py tests/test_checkpoint.py; touch $D/gputests; }
 task() { # task NAME: one task of the queue (1 when it did not finish)
   case $1 in
-    g1off) bench g1off 150 --steps 4000 --grid-on-demand off --checkpoint $HOME/bed1.npz ;;
-    g1base) benchbase g1base 60 --steps 4000 --grid-on-demand off --checkpoint $HOME/bed1.npz ;;
-    g1on) bench g1on 60 --steps 4000 --grid-on-demand on --checkpoint $HOME/bed1.npz ;;
-    g16lay) bench g16lay 120 --worlds 16 --steps 1000 --grid-on-demand off --checkpoint $HOME/bed16.npz ;;
-    g16on) bench g16on 90 --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand on --checkpoint $HOME/bed16.npz ;;
-    g16off) bench g16off 90 --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --checkpoint $HOME/bed16.npz ;;
-    g16base) benchbase g16base 90 --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --checkpoint $HOME/bed16.npz ;;
+    g1lay) lay g1lay 150 bed1 ;;
+    g1off) bench g1off 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off ;;
+    g1base) bench g1base 60 bed1 base --steps 4000 --warmup 1000 --grid-on-demand off ;;
+    g1on) bench g1on 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand on ;;
+    g16lay) lay g16lay 150 bed16 --worlds 16 ;;
+    g16off) bench g16off 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off ;;
+    g16base) bench g16base 90 bed16 base --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off ;;
+    g16on) bench g16on 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand on ;;
     gputests) gputests ;;
     opt_s0) nb opt_s0 optimum 0 4 ;;
     opt_s4) nb opt_s4 optimum 4 4 ;;
@@ -81,7 +92,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests opt_s0 opt_s4 g1off g1base g1on one_s0 g16lay g16off g16base g16on mid_s0 mid_s4}
+ORDER=${*:-gputests opt_s0 opt_s4 g1lay g1off g1base g1on one_s0 g16lay g16off g16base g16on mid_s0 mid_s4}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

@@ -21,6 +21,7 @@ for ((i = 0; i < ${#args[@]}; i++)); do
     -o) touch "${args[$((i + 1))]}" ;;
     --out|--piles) [ -z "${PAUSE:-}" ] && touch "${args[$((i + 1))]}" ;;
     --checkpoint) c="${args[$((i + 1))]}"; [ -e "$c" ] && ck="$(cat "$c")"
+                  [[ "$*" == *bench.py* ]] && echo "bed by $*" > "$c"
                   [ -n "${PAUSE:-}" ] && { [ -n "${BIG:-}" ] && head -c 20000000 /dev/zero > "$c" || echo "saved by $$" > "$c"; } ;;
   esac
 done
@@ -29,8 +30,8 @@ echo "$* [PYTHONPATH=$PYTHONPATH] [checkpoint=$ck]" >> "$CALLS"
 exit 0
 """
 
-TASKS = ["gputests", "opt_s0", "opt_s4", "g1off", "g1base", "g1on", "one_s0", "g16lay", "g16off", "g16base", "g16on",
-         "mid_s0", "mid_s4"]
+TASKS = ["gputests", "opt_s0", "opt_s4", "g1lay", "g1off", "g1base", "g1on", "one_s0", "g16lay", "g16off", "g16base",
+         "g16on", "mid_s0", "mid_s4"]
 PIECES = ["opt_s0", "opt_s4", "one_s0", "mid_s0", "mid_s4"]
 
 
@@ -78,13 +79,27 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     out, calls, done = queue(600)
     assert done == sorted(TASKS)
     benches = [c for c in calls if "bench.py" in c]
-    assert len(benches) == 7 and all("--device cuda" in c for c in benches)
-    assert "--steps 4000 --grid-on-demand off" in benches[0] and "/bed1.npz [" in benches[0]
-    # the baseline tree's bench, on the same bed, with the baseline's package first on the path
-    base = next(c for c in benches if "/base/scripts/bench.py" in c)
-    assert base == benches[1] and "/bed1.npz [" in base and base.split("PYTHONPATH=")[1].split("]")[0].endswith("/base")
-    assert not any("/base" in c.split("PYTHONPATH=")[1] for c in benches if c is not base and "/base/" not in c)
-    assert "--worlds 16" in benches[3] and "/base/scripts/bench.py" in benches[5] and "--grid-on-demand on" in benches[6]
+    assert len(benches) == 8 and all("--device cuda" in c for c in benches)
+
+    def tree(c):  # which tree's bench.py ran, and which package was first on its path
+        script, path = c.split()[0], c.split("PYTHONPATH=")[1].split("]")[0]
+        base = script.endswith("/base/scripts/bench.py")
+        assert base == path.endswith("/base"), c  # the script's own package
+        return "base" if base else "this"
+
+    lay1, off1, base1, on1, lay16, off16, base16, on16 = benches
+    # each bed is laid once, by the baseline tree (whose checkpoint format both trees read) ...
+    assert [tree(c) for c in (lay1, lay16)] == ["base", "base"] and "--steps 10 " in lay1
+    assert "/home/bed1.npz " in lay1 and "--worlds 16" in lay16 and "/home/bed16.npz " in lay16
+    # ... and every line times a fresh copy of it: the same bed for this tree and the baseline
+    assert [tree(c) for c in (off1, base1, on1, off16, base16, on16)] == ["this", "base", "this"] * 2
+    for c in (off1, base1, on1):
+        assert "/home/run_bed1.npz " in c and "--steps 4000 --warmup 1000" in c and "[checkpoint=bed by " in c
+        assert c.split("[checkpoint=")[1].startswith("bed by " + lay1.split(" [")[0])  # the laid bed, not an earlier line's
+    for c in (off16, base16, on16):
+        assert "--worlds 16" in c and "/home/run_bed16.npz " in c
+        assert c.split("[checkpoint=")[1].startswith("bed by " + lay16.split(" [")[0])
+    assert "--grid-on-demand off" in off1 + base1 + off16 + base16 and "--grid-on-demand on" in on1 and "--grid-on-demand on" in on16
     order = [t for t in (_task(c) for c in calls) if t]
     assert order == ["gputests", "opt_s0", "opt_s4", "one_s0", "mid_s0", "mid_s4"]
     names = sorted(p.name for p in out.iterdir())
@@ -117,19 +132,26 @@ def test_a_piece_starts_only_with_time_for_it(queue):
 
 
 def test_named_tasks_run_alone_in_the_order_given(queue):
-    out, calls, done = queue(600, "one_s0", "g1off", "g1on")
-    assert done == ["g1off", "g1on", "one_s0"]
+    out, calls, done = queue(600, "one_s0", "g1lay", "g1on")
+    assert done == ["g1lay", "g1on", "one_s0"]
     assert _task(calls[0]) == "one_s0" and "--replicates 1 --seed 0 --point optimum" in calls[0]
-    assert "--grid-on-demand off" in calls[1] and "--grid-on-demand on" in calls[2]
+    assert "--steps 10 " in calls[1] and "--grid-on-demand on" in calls[2]
     out, calls, done = queue(600, "nonsense", "g16lay")
     assert calls == [] and "no task nonsense" in (out / "times.txt").read_text()
 
 
 def test_without_a_baseline_tree_its_benches_are_skipped_and_said_so(queue):
-    out, calls, done = queue(600, "g1off", "g1base", "g1on", with_base=False)
-    assert done == ["g1base", "g1off", "g1on"]
-    assert len(calls) == 2 and not any("/none/" in c.split(" [")[0] for c in calls)
+    out, calls, done = queue(600, "g1lay", "g1off", "g1base", "g1on", with_base=False)
+    assert done == ["g1base", "g1lay", "g1off", "g1on"]
+    assert len(calls) == 3 and not any("/base/" in c.split(" [")[0] for c in calls)  # this tree lays the bed
+    assert "/home/bed1.npz " in calls[0] and "/home/run_bed1.npz " in calls[1]
     assert "g1base: no baseline tree in" in (out / "times.txt").read_text()
+
+
+def test_benches_without_a_laid_bed_time_nothing(queue):
+    out, calls, done = queue(600, "g16off", "g16on")
+    assert calls == [] and done == ["g16off", "g16on"]
+    assert "g16off: no bed bed16 to time" in (out / "times.txt").read_text()
 
 
 def test_a_paused_piece_comes_back_and_a_later_machine_resumes_it_from_the_carried_file(queue, tmp_path):
