@@ -192,6 +192,10 @@ def test_a_scenario_checkpoint_with_a_damaged_phase_is_refused(tmp_path):
     with np.load(path) as data:
         meta = json.loads(bytes(data["meta"]).decode())
     extra = meta["extra"]
+    for drift in ({"0": [["soon", 21.0]]}, {"0": [[0.5, 21.0, 3]]}, {"7": []}, {"0": [[float("inf"), 21.0]]}, []):
+        bad = _rewrite(path, tmp_path / "drift.npz", {"extra": {**extra, "drift": drift}})
+        with pytest.raises(wd.CheckpointError, match="its drift snapshots are damaged"):
+            wd.scenarios.cylinder_lift(preset="tiny", device=DEVICE, progress=False, checkpoint=bad)
     extra["worlds"][0]["phase"] = "bogus"
     bad = _rewrite(path, tmp_path / "bogus.npz", {"extra": extra})
     with pytest.raises(wd.CheckpointError, match="phase must be one of fill, lift, settle, done, got 'bogus'"):

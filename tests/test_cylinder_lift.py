@@ -148,6 +148,31 @@ def test_a_paused_run_resumes_from_its_checkpoint_to_the_same_pile(tiny_run, tmp
         assert resumed.angle == pytest.approx(ref.angle, abs=5.0)
 
 
+def test_a_run_paused_many_times_reports_the_drift_of_an_uninterrupted_one(tiny_run, tmp_path):
+    """Paused every tenth of its run, so that pauses fall inside the settle: the drift snapshots travel in
+    the checkpoint, and the result (pile, phases, drift and its time span) is the uninterrupted run's."""
+    ref, _ = tiny_run
+    path = tmp_path / "tiny.npz"
+    legs, settle_pauses = 0, 0
+    while True:
+        legs += 1
+        assert legs < 60
+        try:
+            resumed = wd.scenarios.cylinder_lift({"stem_stem_static_friction": 0.5}, preset="tiny", seed=1,
+                                                 device=DEVICE, progress=False, checkpoint=path,
+                                                 wall_limit=max(0.3, 0.1 * ref.wall_time))
+            break
+        except wd.scenarios.RunPaused as paused:
+            settle_pauses += paused.simulated_time > ref.phases[-1]["start"]
+    assert settle_pauses >= 1
+    assert math.isfinite(ref.drift) and ref.drift_time > 0
+    if DEVICE == "cpu":
+        assert resumed.angle == ref.angle and resumed.phases == ref.phases
+        assert (resumed.drift, resumed.drift_time) == (ref.drift, ref.drift_time)
+    else:
+        assert resumed.drift_time == pytest.approx(ref.drift_time)
+
+
 def test_a_worlds_pile_does_not_depend_on_the_parameter_sets_batched_with_it():
     """The step is the preset's (the stiffest stem the study's ranges allow), not the batch's smallest."""
     stiff = {"stem_shear_modulus": 9e7, "stem_poisson": 0.5}

@@ -166,7 +166,10 @@ def _measure(positions, radii, pr: Preset, methods=METHODS) -> dict:
 
 class _Drift:
     """Snapshots of the worlds' piles during the settle, every half :data:`DRIFT_WINDOW`, so that the angle
-    :data:`DRIFT_WINDOW` before the measurement can be measured too."""
+    :data:`DRIFT_WINDOW` before the measurement can be measured too. A snapshot is (time, angle, sphere
+    positions, radii): its pile is measured when the drift needs it, or when a checkpoint saves it (then
+    only the time and the angle are kept, and travel in the checkpoint, so a resumed run reports the
+    drift of one that never stopped)."""
 
     def __init__(self):
         self.snapshots: dict[int, list] = {}
@@ -178,9 +181,14 @@ class _Drift:
     def keep(self, w: WorldPhases, t: float, pile: WorldState) -> None:
         """Keep a snapshot of ``pile`` (the bodies the measurement would see, :func:`_pile`)."""
         shots = self.snapshots.setdefault(w.index, [])
-        shots.append((t, pile.sphere_positions, pile.sphere_radii))
+        shots.append((t, None, pile.sphere_positions, pile.sphere_radii))
         while len(shots) > 2 and t - shots[1][0] >= DRIFT_WINDOW:  # keep the latest one at least a window back
             shots.pop(0)
+
+    @staticmethod
+    def _angle(shot: tuple, pr: Preset) -> float:
+        t, angle, x, r = shot
+        return angle if angle is not None else _measure(x, r, pr, methods=(pr.measure_method,))[pr.measure_method].angle
 
     def drift(self, w: WorldPhases, t: float, angle: float, pr: Preset) -> tuple[float, float]:
         """(angle now - angle a window back, that time span) by the preset's method, or NaN without a snapshot."""
@@ -188,9 +196,30 @@ class _Drift:
         if not shots:
             return math.nan, math.nan
         back = [s for s in shots if t - s[0] >= DRIFT_WINDOW]
-        t0, x, r = back[-1] if back else shots[0]
-        then = _measure(x, r, pr, methods=(pr.measure_method,))[pr.measure_method].angle
-        return angle - then, t - t0
+        shot = back[-1] if back else shots[0]
+        return angle - self._angle(shot, pr), t - shot[0]
+
+    def state_dict(self, pr: Preset) -> dict:
+        """Every world's snapshots as [time (s), angle (deg, None for NaN)], each pile measured once here."""
+        out = {}
+        for i, shots in self.snapshots.items():
+            shots[:] = [(s[0], self._angle(s, pr), None, None) for s in shots]
+            out[str(i)] = [[s[0], json_safe(s[1])] for s in shots]
+        return out
+
+    def load_state_dict(self, d, worlds: int, path) -> None:
+        """Restore :meth:`state_dict`'s snapshots (of a checkpoint at ``path`` of ``worlds`` worlds), checked."""
+        def number(v, nan_ok):
+            return isinstance(v, (int, float)) and not isinstance(v, bool) and (math.isfinite(v) or nan_ok)
+        ok = isinstance(d, dict) and all(
+            str(k).isdigit() and int(k) < worlds and isinstance(shots, list)
+            and all(isinstance(s, list) and len(s) == 2 and number(s[0], False) and (s[1] is None or number(s[1], False))
+                    for s in shots)
+            for k, shots in d.items())
+        if not ok:
+            raise CheckpointError(f"checkpoint {path}: its drift snapshots are damaged")
+        self.snapshots = {int(k): [(float(t), math.nan if a is None else float(a), None, None) for t, a in shots]
+                          for k, shots in d.items()}
 
 
 class RunPaused(Exception):
@@ -208,8 +237,9 @@ class _Checkpoints:
     in the file, so a resumed run measures them as they were."""
 
     def __init__(self, sim: Simulation, worlds: list[WorldPhases], run: dict, path, interval: float,
-                 wall_limit: float | None, wall0: float):
+                 wall_limit: float | None, wall0: float, drift: _Drift, pr: Preset):
         self.sim, self.worlds, self.run, self.path = sim, worlds, run, path
+        self.drift, self.pr = drift, pr
         self.interval, self.wall_limit, self.wall0 = interval, wall_limit, wall0
         self.finished: dict[int, WorldState] = {}  # world -> its final pile (existing bodies)
         self.settled: dict[int, tuple] = {}  # world -> (energy per stem, drift, drift time) at its measurement
@@ -241,6 +271,7 @@ class _Checkpoints:
         if not isinstance(before, (int, float)) or not (math.isfinite(before) and before >= 0):
             raise CheckpointError(f"checkpoint {self.path}: its wall time is damaged")
         self.wall_before = float(before)
+        self.drift.load_state_dict(extra.get("drift", {}), len(self.worlds), self.path)  # absent before it was kept
         if not isinstance(saved_worlds, list) or len(saved_worlds) != len(self.worlds):
             raise CheckpointError(f"checkpoint {self.path}: its world records do not match the {len(self.worlds)} worlds")
         for w, saved in zip(self.worlds, saved_worlds):
@@ -290,7 +321,8 @@ class _Checkpoints:
         extra = {"run": self.run, "worlds": [w.state_dict() for w in self.worlds], "wall_time": self.wall_time(),
                  "fill_offsets": {str(i): v for i, v in self.fill_offsets.items()},
                  "fallen": {str(i): int(v) for i, v in self.fallen.items()},
-                 "settled": {str(i): [json_safe(v) for v in vs] for i, vs in self.settled.items()}}
+                 "settled": {str(i): [json_safe(v) for v in vs] for i, vs in self.settled.items()},
+                 "drift": self.drift.state_dict(self.pr)}
         arrays = {f"{i}_{f.name}": getattr(ws, f.name) for i, ws in self.finished.items()
                   for f in dataclasses.fields(WorldState)}
         self.sim.save_checkpoint(self.path, extra, arrays)
@@ -417,7 +449,7 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
                                                      device_name)
     check_steps = max(1, int(round(pr.check_period / sim.dt)))
     run = describe({"preset": pr.to_dict(), "params": full, "seeds": seed_list})
-    checkpoints = _Checkpoints(sim, worlds, run, checkpoint, checkpoint_interval, wall_limit, wall0)
+    checkpoints = _Checkpoints(sim, worlds, run, checkpoint, checkpoint_interval, wall_limit, wall0, drift, pr)
     checkpoints.resume()
     try:
         while not all(w.done for w in worlds):
