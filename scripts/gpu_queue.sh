@@ -52,18 +52,18 @@ nb() { # nb NAME POINT SEED REPLICATES: a paper noise budget piece, profiled, ch
     --wall-limit $(( l - 40 )) --out $RES/$n.json --piles $RES/${n}_piles.npz
   [ -e $RES/$n.json ] || { pack_paused $n; return 1; }
   touch $D/$n; tar -C $RES -cf $OUT/$n.tar $(cd $RES && ls $n.json ${n}_piles.npz prof_$n.*); }
+use_base() { # use_base: point py (the tree's root) and pp (its PYTHONPATH) of the caller at $BASE (1 if none came)
+  [ -d $BASE/warpdem ] || return 1; py=$BASE; pp=$HOME/.warp-site:$BASE; }
 lay() { # lay NAME SECONDS BED args...: the benches' bed, laid once (20,000 steps) into $HOME/BED.npz, by the
   # baseline tree where one came (its checkpoint format is one both trees read)
   local n=$1 s=$2 bed=$3 py=$PWD pp=$PYTHONPATH; shift 3; [ -e $D/$n ] && return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
-  [ -d $BASE/warpdem ] && { py=$BASE; pp=$HOME/.warp-site:$BASE; }
+  use_base || true
   PYTHONPATH=$pp timed $n $s python $py/scripts/bench.py --device cuda --stems 500 --steps 10 --checkpoint $HOME/$bed.npz "$@"
   [ -e $HOME/$bed.npz ] || log "$n: no bed was laid"; touch $D/$n; }
 bench() { # bench NAME SECONDS BED this|base args...: one bench line of this tree or the baseline tree in $BASE,
   # from a fresh copy of the laid bed, so that every line times the same bed
   local n=$1 s=$2 bed=$3 tree=$4 py=$PWD pp=$PYTHONPATH; shift 4; [ -e $D/$n ] && return 0
-  if [ $tree = base ]; then
-    [ -d $BASE/warpdem ] || { log "$n: no baseline tree in $BASE"; touch $D/$n; return 0; }
-    py=$BASE; pp=$HOME/.warp-site:$BASE; fi
+  if [ $tree = base ] && ! use_base; then log "$n: no baseline tree in $BASE"; touch $D/$n; return 0; fi
   [ -e $HOME/$bed.npz ] || { log "$n: no bed $bed to time"; touch $D/$n; return 0; }
   [ $(left) -lt $(( s + 5 )) ] && return 1
   cp $HOME/$bed.npz $HOME/run_$bed.npz

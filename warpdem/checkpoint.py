@@ -74,7 +74,7 @@ def _sparse_history(state: dict) -> dict:
     for bit: a -0.0 is kept). A listed pair whose displacement is zero is found again by the rebuild that
     follows every load, with a zero displacement, so the resumed run is the same; most listed pairs of a
     pile touch nothing, and most (sphere, wall) entries are zero, so a paper world's file shrinks from
-    about 30 MB to a few."""
+    about 30 MB to tens of kB while it runs."""
     arrays = dict(state)
     keep = np.any(arrays["pair_spring"].view(np.uint32) != 0, axis=1)
     for k in ("pair_i", "pair_j", "pair_spring"):
@@ -156,8 +156,8 @@ def _validated(sim, path, meta: dict, arrays: dict) -> dict:
 
     here = sim.state_dict()
     m = sim.model
-    missing = [k for k in (*RUN_ARRAYS, *_HISTORY, "spawner_active") + (("wall_spring",) if meta["format"] == 2 else ())
-               if k not in arrays]
+    walls = ("wall_spring",) if meta["format"] == 2 else ()  # format 3 keeps them as index and value
+    missing = [k for k in (*RUN_ARRAYS, *_HISTORY, *walls, "spawner_active") if k not in arrays]
     if missing:
         raise bad(f"arrays {missing} are missing")
     if meta["format"] == 3:

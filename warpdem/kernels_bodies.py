@@ -293,8 +293,7 @@ def launch_spheres_from_bodies(model: Model, state: State, dt: float, soon: floa
     wp.launch(spheres_from_bodies, dim=dim, device=m.device,
               inputs=[s.status, s.body_x, s.body_q, s.body_v, s.body_w, m.sphere_body, m.sphere_local,
                       nl.body_x_ref, nl.body_q_ref, nl.body_moved, wp.float64(soon), wp.float64(late), s.step,
-                      wp.float64(dt),
-                      m.wall_origin0, m.wall_velocity0, s.wall_start, s.wall_stop],
+                      wp.float64(dt), m.wall_origin0, m.wall_velocity0, s.wall_start, s.wall_stop],
               outputs=[s.sphere_x, s.sphere_v, nl.rebuild, s.wall_origin, s.wall_velocity])
 
 

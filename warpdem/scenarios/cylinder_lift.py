@@ -209,11 +209,11 @@ class _Drift:
 
     def load_state_dict(self, d, worlds: int, path) -> None:
         """Restore :meth:`state_dict`'s snapshots (of a checkpoint at ``path`` of ``worlds`` worlds), checked."""
-        def number(v, nan_ok):
-            return isinstance(v, (int, float)) and not isinstance(v, bool) and (math.isfinite(v) or nan_ok)
+        def finite(v):
+            return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
         ok = isinstance(d, dict) and all(
             str(k).isdigit() and int(k) < worlds and isinstance(shots, list)
-            and all(isinstance(s, list) and len(s) == 2 and number(s[0], False) and (s[1] is None or number(s[1], False))
+            and all(isinstance(s, list) and len(s) == 2 and finite(s[0]) and (s[1] is None or finite(s[1]))
                     for s in shots)
             for k, shots in d.items())
         if not ok:
