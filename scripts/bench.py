@@ -152,6 +152,8 @@ def main(argv=None) -> int:
     ap.add_argument("--grid-on-demand", choices=["on", "off"], default=None,
                     help="build the grid only when a list rebuild is due (Simulation(grid_on_demand=...); "
                          "default: the Simulation's, on for the CPU, off on CUDA)")
+    ap.add_argument("--body-block", type=int, default=wd.Simulation.__init__.__kwdefaults__["body_block"],
+                    help="threads summing a body's sphere forces on CUDA (Simulation(body_block=...))")
     ap.add_argument("--checkpoint", default=None, metavar="PATH",
                     help="resume the bed from PATH if it exists, and save it there after the timed steps")
     args = ap.parse_args(argv)
@@ -165,7 +167,7 @@ def main(argv=None) -> int:
 
     sim, spheres, elapsed, builds, used = run_warpdem(device, args.worlds, args.stems, steps, warmup, args.seed,
                                                       args.checkpoint, gap=args.gap, skin=args.skin,
-                                                      segment_steps=args.segment_steps,
+                                                      segment_steps=args.segment_steps, body_block=args.body_block,
                                                       grid_on_demand=None if args.grid_on_demand is None
                                                       else args.grid_on_demand == "on")
     ours = spheres * steps / elapsed
@@ -176,7 +178,8 @@ def main(argv=None) -> int:
           f"dt {sim.dt:.4g} s; {steps} steps in {elapsed:.3f} s ({elapsed / steps * 1e3:.3f} ms/step, "
           f"{elapsed / (steps * sim.dt):.4g} s wall per simulated s); neighbour slots {sim.contact_capacity}, "
           f"{builds} list builds in the timed steps (skin {sim.skin * 1e3:.3g} mm; segments of {sim.segment_steps} "
-          f"steps, {sim.stale_rebuilds} steps redone; grid {'on demand' if sim.grid_on_demand else 'every segment'})")
+          f"steps, {sim.stale_rebuilds} steps redone; grid {'on demand' if sim.grid_on_demand else 'every segment'}; "
+          f"body blocks of {sim.body_block if cuda else 1})")
     i, j, _ = sim.state_arrays.neighbors.pairs()
     x = sim.state_arrays.sphere_x.numpy()
     r = sim.model.sphere_radius_host

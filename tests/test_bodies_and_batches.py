@@ -216,6 +216,31 @@ def test_segment_length_changes_the_speed_not_the_result():
         wd.Simulation(_scenes(), device=DEVICE, grid_on_demand=1)
 
 
+def test_body_block_sets_the_sum_order_and_each_size_repeats_itself():
+    """The block that sums a body's sphere forces (``body_block``) fixes the order of the sum: each size
+    repeats its own bits, and on the CPU (one thread a body, whatever the size) every size gives the same
+    bits; on CUDA other sizes differ only by the rounding of the sum's order. Sizes that are not whole warps
+    in [32, 1024] are refused by name."""
+    runs = {}
+    for block in (64, 64, 256, 32):
+        sim = wd.Simulation(_scenes(), device=DEVICE, body_block=block)
+        sim.step(300)
+        runs.setdefault(block, []).append([sim.state(w) for w in range(3)])
+    first, again = runs[64]
+    for a, b in zip(first, again):
+        np.testing.assert_array_equal(a.centers_of_mass, b.centers_of_mass)
+    for block in (256, 32):
+        for a, b in zip(first, runs[block][0]):
+            if wp.get_device(DEVICE).is_cpu:
+                np.testing.assert_array_equal(a.centers_of_mass, b.centers_of_mass)
+                np.testing.assert_array_equal(a.angular_velocities, b.angular_velocities)
+            else:
+                np.testing.assert_allclose(a.centers_of_mass, b.centers_of_mass, rtol=0, atol=1e-9)
+    for bad in (0, 16, 48, 2048):
+        with pytest.raises(ValueError, match=r"body_block must .*\[32, 1024\]"):
+            wd.Simulation(_scenes(), device=DEVICE, body_block=bad)
+
+
 def test_same_input_gives_the_same_result():
     runs = []
     for _ in range(2):

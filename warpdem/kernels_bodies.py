@@ -21,8 +21,11 @@ if TYPE_CHECKING:
     from .model import Model
     from .state import State
 
-#: threads summing one body's sphere forces (on CUDA; one on the CPU)
+#: threads summing one body's sphere forces (on CUDA; one on the CPU): the default of
+#: ``Simulation(body_block=...)``
 BODY_BLOCK = 64
+#: the block sizes ``Simulation(body_block=...)`` accepts: whole warps, up to CUDA's 1024 threads a block
+BODY_BLOCK_RANGE = (32, 1024)
 #: registers a thread of the two heavy kernels (sphere_contacts, integrate_bodies) may use on CUDA
 CUDA_REGISTERS = 64
 #: walls of a world the body-level wall test covers (bits of ``body_wall_mask``); later walls are
@@ -35,7 +38,7 @@ ALL_WALLS = -1
 class vec7d(wp.types.vector(length=7, dtype=wp.float64)):
     """A body's force (3), torque (3) and rolling moment (1) sums, float64."""
 
-__all__ = ["ALL_WALLS", "BODY_BLOCK", "MASKED_WALLS", "activate_bodies", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
+__all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "activate_bodies", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
            "launch_sphere_tops", "launch_spheres_from_bodies", "moved_bound", "sphere_tops", "spheres_from_bodies"]
 
 
@@ -297,11 +300,13 @@ def launch_spheres_from_bodies(model: Model, state: State, dt: float, soon: floa
               outputs=[s.sphere_x, s.sphere_v, nl.rebuild, s.wall_origin, s.wall_velocity])
 
 
-def launch_integrate_bodies(model: Model, state: State, dt: float, max_speed: float, wall_margin: float) -> None:
-    """One integration step of every body from its spheres' forces (a block of threads per body),
-    and the body-level wall test of the next step (``wall_margin``, m; ``math.inf``: every wall near)."""
+def launch_integrate_bodies(model: Model, state: State, dt: float, max_speed: float, wall_margin: float,
+                            block: int = BODY_BLOCK) -> None:
+    """One integration step of every body from its spheres' forces (a block of ``block`` threads per body
+    on CUDA, one thread on the CPU), and the body-level wall test of the next step (``wall_margin``, m;
+    ``math.inf``: every wall near)."""
     m, s = model, state
-    wp.launch_tiled(integrate_bodies, dim=[m.num_bodies], block_dim=BODY_BLOCK, device=m.device, inputs=[
+    wp.launch_tiled(integrate_bodies, dim=[m.num_bodies], block_dim=block, device=m.device, inputs=[
         s.status, s.step, wp.float64(dt), wp.float64(max_speed), m.body_sphere_start, m.body_world,
         m.body_local, s.body_active, m.body_mass, m.body_inertia, m.body_extent, m.world_gravity,
         s.sphere_force, s.sphere_torque, s.sphere_rolling, m.world_wall_start, m.wall_shape, s.wall_origin,

@@ -20,7 +20,7 @@ import warp as wp
 from ._checks import boolean, integer, real_in, sequence, time_or_never, warp_device
 from .energy import EnergyBudget
 from .errors import ContactCapacityError, SimulationError
-from .kernels_bodies import ALL_WALLS, launch_integrate_bodies, launch_sphere_tops, launch_spheres_from_bodies
+from .kernels_bodies import ALL_WALLS, BODY_BLOCK, BODY_BLOCK_RANGE, launch_integrate_bodies, launch_sphere_tops, launch_spheres_from_bodies
 from .kernels_contact import launch_sphere_contacts
 from .kernels_neighbors import launch_rebuild
 from .kernels_status import (CONTACT_OVERFLOW, DEEP_OVERLAP, NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS,
@@ -96,12 +96,17 @@ class Simulation:
             at every segment's start. The grid is read only by the rebuild, so the results are the same
             bits. None (the default): on for the CPU, where it is measured (docs/performance.md), off on
             CUDA until it is measured there.
+        body_block: threads of the block that sums one body's sphere forces on CUDA, a multiple of 32 in
+            [32, 1024] (the CPU uses one thread a body, whatever this says). More threads hold more of a
+            body's loads in flight, which matters when few bodies fill the GPU (one world); the sum's
+            order follows the block, so each size repeats its own bits exactly. Default 64
+            (:data:`kernels_bodies.BODY_BLOCK`).
     """
 
     def __init__(self, scenes, device=None, *, dt=None, rayleigh_fraction=0.2, contact_capacity=6,
                  skin=0.5, cell_size_factor=2.5, max_speed=100.0, overlap_limit=0.5, check_interval=200, use_graphs=True,
                  allow_large_dt=False, max_initial_overlap=0.1, energy_tolerance=0.05, segment_steps=SEGMENT_STEPS,
-                 grid_on_demand=None):
+                 grid_on_demand=None, body_block=BODY_BLOCK):
         if isinstance(scenes, Scene):
             scenes = [scenes]
         scenes = sequence("scenes", scenes, "a warpdem.Scene or a list of them")
@@ -123,6 +128,10 @@ class Simulation:
         self.overlap_limit = real_in("overlap_limit", overlap_limit, 0.0, 1.0, low_open=True, high_open=False)
         self.check_interval = integer("check_interval", check_interval, 1, MAX_STEPS)
         self.segment_steps = integer("segment_steps", segment_steps, 1, MAX_SEGMENT_STEPS)
+        self.body_block = integer("body_block", body_block, *BODY_BLOCK_RANGE)
+        if self.body_block % 32:
+            raise ValueError(f"body_block must be a multiple of 32 (whole warps) in [{BODY_BLOCK_RANGE[0]}, "
+                             f"{BODY_BLOCK_RANGE[1]}], got {self.body_block}")
         capacity = integer("contact_capacity", contact_capacity, 1, MAX_CAPACITY)
         boolean("use_graphs", use_graphs)
         self.model = Model(scenes, self.device)
@@ -383,7 +392,7 @@ class Simulation:
             elif first:
                 launch_rebuild(m, s, self.grid, self.cell_size, self.skin)
             launch_sphere_contacts(m, s, self.dt, self.overlap_limit)
-            launch_integrate_bodies(m, s, self.dt, self.max_speed, self.wall_margin)
+            launch_integrate_bodies(m, s, self.dt, self.max_speed, self.wall_margin, self.body_block)
             launch_advance_clock(s)
 
     def _settle(self, launched: int) -> None:
