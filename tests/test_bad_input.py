@@ -102,21 +102,36 @@ def test_simulation_arguments():
         wd.Simulation(scene, device=DEVICE).state(world=1)
 
 
-def test_unstable_world_is_named_with_its_step():
-    """World 1 of a batch is run at a huge time step onto the floor; the error names world 1 and its step."""
+def _unstable_batch():
     scenes = []
     for v in (0.01, 20.0):
         s = ball_scene(restitution=0.5)
         s.add_particles(wd.MultiSphere([[0, 0, 0]], [1e-3]), "glass", positions=[[0, 0, 1.5e-3]], velocities=[[0, 0, -v]])
         scenes.append(s)
-    sim = wd.Simulation(scenes, device=DEVICE, dt=1e-4, allow_large_dt=True)
-    with pytest.raises(wd.SimulationError) as info:
-        sim.step(100)
-    err = info.value
-    assert err.world == 1
-    assert 0 < err.step < 100
-    assert f"world 1, step {err.step}" in str(err)
-    assert sim.step_count == err.step  # the state is kept as it was after the last good step
+    return scenes
+
+
+def test_unstable_world_is_named_with_its_step():
+    """World 1 of a batch is run at a huge time step onto the floor; the error names world 1 and its step,
+    the same step whatever the segments' length (the clock advances once a segment, up to the failed step),
+    and the state is the one a run of exactly the steps before it ends with."""
+    steps = set()
+    for segment in (40, 7, 1):
+        sim = wd.Simulation(_unstable_batch(), device=DEVICE, dt=1e-4, allow_large_dt=True, segment_steps=segment)
+        with pytest.raises(wd.SimulationError) as info:
+            sim.step(100)
+        err = info.value
+        assert err.world == 1
+        assert 0 < err.step < 100
+        assert f"world 1, step {err.step}" in str(err)
+        assert sim.step_count == err.step  # the state is kept as it was after the last good step
+        steps.add(err.step)
+        good = wd.Simulation(_unstable_batch(), device=DEVICE, dt=1e-4, allow_large_dt=True, segment_steps=segment)
+        good.step(err.step)
+        for w in range(2):
+            np.testing.assert_array_equal(sim.state(w).centers_of_mass, good.state(w).centers_of_mass)
+            np.testing.assert_array_equal(sim.state(w).velocities, good.state(w).velocities)
+    assert len(steps) == 1
 
 
 def test_non_finite_state_is_reported():

@@ -87,7 +87,9 @@ def test_bench_tiny(script, capsys):
     assert 0 <= touching <= listed
     assert "bed: 0/3 stems touch another stem, 0 a wall, 3 (100%) nothing" in out  # one step: still in the air
     on_demand = "cuda" not in str(DEVICE)  # the Simulation's default: on for the CPU, off on CUDA
-    assert f"segments of 40 steps, 0 steps redone; grid {'on demand' if on_demand else 'every segment'})" in out
+    blocks = 1 if on_demand else 64  # one thread a body on the CPU
+    assert (f"segments of 40 steps, 0 steps redone; grid {'on demand' if on_demand else 'every segment'}; "
+            f"body blocks of {blocks})") in out
     assert "warning: 100% of the stems touch nothing: the bed is still falling" in out
     last = out.strip().splitlines()[-1]
     m = re.fullmatch(r"sphere-steps/s: (\S+)  baseline: (\S+)  ratio: (\S+)", last)
@@ -153,9 +155,9 @@ def test_profile_step_tiny(script, capsys):
     def row(kernel):
         return next(v for k, v in rows.items() if k.endswith(kernel))
 
-    for kernel in ("spheres_from_bodies", "sphere_contacts", "integrate_bodies", "advance_clock"):
+    for kernel in ("spheres_from_bodies", "sphere_contacts", "integrate_bodies"):
         assert row(kernel)[0] == 3, kernel  # once per step
-    assert 1 <= row("build_neighbors")[0] == row("finish_build")[0] <= 3  # once per segment
+    assert 1 <= row("build_neighbors")[0] == row("finish_build")[0] == row("advance_clock")[0] <= 3  # once per segment
     for count, ms, us, share in rows.values():
         assert ms >= 0 and us == pytest.approx(ms / 3 * 1e3, abs=0.2) and 0 <= share <= 100
     assert sum(r[3] for r in rows.values()) == pytest.approx(100.0, abs=0.05 * len(rows) + 0.01)

@@ -57,6 +57,7 @@ def spheres_from_bodies(
     soon: wp.float64,
     late: wp.float64,
     step: wp.array(dtype=wp.int32),
+    segment_step: wp.int32,
     dt: wp.float64,
     wall_origin0: wp.array(dtype=wp.vec3d),
     wall_velocity0: wp.array(dtype=wp.vec3d),
@@ -70,7 +71,8 @@ def spheres_from_bodies(
 ):
     """The step's first kernel: every wall's pose and velocity at the step (threads below the wall count,
     :func:`kernels_walls.move_wall`), then every sphere's x_s = X + R(q) p_local (m),
-    v_s = V + w x (x_s - X) (m/s) (launched over the larger of the two counts).
+    v_s = V + w x (x_s - X) (m/s) (launched over the larger of the two counts). The step is
+    ``step[0] + segment_step``: the clock advances once a segment (:func:`kernels_status.advance_clock`).
 
     A sphere farther than ``soon`` (m) from where the neighbour list was built (where its body's pose at
     the build puts it, computed as above, so the same bits as its position then) raises ``rebuild`` (the
@@ -80,9 +82,12 @@ def spheres_from_bodies(
     sphere of the body can have moved that far, so the test would find nothing, and a settled bed's
     step skips it for nearly every sphere."""
     s = wp.tid()
+    if status[0] != OK:  # after a failed step the walls stay at its pose, the clock at its step
+        return
+    now = step[0] + segment_step
     if s < wall_origin.shape[0]:
-        move_wall(s, step[0], dt, wall_origin0, wall_velocity0, wall_start, wall_stop, wall_origin, wall_velocity)
-    if s >= sphere_body.shape[0] or status[0] != OK:
+        move_wall(s, now, dt, wall_origin0, wall_velocity0, wall_start, wall_stop, wall_origin, wall_velocity)
+    if s >= sphere_body.shape[0]:
         return
     b = sphere_body[s]
     local = sphere_local[s]
@@ -95,7 +100,7 @@ def spheres_from_bodies(
         if moved > soon:
             rebuild[0] = 1
             if moved > late:
-                raise_status(status, STALE_NEIGHBORS, 0, step[0], s)
+                raise_status(status, STALE_NEIGHBORS, 0, now, s)
     sphere_v[s] = wp.vec3f(body_v[b] + wp.cross(body_w[b], arm))
 
 
@@ -135,6 +140,7 @@ def resist_rolling(w_body: wp.vec3d, moment: wp.float64, inv_inertia: wp.vec3d, 
 def integrate_bodies(
     status: wp.array(dtype=wp.int32),
     step: wp.array(dtype=wp.int32),
+    segment_step: wp.int32,
     dt: wp.float64,
     max_speed: wp.float64,
     body_sphere_start: wp.array(dtype=wp.int32),
@@ -213,10 +219,10 @@ def integrate_bodies(
     q = wp.normalize(q + dq * (wp.float64(0.5) * dt))
 
     if not (wp.isfinite(x) and wp.isfinite(v) and wp.isfinite(w) and wp.isfinite(q)):
-        raise_status(status, NON_FINITE, body_world[b], step[0], body_local[b])
+        raise_status(status, NON_FINITE, body_world[b], step[0] + segment_step, body_local[b])
         return
     if wp.length(v) > max_speed or wp.length(w) * body_extent[b] > max_speed:
-        raise_status(status, RUNAWAY_SPEED, body_world[b], step[0], body_local[b])
+        raise_status(status, RUNAWAY_SPEED, body_world[b], step[0] + segment_step, body_local[b])
         return
     body_x[b] = x
     body_v[b] = v
@@ -284,10 +290,11 @@ def activate_bodies(
         sphere_group[s] = body_world[b]
 
 
-def launch_spheres_from_bodies(model: Model, state: State, dt: float, soon: float, late: float) -> None:
-    """Wall poses at the state's step (time step ``dt``, s), then sphere poses and velocities from the
-    bodies; a sphere beyond ``soon`` (m) from the list's build asks for a rebuild, beyond ``late`` (m)
-    it stops the step (see :func:`spheres_from_bodies`)."""
+def launch_spheres_from_bodies(model: Model, state: State, dt: float, soon: float, late: float,
+                               segment_step: int = 0) -> None:
+    """Wall poses at the state's step plus ``segment_step`` (time step ``dt``, s), then sphere poses and
+    velocities from the bodies; a sphere beyond ``soon`` (m) from the list's build asks for a rebuild,
+    beyond ``late`` (m) it stops the step (see :func:`spheres_from_bodies`)."""
     m, s = model, state
     nl = s.neighbors
     dim = max(m.num_spheres, m.num_walls)
@@ -296,18 +303,18 @@ def launch_spheres_from_bodies(model: Model, state: State, dt: float, soon: floa
     wp.launch(spheres_from_bodies, dim=dim, device=m.device,
               inputs=[s.status, s.body_x, s.body_q, s.body_v, s.body_w, m.sphere_body, m.sphere_local,
                       nl.body_x_ref, nl.body_q_ref, nl.body_moved, wp.float64(soon), wp.float64(late), s.step,
-                      wp.float64(dt), m.wall_origin0, m.wall_velocity0, s.wall_start, s.wall_stop],
+                      wp.int32(segment_step), wp.float64(dt), m.wall_origin0, m.wall_velocity0, s.wall_start, s.wall_stop],
               outputs=[s.sphere_x, s.sphere_v, nl.rebuild, s.wall_origin, s.wall_velocity])
 
 
 def launch_integrate_bodies(model: Model, state: State, dt: float, max_speed: float, wall_margin: float,
-                            block: int = BODY_BLOCK) -> None:
+                            block: int = BODY_BLOCK, segment_step: int = 0) -> None:
     """One integration step of every body from its spheres' forces (a block of ``block`` threads per body
     on CUDA, one thread on the CPU), and the body-level wall test of the next step (``wall_margin``, m;
     ``math.inf``: every wall near)."""
     m, s = model, state
     wp.launch_tiled(integrate_bodies, dim=[m.num_bodies], block_dim=block, device=m.device, inputs=[
-        s.status, s.step, wp.float64(dt), wp.float64(max_speed), m.body_sphere_start, m.body_world,
+        s.status, s.step, wp.int32(segment_step), wp.float64(dt), wp.float64(max_speed), m.body_sphere_start, m.body_world,
         m.body_local, s.body_active, m.body_mass, m.body_inertia, m.body_extent, m.world_gravity,
         s.sphere_force, s.sphere_torque, s.sphere_rolling, m.world_wall_start, m.wall_shape, s.wall_origin,
         wp.float64(wall_margin), s.neighbors.body_x_ref, s.neighbors.body_q_ref,

@@ -55,6 +55,7 @@ def pair_index(world: wp.int32, a: wp.int32, b: wp.int32, num_materials: wp.int3
 def sphere_contacts(
     status: wp.array(dtype=wp.int32),
     step: wp.array(dtype=wp.int32),
+    segment_step: wp.int32,
     dt: float,
     overlap_limit: float,
     num_materials: wp.int32,
@@ -144,7 +145,7 @@ def sphere_contacts(
                                         r_star, m_star, pair_beta[k], pair_mu_s[k])
         spring[p, slot, i] = s_new
         if overlap > overlap_limit * wp.min(r_i, r_j):
-            raise_status(status, DEEP_OVERLAP, world, step[0], body_local[b_i])
+            raise_status(status, DEEP_OVERLAP, world, step[0] + segment_step, body_local[b_i])
         f_i = f_ab * sign
         arm = wp.vec3f(x_c - body_x[b_i])
         force += f_i
@@ -171,7 +172,7 @@ def sphere_contacts(
         if v_wall[0] != 0.0 or v_wall[1] != 0.0 or v_wall[2] != 0.0:  # a moving wall's work on the sphere, J
             wp.atomic_add(wall_work, world, wp.float64(wp.dot(f, v_wall)) * wp.float64(dt))
         if overlap > overlap_limit * r_i:
-            raise_status(status, DEEP_OVERLAP, world, step[0], body_local[b_i])
+            raise_status(status, DEEP_OVERLAP, world, step[0] + segment_step, body_local[b_i])
         arm = wp.vec3f(x_c - body_x[b_i])
         force += f
         torque += wp.cross(arm, f)
@@ -206,12 +207,13 @@ def placement_overlaps(
             hit[candidate_attempt[k]] = 1
 
 
-def launch_sphere_contacts(model: Model, state: State, dt: float, overlap_limit: float) -> None:
-    """Every sphere's contact force, torque and rolling moment of the step."""
+def launch_sphere_contacts(model: Model, state: State, dt: float, overlap_limit: float, segment_step: int = 0) -> None:
+    """Every sphere's contact force, torque and rolling moment of the step (the state's step plus
+    ``segment_step``)."""
     m, s = model, state
     nl = s.neighbors
     wp.launch(sphere_contacts, dim=m.num_spheres, device=m.device, inputs=[
-        s.status, s.step, float(dt), float(overlap_limit), int(m.num_materials),
+        s.status, s.step, int(segment_step), float(dt), float(overlap_limit), int(m.num_materials),
         s.sphere_x, s.sphere_v, m.sphere_radius, m.sphere_body, m.sphere_world, m.sphere_material,
         s.body_x, s.body_w, m.body_mass, m.body_local, s.body_active, s.body_wall_mask,
         m.pair_e_star, m.pair_g_star, m.pair_beta, m.pair_mu_s, m.pair_mu_r, m.pair_rolling_arm,

@@ -2,7 +2,9 @@
 
 ``status`` is int32[4]: (code, world, step, index). Kernels return at once while code != OK, so a
 failed step leaves the bodies as they were after the last good step and the host can grow a buffer
-and redo it, or report the failure with its world and step.
+and redo it, or report the failure with its world and step. The step counter ``step`` advances once a
+segment of steps (:func:`advance_clock`); a kernel of the segment's k-th step reads its step as
+``step[0] + k``.
 """
 
 from __future__ import annotations
@@ -37,12 +39,16 @@ def raise_status(status: wp.array(dtype=wp.int32), code: wp.int32, world: wp.int
 
 
 @wp.kernel
-def advance_clock(status: wp.array(dtype=wp.int32), step: wp.array(dtype=wp.int32)):
-    """Count a completed step unless the step failed."""
+def advance_clock(status: wp.array(dtype=wp.int32), step: wp.array(dtype=wp.int32), steps: wp.int32):
+    """Count a segment of ``steps`` steps, launched as ``step[0] + 0 .. steps - 1``: all of them if none
+    failed, else the steps before the failed one (the failure recorded its step; a segment launched
+    behind a failed one counts none)."""
     if status[0] == OK:
-        step[0] = step[0] + 1
+        step[0] = step[0] + steps
+    else:
+        step[0] = status[2]
 
 
-def launch_advance_clock(state: State) -> None:
-    """Count the step just launched, unless it failed."""
-    wp.launch(advance_clock, dim=1, device=state.step.device, inputs=[state.status, state.step])
+def launch_advance_clock(state: State, steps: int = 1) -> None:
+    """Count the segment of ``steps`` steps just launched, up to its failed step if one failed."""
+    wp.launch(advance_clock, dim=1, device=state.step.device, inputs=[state.status, state.step, int(steps)])

@@ -383,17 +383,17 @@ class Simulation:
         the neighbour list (with ``grid_on_demand`` in a captured segment, the grid too only then); in
         the others a sphere beyond 0.45 skin stops the step (the host then rebuilds the list and redoes it)."""
         m, s = self.model, self.state_arrays
-        for k in range(length):
+        for k in range(length):  # step k of the segment is the clock's step + k (the clock advances at the end)
             first = k == 0
-            launch_spheres_from_bodies(m, s, self.dt, 0.25 * self.skin, math.inf if first else 0.45 * self.skin)
+            launch_spheres_from_bodies(m, s, self.dt, 0.25 * self.skin, math.inf if first else 0.45 * self.skin, k)
             if first and captured and self.grid_on_demand:
                 wp.capture_if(s.neighbors.rebuild, on_true=launch_rebuild, model=m, state=s, grid=self.grid,
                               cell_size=self.cell_size, skin=self.skin)
             elif first:
                 launch_rebuild(m, s, self.grid, self.cell_size, self.skin)
-            launch_sphere_contacts(m, s, self.dt, self.overlap_limit)
-            launch_integrate_bodies(m, s, self.dt, self.max_speed, self.wall_margin, self.body_block)
-            launch_advance_clock(s)
+            launch_sphere_contacts(m, s, self.dt, self.overlap_limit, k)
+            launch_integrate_bodies(m, s, self.dt, self.max_speed, self.wall_margin, self.body_block, k)
+        launch_advance_clock(s, length)
 
     def _settle(self, launched: int) -> None:
         """Read the device status after ``launched`` steps: account for them, or recover / raise."""
