@@ -155,9 +155,10 @@ def test_profile_step_tiny(script, capsys):
     def row(kernel):
         return next(v for k, v in rows.items() if k.endswith(kernel))
 
-    for kernel in ("spheres_from_bodies", "sphere_contacts", "integrate_bodies"):
+    for kernel in ("sphere_contacts", "integrate_bodies"):
         assert row(kernel)[0] == 3, kernel  # once per step
-    assert 1 <= row("build_neighbors")[0] == row("finish_build")[0] == row("advance_clock")[0] <= 3  # once per segment
+    segments = row("advance_clock")[0]  # once per segment, as is the step's placement of spheres and walls
+    assert 1 <= row("build_neighbors")[0] == row("finish_build")[0] == row("spheres_from_bodies")[0] == segments <= 3
     for count, ms, us, share in rows.values():
         assert ms >= 0 and us == pytest.approx(ms / 3 * 1e3, abs=0.2) and 0 <= share <= 100
     assert sum(r[3] for r in rows.values()) == pytest.approx(100.0, abs=0.05 * len(rows) + 0.01)

@@ -15,7 +15,7 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 from .kernels_status import NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS, raise_status
-from .kernels_walls import WallShape, move_wall, wall_distance
+from .kernels_walls import WallShape, move_wall, wall_distance, wall_origin_at
 
 if TYPE_CHECKING:
     from .model import Model
@@ -58,6 +58,7 @@ def spheres_from_bodies(
     late: wp.float64,
     step: wp.array(dtype=wp.int32),
     segment_step: wp.int32,
+    in_step: wp.int32,
     dt: wp.float64,
     wall_origin0: wp.array(dtype=wp.vec3d),
     wall_velocity0: wp.array(dtype=wp.vec3d),
@@ -73,6 +74,10 @@ def spheres_from_bodies(
     :func:`kernels_walls.move_wall`), then every sphere's x_s = X + R(q) p_local (m),
     v_s = V + w x (x_s - X) (m/s) (launched over the larger of the two counts). The step is
     ``step[0] + segment_step``: the clock advances once a segment (:func:`kernels_status.advance_clock`).
+    A segment runs this kernel at its first step only (``in_step`` set: nothing is done once a step has
+    failed); the later steps get their spheres from the step before (:func:`integrate_bodies`). The
+    host runs it (``in_step`` 0, whatever the status) to bring the spheres and walls to the bodies and the
+    clock, after a failure too.
 
     A sphere farther than ``soon`` (m) from where the neighbour list was built (where its body's pose at
     the build puts it, computed as above, so the same bits as its position then) raises ``rebuild`` (the
@@ -82,7 +87,7 @@ def spheres_from_bodies(
     sphere of the body can have moved that far, so the test would find nothing, and a settled bed's
     step skips it for nearly every sphere."""
     s = wp.tid()
-    if status[0] != OK:  # after a failed step the walls stay at its pose, the clock at its step
+    if in_step != 0 and status[0] != OK:  # after a failed step the walls stay at its pose, the clock at its step
         return
     now = step[0] + segment_step
     if s < wall_origin.shape[0]:
@@ -156,19 +161,33 @@ def integrate_bodies(
     sphere_rolling: wp.array(dtype=wp.float32),
     world_wall_start: wp.array(dtype=wp.int32),
     wall_shape: wp.array(dtype=WallShape),
-    wall_origin: wp.array(dtype=wp.vec3d),
+    wall_origin0: wp.array(dtype=wp.vec3d),
+    wall_velocity0: wp.array(dtype=wp.vec3d),
+    wall_start: wp.array(dtype=wp.float64),
+    wall_stop: wp.array(dtype=wp.float64),
     wall_margin: wp.float64,
     body_x_ref: wp.array(dtype=wp.vec3d),
     body_q_ref: wp.array(dtype=wp.quatd),
+    next_spheres: wp.int32,
+    sphere_local: wp.array(dtype=wp.vec3d),
+    soon: wp.float64,
+    late: wp.float64,
     body_x: wp.array(dtype=wp.vec3d),
     body_q: wp.array(dtype=wp.quatd),
     body_v: wp.array(dtype=wp.vec3d),
     body_w: wp.array(dtype=wp.vec3d),
     body_wall_mask: wp.array(dtype=wp.int32),
     body_moved: wp.array(dtype=wp.float64),
+    sphere_x: wp.array(dtype=wp.vec3d),
+    sphere_v: wp.array(dtype=wp.vec3f),
+    rebuild: wp.array(dtype=wp.int32),
+    stale: wp.array(dtype=wp.int32),
+    wall_origin: wp.array(dtype=wp.vec3d),
+    wall_velocity: wp.array(dtype=wp.vec3f),
 ):
     """Semi-implicit Euler for translation; Euler's equations with the gyroscopic term in the
-    principal frame, then the rolling resistance, then q <- normalize(q + dt/2 (w, 0) q).
+    principal frame, then the rolling resistance, then q <- normalize(q + dt/2 (w, 0) q). The step is
+    ``step[0] + segment_step``.
 
     Then the body-level wall test for the next step: bit k of ``body_wall_mask`` is set unless the new
     centre of mass lies farther than the body's extent + ``wall_margin`` + this step's displacement
@@ -177,20 +196,38 @@ def integrate_bodies(
     (the spheres sit at this pose then, the wall moves less than ``wall_margin``) and that none
     touched it in this one (so its wall spring is already zero); ``sphere_contacts`` skips the walls
     whose bit is clear, which changes no result. ``body_moved`` gets the bound of :func:`moved_bound`
-    between the new pose and the pose at the last list build, for the next step's rebuild test.
+    between the new pose and the pose at the last list build, for the next rebuild test.
+
+    With ``next_spheres`` set, the kernel also does the next step's first work, which
+    :func:`spheres_from_bodies` does at a segment's start: block 0 moves the walls to the next step,
+    and each block's threads place the body's spheres at the new pose (the same arithmetic, so the same
+    bits) with the rebuild test against ``soon`` and ``late`` (m); a sphere beyond ``late`` sets
+    ``stale``, and the next step's contacts then stop with STALE_NEIGHBORS (raised here, the status
+    would keep other blocks of this step from committing their bodies). The wall test reads the walls'
+    poses at this step from their motion (:func:`kernels_walls.wall_origin_at`), since block 0 is moving
+    the stored ones.
 
     Launched tiled, one block per body: the block's threads sum strided parts of the body's
     spheres and a tile reduction adds the parts (a fixed order, so runs repeat exactly; on the CPU
-    the block is one thread and the sum runs in sphere order). Thread 0 alone reads the status and
-    writes the body: the status may change during the launch, and every thread of a block must
-    reach the reduction.
+    the block is one thread and the sum runs in sphere order). Every thread integrates the body (the
+    same loads and arithmetic, so the same pose) and thread 0 alone writes it. Each thread reads the
+    status once, after the reduction, which every thread of a block must reach: the status may be
+    raised during the launch, and only fatal failures (non-finite, runaway) can be, after which the
+    run stops and the host recomputes the spheres from the committed bodies.
     """
     b, lane = wp.tid()
+    now = step[0] + segment_step
+    if next_spheres != 0 and b == 0 and status[0] == OK:
+        k = lane
+        while k < wall_origin.shape[0]:
+            move_wall(k, now + 1, dt, wall_origin0, wall_velocity0, wall_start, wall_stop, wall_origin, wall_velocity)
+            k += wp.block_dim()
     if body_active[b] == 0:  # the same for the whole block, and fixed during the launch
         return
     part = vec7d()  # force (N), torque (N m), rolling moment (N m): one reduction for the three sums
-    s = body_sphere_start[b] + lane
+    first_sphere = body_sphere_start[b]
     end = body_sphere_start[b + 1]
+    s = first_sphere + lane
     while s < end:
         f = sphere_force[s]
         t = sphere_torque[s]
@@ -201,7 +238,7 @@ def integrate_bodies(
     force = wp.vec3d(total[0], total[1], total[2])
     torque = wp.vec3d(total[3], total[4], total[5])
     rolling = total[6]
-    if lane != 0 or status[0] != OK:
+    if status[0] != OK or (next_spheres == 0 and lane != 0):
         return
     m = body_mass[b]
     v = body_v[b] + (force / m + world_gravity[body_world[b]]) * dt
@@ -219,25 +256,46 @@ def integrate_bodies(
     q = wp.normalize(q + dq * (wp.float64(0.5) * dt))
 
     if not (wp.isfinite(x) and wp.isfinite(v) and wp.isfinite(w) and wp.isfinite(q)):
-        raise_status(status, NON_FINITE, body_world[b], step[0] + segment_step, body_local[b])
+        if lane == 0:
+            raise_status(status, NON_FINITE, body_world[b], now, body_local[b])
         return
     if wp.length(v) > max_speed or wp.length(w) * body_extent[b] > max_speed:
-        raise_status(status, RUNAWAY_SPEED, body_world[b], step[0] + segment_step, body_local[b])
+        if lane == 0:
+            raise_status(status, RUNAWAY_SPEED, body_world[b], now, body_local[b])
         return
-    body_x[b] = x
-    body_v[b] = v
-    body_w[b] = w
-    body_q[b] = q
-    body_moved[b] = moved_bound(x, q, body_x_ref[b], body_q_ref[b], body_extent[b])
-    world = body_world[b]
-    first = world_wall_start[world]
-    mask = wp.int32(ALL_WALLS)
-    reach = body_extent[b] + wall_margin + wp.length(v) * dt  # this step's motion: a wall left is still near
-    for wall in range(first, wp.min(world_wall_start[world + 1], first + MASKED_WALLS)):
-        _n, gap = wall_distance(wall_shape[wall], x, wall_origin[wall])
-        if wp.float64(gap) > reach:
-            mask = mask & ~(wp.int32(1) << wp.int32(wall - first))
-    body_wall_mask[b] = mask
+    bound = moved_bound(x, q, body_x_ref[b], body_q_ref[b], body_extent[b])
+    if lane == 0:
+        body_x[b] = x
+        body_v[b] = v
+        body_w[b] = w
+        body_q[b] = q
+        body_moved[b] = bound
+        world = body_world[b]
+        first = world_wall_start[world]
+        mask = wp.int32(ALL_WALLS)
+        reach = body_extent[b] + wall_margin + wp.length(v) * dt  # this step's motion: a wall left is still near
+        for wall in range(first, wp.min(world_wall_start[world + 1], first + MASKED_WALLS)):
+            origin = wall_origin_at(wall, now, dt, wall_origin0, wall_velocity0, wall_start, wall_stop)
+            _n, gap = wall_distance(wall_shape[wall], x, origin)
+            if wp.float64(gap) > reach:
+                mask = mask & ~(wp.int32(1) << wp.int32(wall - first))
+        body_wall_mask[b] = mask
+    if next_spheres == 0:
+        return
+    s = first_sphere + lane
+    while s < end:
+        local = sphere_local[s]
+        arm = wp.quat_rotate(q, local)
+        xs = x + arm
+        sphere_x[s] = xs
+        if bound > soon:
+            moved = wp.length(xs - (body_x_ref[b] + wp.quat_rotate(body_q_ref[b], local)))
+            if moved > soon:
+                rebuild[0] = 1
+                if moved > late:
+                    stale[0] = 1
+        sphere_v[s] = wp.vec3f(v + wp.cross(w, arm))
+        s += wp.block_dim()
 
 
 @wp.kernel
@@ -291,10 +349,11 @@ def activate_bodies(
 
 
 def launch_spheres_from_bodies(model: Model, state: State, dt: float, soon: float, late: float,
-                               segment_step: int = 0) -> None:
+                               segment_step: int = 0, in_step: bool = False) -> None:
     """Wall poses at the state's step plus ``segment_step`` (time step ``dt``, s), then sphere poses and
     velocities from the bodies; a sphere beyond ``soon`` (m) from the list's build asks for a rebuild,
-    beyond ``late`` (m) it stops the step (see :func:`spheres_from_bodies`)."""
+    beyond ``late`` (m) it stops the step (see :func:`spheres_from_bodies`). ``in_step``: launched as a
+    step's first kernel (nothing done once the status is raised), else by the host, whatever the status."""
     m, s = model, state
     nl = s.neighbors
     dim = max(m.num_spheres, m.num_walls)
@@ -303,22 +362,27 @@ def launch_spheres_from_bodies(model: Model, state: State, dt: float, soon: floa
     wp.launch(spheres_from_bodies, dim=dim, device=m.device,
               inputs=[s.status, s.body_x, s.body_q, s.body_v, s.body_w, m.sphere_body, m.sphere_local,
                       nl.body_x_ref, nl.body_q_ref, nl.body_moved, wp.float64(soon), wp.float64(late), s.step,
-                      wp.int32(segment_step), wp.float64(dt), m.wall_origin0, m.wall_velocity0, s.wall_start, s.wall_stop],
+                      wp.int32(segment_step), wp.int32(1 if in_step else 0), wp.float64(dt), m.wall_origin0, m.wall_velocity0, s.wall_start, s.wall_stop],
               outputs=[s.sphere_x, s.sphere_v, nl.rebuild, s.wall_origin, s.wall_velocity])
 
 
 def launch_integrate_bodies(model: Model, state: State, dt: float, max_speed: float, wall_margin: float,
-                            block: int = BODY_BLOCK, segment_step: int = 0) -> None:
+                            block: int = BODY_BLOCK, segment_step: int = 0, next_spheres: bool = False,
+                            soon: float = 0.0, late: float = 0.0) -> None:
     """One integration step of every body from its spheres' forces (a block of ``block`` threads per body
     on CUDA, one thread on the CPU), and the body-level wall test of the next step (``wall_margin``, m;
-    ``math.inf``: every wall near)."""
+    ``math.inf``: every wall near). With ``next_spheres``, also the walls and spheres of the next step,
+    with its rebuild test against ``soon`` and ``late`` (m; see :func:`integrate_bodies`)."""
     m, s = model, state
+    nl = s.neighbors
     wp.launch_tiled(integrate_bodies, dim=[m.num_bodies], block_dim=block, device=m.device, inputs=[
-        s.status, s.step, wp.int32(segment_step), wp.float64(dt), wp.float64(max_speed), m.body_sphere_start, m.body_world,
-        m.body_local, s.body_active, m.body_mass, m.body_inertia, m.body_extent, m.world_gravity,
-        s.sphere_force, s.sphere_torque, s.sphere_rolling, m.world_wall_start, m.wall_shape, s.wall_origin,
-        wp.float64(wall_margin), s.neighbors.body_x_ref, s.neighbors.body_q_ref,
-    ], outputs=[s.body_x, s.body_q, s.body_v, s.body_w, s.body_wall_mask, s.neighbors.body_moved])
+        s.status, s.step, wp.int32(segment_step), wp.float64(dt), wp.float64(max_speed), m.body_sphere_start,
+        m.body_world, m.body_local, s.body_active, m.body_mass, m.body_inertia, m.body_extent, m.world_gravity,
+        s.sphere_force, s.sphere_torque, s.sphere_rolling, m.world_wall_start, m.wall_shape, m.wall_origin0,
+        m.wall_velocity0, s.wall_start, s.wall_stop, wp.float64(wall_margin), nl.body_x_ref, nl.body_q_ref,
+        wp.int32(1 if next_spheres else 0), m.sphere_local, wp.float64(soon), wp.float64(late),
+    ], outputs=[s.body_x, s.body_q, s.body_v, s.body_w, s.body_wall_mask, nl.body_moved, s.sphere_x, s.sphere_v,
+                nl.rebuild, s.stale, s.wall_origin, s.wall_velocity])
 
 
 def launch_sphere_tops(model: Model, state: State, radius: wp.array, top: wp.array) -> None:

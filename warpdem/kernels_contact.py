@@ -23,7 +23,7 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 from .contact_law import hertz_mindlin, rolling_moment
-from .kernels_status import DEEP_OVERLAP, OK, raise_status
+from .kernels_status import DEEP_OVERLAP, OK, STALE_NEIGHBORS, raise_status
 from .kernels_bodies import CUDA_REGISTERS, MASKED_WALLS
 from .kernels_walls import WallShape, wall_distance
 
@@ -56,6 +56,7 @@ def sphere_contacts(
     status: wp.array(dtype=wp.int32),
     step: wp.array(dtype=wp.int32),
     segment_step: wp.int32,
+    stale: wp.array(dtype=wp.int32),
     dt: float,
     overlap_limit: float,
     num_materials: wp.int32,
@@ -102,12 +103,17 @@ def sphere_contacts(
     # every load that depends only on i first, so that they are in flight together (a chain of loads
     # behind early returns waits on each in turn)
     running = status[0]
+    outran = stale[0]
     b_i = sphere_body[i]
     p = current[0]
     world = sphere_world[i]
     x_i = sphere_x[i]
     r_i = sphere_radius[i]
     listed = count[p, i]
+    if outran != 0:  # the step before placed a sphere beyond 0.45 skin: this step stops, to be redone
+        if i == 0 and running == OK:
+            raise_status(status, STALE_NEIGHBORS, 0, step[0] + segment_step, 0)
+        return
     if running != OK or body_active[b_i] == 0:
         return
     wall_first = world_wall_start[world]
@@ -213,7 +219,7 @@ def launch_sphere_contacts(model: Model, state: State, dt: float, overlap_limit:
     m, s = model, state
     nl = s.neighbors
     wp.launch(sphere_contacts, dim=m.num_spheres, device=m.device, inputs=[
-        s.status, s.step, int(segment_step), float(dt), float(overlap_limit), int(m.num_materials),
+        s.status, s.step, int(segment_step), s.stale, float(dt), float(overlap_limit), int(m.num_materials),
         s.sphere_x, s.sphere_v, m.sphere_radius, m.sphere_body, m.sphere_world, m.sphere_material,
         s.body_x, s.body_w, m.body_mass, m.body_local, s.body_active, s.body_wall_mask,
         m.pair_e_star, m.pair_g_star, m.pair_beta, m.pair_mu_s, m.pair_mu_r, m.pair_rolling_arm,

@@ -15,7 +15,7 @@ from . import walls
 wp.set_module_options({"enable_backward": False})
 
 __all__ = ["NEVER", "WallShape", "cylinder_distance", "device_time", "move_wall", "plane_distance", "plate_distance",
-           "wall_distance", "wall_table"]
+           "wall_distance", "wall_origin_at", "wall_table"]
 
 PLANE = wp.constant(walls.PLANE)
 CYLINDER = wp.constant(walls.CYLINDER)
@@ -57,6 +57,24 @@ def wall_table(geometries, device) -> wp.array:
 
 
 @wp.func
+def wall_origin_at(
+    w: wp.int32,
+    step: wp.int32,
+    dt: wp.float64,
+    origin0: wp.array(dtype=wp.vec3d),
+    velocity: wp.array(dtype=wp.vec3d),
+    start_time: wp.array(dtype=wp.float64),
+    stop_time: wp.array(dtype=wp.float64),
+):
+    """Wall ``w``'s reference point (m) at t = step * dt: ``origin0`` moved with ``velocity`` for the part
+    of [start, stop) before t. :func:`move_wall` stores it; a kernel that runs while the stored pose
+    is being moved on computes it with this instead (the same bits)."""
+    t = wp.float64(step) * dt
+    moving = wp.min(wp.max(t - start_time[w], wp.float64(0.0)), stop_time[w] - start_time[w])
+    return origin0[w] + velocity[w] * moving
+
+
+@wp.func
 def move_wall(
     w: wp.int32,
     step: wp.int32,
@@ -70,8 +88,7 @@ def move_wall(
 ):
     """Pose and velocity of wall ``w`` at t = step * dt: it moves with ``velocity`` inside [start, stop)."""
     t = wp.float64(step) * dt
-    moving = wp.min(wp.max(t - start_time[w], wp.float64(0.0)), stop_time[w] - start_time[w])
-    origin[w] = origin0[w] + velocity[w] * moving
+    origin[w] = wall_origin_at(w, step, dt, origin0, velocity, start_time, stop_time)
     if t >= start_time[w] and t < stop_time[w]:
         origin_velocity[w] = wp.vec3f(velocity[w])
     else:

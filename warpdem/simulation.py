@@ -383,16 +383,18 @@ class Simulation:
         the neighbour list (with ``grid_on_demand`` in a captured segment, the grid too only then); in
         the others a sphere beyond 0.45 skin stops the step (the host then rebuilds the list and redoes it)."""
         m, s = self.model, self.state_arrays
-        for k in range(length):  # step k of the segment is the clock's step + k (the clock advances at the end)
-            first = k == 0
-            launch_spheres_from_bodies(m, s, self.dt, 0.25 * self.skin, math.inf if first else 0.45 * self.skin, k)
-            if first and captured and self.grid_on_demand:
-                wp.capture_if(s.neighbors.rebuild, on_true=launch_rebuild, model=m, state=s, grid=self.grid,
-                              cell_size=self.cell_size, skin=self.skin)
-            elif first:
-                launch_rebuild(m, s, self.grid, self.cell_size, self.skin)
+        # step k of the segment is the clock's step + k (the clock advances at the end); the first places the
+        # spheres and walls, each later one gets them from the integration of the step before
+        launch_spheres_from_bodies(m, s, self.dt, 0.25 * self.skin, math.inf, 0, in_step=True)
+        if captured and self.grid_on_demand:
+            wp.capture_if(s.neighbors.rebuild, on_true=launch_rebuild, model=m, state=s, grid=self.grid,
+                          cell_size=self.cell_size, skin=self.skin)
+        else:
+            launch_rebuild(m, s, self.grid, self.cell_size, self.skin)
+        for k in range(length):
             launch_sphere_contacts(m, s, self.dt, self.overlap_limit, k)
-            launch_integrate_bodies(m, s, self.dt, self.max_speed, self.wall_margin, self.body_block, k)
+            launch_integrate_bodies(m, s, self.dt, self.max_speed, self.wall_margin, self.body_block, k,
+                                    next_spheres=k + 1 < length, soon=0.25 * self.skin, late=0.45 * self.skin)
         launch_advance_clock(s, length)
 
     def _settle(self, launched: int) -> None:
@@ -414,6 +416,7 @@ class Simulation:
             self._segment = max(1, self._segment // 2)
             self.stale_rebuilds += 1
             s.status.zero_()
+            s.stale.zero_()
             self._update_spheres()  # the stopped step left the spheres after the stopping one where they were
             with wp.ScopedDevice(self.device):
                 launch_rebuild(self.model, s, self.grid, self.cell_size, self.skin)

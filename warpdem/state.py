@@ -128,6 +128,9 @@ class State:
         self.step = wp.zeros(1, dtype=wp.int32, device=d)
         self.wall_work = wp.zeros(model.num_worlds, dtype=wp.float64, device=d)  # J, per world, since the start
         self.status = wp.zeros(4, dtype=wp.int32, device=d)
+        # set by a step's placement of the next step's spheres (kernels_bodies.integrate_bodies) when one is
+        # beyond 0.45 skin from the list's build: the next step's contacts then stop with STALE_NEIGHBORS
+        self.stale = wp.zeros(1, dtype=wp.int32, device=d)
         self.needed = wp.zeros(1, dtype=wp.int32, device=d)
 
     def grow(self, capacity: int) -> None:
@@ -160,6 +163,7 @@ class State:
         nl.wall_spring.assign(d["wall_spring"])
         self.body_wall_mask.fill_(ALL_WALLS)  # derived: every wall near until the next step's test
         self.status.zero_()
+        self.stale.zero_()
         self.needed.zero_()
 
 
