@@ -38,6 +38,11 @@ ALL_WALLS = -1
 class vec7d(wp.types.vector(length=7, dtype=wp.float64)):
     """A body's force (3), torque (3) and rolling moment (1) sums, float64."""
 
+
+class vec15d(wp.types.vector(length=15, dtype=wp.float64)):
+    """A body's new pose as thread 0 hands it to its block: position (3, m), quaternion (4), velocity
+    (3, m/s), angular velocity (3, rad/s), the moved bound (m), and 1 where it was committed, else 0."""
+
 __all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "activate_bodies", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
            "launch_sphere_tops", "launch_spheres_from_bodies", "moved_bound", "sphere_tops", "spheres_from_bodies"]
 
@@ -209,11 +214,11 @@ def integrate_bodies(
 
     Launched tiled, one block per body: the block's threads sum strided parts of the body's
     spheres and a tile reduction adds the parts (a fixed order, so runs repeat exactly; on the CPU
-    the block is one thread and the sum runs in sphere order). Every thread integrates the body (the
-    same loads and arithmetic, so the same pose) and thread 0 alone writes it. Each thread reads the
-    status once, after the reduction, which every thread of a block must reach: the status may be
-    raised during the launch, and only fatal failures (non-finite, runaway) can be, after which the
-    run stops and the host recomputes the spheres from the committed bodies.
+    the block is one thread and the sum runs in sphere order). Thread 0 alone reads the status,
+    integrates and writes the body (the status may be raised during the launch, and every thread of
+    a block must reach the tile operations), then hands the new pose, and whether it committed it, to
+    the block's threads through one tile: the other threads never read the body's arrays, which thread
+    0 may already have overwritten.
     """
     b, lane = wp.tid()
     now = step[0] + segment_step
@@ -238,50 +243,57 @@ def integrate_bodies(
     force = wp.vec3d(total[0], total[1], total[2])
     torque = wp.vec3d(total[3], total[4], total[5])
     rolling = total[6]
-    if status[0] != OK or (next_spheres == 0 and lane != 0):
-        return
-    m = body_mass[b]
-    v = body_v[b] + (force / m + world_gravity[body_world[b]]) * dt
-    x = body_x[b] + v * dt
+    pose = vec15d()  # thread 0's new pose for the block's threads: x (3), q (4), v (3), w (3), bound, committed
+    if lane == 0 and status[0] == OK:
+        m = body_mass[b]
+        v = body_v[b] + (force / m + world_gravity[body_world[b]]) * dt
+        x = body_x[b] + v * dt
 
-    q = body_q[b]
-    inertia = body_inertia[b]
-    inv_inertia = wp.vec3d(wp.float64(1.0) / inertia[0], wp.float64(1.0) / inertia[1], wp.float64(1.0) / inertia[2])
-    wb = wp.quat_rotate_inv(q, body_w[b])
-    tb = wp.quat_rotate_inv(q, torque)
-    wb = wb + wp.cw_mul(tb - wp.cross(wb, wp.cw_mul(inertia, wb)), inv_inertia) * dt
-    wb = resist_rolling(wb, rolling, inv_inertia, dt)
-    w = wp.quat_rotate(q, wb)
-    dq = wp.quatd(w[0], w[1], w[2], wp.float64(0.0)) * q
-    q = wp.normalize(q + dq * (wp.float64(0.5) * dt))
+        q = body_q[b]
+        inertia = body_inertia[b]
+        inv_inertia = wp.vec3d(wp.float64(1.0) / inertia[0], wp.float64(1.0) / inertia[1],
+                               wp.float64(1.0) / inertia[2])
+        wb = wp.quat_rotate_inv(q, body_w[b])
+        tb = wp.quat_rotate_inv(q, torque)
+        wb = wb + wp.cw_mul(tb - wp.cross(wb, wp.cw_mul(inertia, wb)), inv_inertia) * dt
+        wb = resist_rolling(wb, rolling, inv_inertia, dt)
+        w = wp.quat_rotate(q, wb)
+        dq = wp.quatd(w[0], w[1], w[2], wp.float64(0.0)) * q
+        q = wp.normalize(q + dq * (wp.float64(0.5) * dt))
 
-    if not (wp.isfinite(x) and wp.isfinite(v) and wp.isfinite(w) and wp.isfinite(q)):
-        if lane == 0:
+        if not (wp.isfinite(x) and wp.isfinite(v) and wp.isfinite(w) and wp.isfinite(q)):
             raise_status(status, NON_FINITE, body_world[b], now, body_local[b])
-        return
-    if wp.length(v) > max_speed or wp.length(w) * body_extent[b] > max_speed:
-        if lane == 0:
+        elif wp.length(v) > max_speed or wp.length(w) * body_extent[b] > max_speed:
             raise_status(status, RUNAWAY_SPEED, body_world[b], now, body_local[b])
+        else:
+            bound = moved_bound(x, q, body_x_ref[b], body_q_ref[b], body_extent[b])
+            body_x[b] = x
+            body_v[b] = v
+            body_w[b] = w
+            body_q[b] = q
+            body_moved[b] = bound
+            world = body_world[b]
+            first = world_wall_start[world]
+            mask = wp.int32(ALL_WALLS)
+            reach = body_extent[b] + wall_margin + wp.length(v) * dt  # this step's motion: a wall left is still near
+            for wall in range(first, wp.min(world_wall_start[world + 1], first + MASKED_WALLS)):
+                origin = wall_origin_at(wall, now, dt, wall_origin0, wall_velocity0, wall_start, wall_stop)
+                _n, gap = wall_distance(wall_shape[wall], x, origin)
+                if wp.float64(gap) > reach:
+                    mask = mask & ~(wp.int32(1) << wp.int32(wall - first))
+            body_wall_mask[b] = mask
+            pose = vec15d(x[0], x[1], x[2], q[0], q[1], q[2], q[3], v[0], v[1], v[2], w[0], w[1], w[2], bound,
+                          wp.float64(1.0))
+    if next_spheres == 0:  # the same for every block
         return
-    bound = moved_bound(x, q, body_x_ref[b], body_q_ref[b], body_extent[b])
-    if lane == 0:
-        body_x[b] = x
-        body_v[b] = v
-        body_w[b] = w
-        body_q[b] = q
-        body_moved[b] = bound
-        world = body_world[b]
-        first = world_wall_start[world]
-        mask = wp.int32(ALL_WALLS)
-        reach = body_extent[b] + wall_margin + wp.length(v) * dt  # this step's motion: a wall left is still near
-        for wall in range(first, wp.min(world_wall_start[world + 1], first + MASKED_WALLS)):
-            origin = wall_origin_at(wall, now, dt, wall_origin0, wall_velocity0, wall_start, wall_stop)
-            _n, gap = wall_distance(wall_shape[wall], x, origin)
-            if wp.float64(gap) > reach:
-                mask = mask & ~(wp.int32(1) << wp.int32(wall - first))
-        body_wall_mask[b] = mask
-    if next_spheres == 0:
+    pose = wp.tile(pose, preserve_type=True)[0]  # every thread gets thread 0's (a copy: the same bits)
+    if pose[14] == wp.float64(0.0):  # thread 0 committed nothing
         return
+    x = wp.vec3d(pose[0], pose[1], pose[2])
+    q = wp.quatd(pose[3], pose[4], pose[5], pose[6])
+    v = wp.vec3d(pose[7], pose[8], pose[9])
+    w = wp.vec3d(pose[10], pose[11], pose[12])
+    bound = pose[13]
     s = first_sphere + lane
     while s < end:
         local = sphere_local[s]
