@@ -241,6 +241,67 @@ def test_body_block_sets_the_sum_order_and_each_size_repeats_itself():
             wd.Simulation(_scenes(), device=DEVICE, body_block=bad)
 
 
+_MANY_LANES = r"""
+import json, sys
+import numpy as np
+import warp as wp
+wp.config.quiet = True
+wp.config.enable_cpu_blocks = True  # blocks of many threads on the CPU too (cooperative fibres)
+sys.path.insert(0, sys.argv[1])
+import warpdem as wd
+from helpers import ball_scene
+
+def scene(skin_test):
+    s = ball_scene(restitution=0.5, friction=0.5, rolling=0.05, gravity=(0, 0, -9.81))
+    g = (np.arange(10) - 4.5) * 1.6e-3  # a raft of 100 spheres of 1 mm: three or four a thread of 32
+    raft = wd.MultiSphere(np.stack(np.meshgrid(g, g, [0.0]), axis=-1).reshape(-1, 3), np.full(100, 1e-3))
+    v = 1.5 if skin_test else 0.05
+    s.add_particles(raft, "glass", positions=[[0, 0, 0.995e-3], [0.003, 0, 3.0e-3], [-0.004, 0.002, 5.1e-3]],
+                    velocities=[[0, 0, 0], [-v, 0, -0.1], [v, 0, -0.2]], angular_velocities=[[0, 0, 3], [2, 0, 0], [0, 4, 1]])
+    return s
+
+out = {}
+for name, skin_test, skin, block, segment in (("one", False, 0.5, 32, 1), ("fused", False, 0.5, 32, 40),
+                                              ("block64", False, 0.5, 64, 40), ("one_fast", True, 0.05, 32, 1),
+                                              ("fused_fast", True, 0.05, 32, 40)):
+    sim = wd.Simulation(scene(skin_test), device="cpu", skin=skin, body_block=block, segment_steps=segment, dt=2e-6)
+    sim.step(1500)
+    st = sim.state()
+    out[name] = {"com": st.centers_of_mass.tolist(), "w": st.angular_velocities.tolist(),
+                 "spheres": st.sphere_positions.tolist(), "builds": sim.neighbor_builds, "stale": sim.stale_rebuilds,
+                 "forces": float(np.abs(sim.state_arrays.sphere_force.numpy()).sum())}
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.skipif(DEVICE != "cpu", reason="blocks of many threads on the CPU: on CUDA every test runs them")
+def test_blocks_of_many_threads_place_the_next_steps_spheres_as_a_segments_first_step_does(tmp_path):
+    """With Warp's CPU blocks on (cooperative threads, as on CUDA), blocks of 32 threads sum a 100-sphere
+    body's forces and place its spheres for the next step (segments of 40): the run is the same bits as
+    segments of 1 step, where every step places its spheres itself; fast rafts and a thin skin make a
+    sphere outrun the skin within a segment, and the fused placement stops the next step to be redone
+    with the same bits. Blocks of 64 sum in another order: the same to rounding."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = Path(__file__).parent
+    script = tmp_path / "many_lanes.py"
+    script.write_text(_MANY_LANES)
+    done = subprocess.run([sys.executable, str(script), str(here)], capture_output=True, text=True, timeout=600,
+                          cwd=here.parent)
+    assert done.returncode == 0, done.stderr[-3000:]
+    runs = {k: {f: np.asarray(v) if isinstance(v, list) else v for f, v in r.items()}
+            for k, r in json.loads(done.stdout.strip().splitlines()[-1]).items()}
+    assert runs["one"]["forces"] > 0 and runs["one"]["builds"] > 1
+    for a, b in (("one", "fused"), ("one_fast", "fused_fast")):
+        for field in ("com", "w", "spheres"):
+            np.testing.assert_array_equal(runs[a][field], runs[b][field], err_msg=f"{a} / {b}: {field}")
+    assert runs["fused_fast"]["stale"] > 0 and runs["one_fast"]["stale"] == 0
+    np.testing.assert_allclose(runs["block64"]["com"], runs["fused"]["com"], rtol=0, atol=1e-9)
+
+
 def test_same_input_gives_the_same_result():
     runs = []
     for _ in range(2):
