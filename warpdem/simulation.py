@@ -1,9 +1,11 @@
 """Simulation: runs a batch of worlds with one set of kernel launches per step.
 
-A step is: walls and spheres from the bodies (one kernel) -> contact forces over the neighbour list ->
-bodies.integrate -> clock. Steps run in segments (a captured graph each): a segment starts with a
-grouped hash-grid build and, if some sphere has moved more than a quarter of the skin since the
-last one, a neighbour-list rebuild (one grid query per sphere), decided on the device. Nothing is
+A step is: contact forces over the neighbour list -> the bodies' integration, which also places the
+next step's walls and spheres at the new poses (one kernel). Steps run in segments (a captured graph
+each): a segment starts by placing the walls and spheres from the bodies, a grouped hash-grid build
+and, if some sphere has moved more than a quarter of the skin since the last one, a neighbour-list
+rebuild (one grid query per sphere), decided on the device; it ends by advancing the clock by its
+steps. Nothing is
 allocated inside the step loop and nothing returns to the host inside a chunk of segments; the
 host looks at the device status once per chunk: it grows the neighbour list and redoes the step
 if a row was full, rebuilds the list and redoes the step if a sphere outran the skin, and raises
