@@ -44,7 +44,23 @@ class vec15d(wp.types.vector(length=15, dtype=wp.float64)):
     (3, m/s), angular velocity (3, rad/s), the moved bound (m), and 1 where it was committed, else 0."""
 
 __all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "activate_bodies", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
-           "launch_sphere_tops", "launch_spheres_from_bodies", "moved_bound", "sphere_tops", "spheres_from_bodies"]
+           "launch_sphere_tops", "launch_spheres_from_bodies", "moved_bound", "moved_since_build", "place_sphere", "sphere_tops",
+           "spheres_from_bodies"]
+
+
+@wp.func
+def place_sphere(x: wp.vec3d, q: wp.quatd, v: wp.vec3d, w: wp.vec3d, local: wp.vec3d):
+    """A sphere's centre x_s = X + R(q) p_local (m) and velocity v_s = V + w x (x_s - X) (m/s, float32) on a
+    body at pose (x, q) moving with (v, w): the one formula of both kernels that place spheres."""
+    arm = wp.quat_rotate(q, local)
+    return x + arm, wp.vec3f(v + wp.cross(w, arm))
+
+
+@wp.func
+def moved_since_build(xs: wp.vec3d, x_ref: wp.vec3d, q_ref: wp.quatd, local: wp.vec3d):
+    """How far (m, float64: a creep below float32 resolution still counts) a sphere at ``xs`` is from where
+    its body's pose at the list's build (x_ref, q_ref) put it."""
+    return wp.length(xs - (x_ref + wp.quat_rotate(q_ref, local)))
 
 
 @wp.kernel
@@ -101,17 +117,15 @@ def spheres_from_bodies(
         return
     b = sphere_body[s]
     local = sphere_local[s]
-    arm = wp.quat_rotate(body_q[b], local)
-    x = body_x[b] + arm
+    x, v = place_sphere(body_x[b], body_q[b], body_v[b], body_w[b], local)
     sphere_x[s] = x
+    sphere_v[s] = v
     if body_moved[b] > soon:
-        # in float64: a creep below float32 resolution still counts
-        moved = wp.length(x - (body_x_ref[b] + wp.quat_rotate(body_q_ref[b], local)))
+        moved = moved_since_build(x, body_x_ref[b], body_q_ref[b], local)
         if moved > soon:
             rebuild[0] = 1
             if moved > late:
                 raise_status(status, STALE_NEIGHBORS, 0, now, s)
-    sphere_v[s] = wp.vec3f(body_v[b] + wp.cross(body_w[b], arm))
 
 
 @wp.func
@@ -297,16 +311,15 @@ def integrate_bodies(
     s = first_sphere + lane
     while s < end:
         local = sphere_local[s]
-        arm = wp.quat_rotate(q, local)
-        xs = x + arm
+        xs, vs = place_sphere(x, q, v, w, local)
         sphere_x[s] = xs
+        sphere_v[s] = vs
         if bound > soon:
-            moved = wp.length(xs - (body_x_ref[b] + wp.quat_rotate(body_q_ref[b], local)))
+            moved = moved_since_build(xs, body_x_ref[b], body_q_ref[b], local)
             if moved > soon:
                 rebuild[0] = 1
                 if moved > late:
                     stale[0] = 1
-        sphere_v[s] = wp.vec3f(v + wp.cross(w, arm))
         s += wp.block_dim()
 
 
