@@ -11,7 +11,7 @@
 # middle's pieces. The bb256 lines time blocks of 256 threads a body in integrate_bodies, the skin25 lines
 # a skin of 0.25 smallest radii instead of 0.5 (in a settled bed 97 % of the listed pairs do not touch). The benches
 # lay their bed once (g1lay, g16lay) and time a fresh copy of it for each
-# line: this tree with the grid every segment and on demand, and the baseline tree (g1base, g16base),
+# line: this tree and the baseline tree (g1base, g16base), with the grid every segment (on demand it fails on CUDA),
 # where one came in .base (`git archive COMMIT warpdem scripts | tar -x -C .base`,
 # carried; docs/gpu_plan.md names the commit). Name tasks after BUDGET to run only those, in that order.
 #
@@ -80,13 +80,11 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     g1lay) lay g1lay 150 bed1 ;;
     g1off) bench g1off 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off ;;
     g1base) bench g1base 60 bed1 base --steps 4000 --warmup 1000 --grid-on-demand off ;;
-    g1on) bench g1on 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand on ;;
     g1bb256) bench g1bb256 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --body-block 256 ;;
     g1skin25) bench g1skin25 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --skin 0.25 ;;
     g16lay) lay g16lay 150 bed16 --worlds 16 ;;
     g16off) bench g16off 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off ;;
     g16base) bench g16base 90 bed16 base --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off ;;
-    g16on) bench g16on 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand on ;;
     g16bb256) bench g16bb256 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --body-block 256 ;;
     g16skin25) bench g16skin25 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --skin 0.25 ;;
     gputests) gputests ;;
@@ -98,7 +96,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests opt_s0 opt_s4 g1lay g1off g1base g1on g1bb256 g1skin25 one_s0 g16lay g16off g16base g16on g16bb256 g16skin25 mid_s0 mid_s4}
+ORDER=${*:-gputests opt_s0 opt_s4 g1lay g1off g1base g1bb256 g1skin25 one_s0 g16lay g16off g16base g16bb256 g16skin25 mid_s0 mid_s4}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

@@ -199,13 +199,20 @@ def test_segment_length_changes_the_speed_not_the_result():
     only when the list is rebuilt (a conditional node of the captured graph): the runs agree to the last
     bit, and grid_on_demand rebuilds the list as often as the grid built every segment does."""
     runs, builds = [], {}
-    for segment, on_demand in ((1, False), (10, False), (37, False), (40, False), (200, False), (1, True), (40, True)):
+    cuda = wp.get_device(DEVICE).is_cuda  # there a conditional node holding the grid build fails to instantiate
+    cases = [(1, False), (10, False), (37, False), (40, False), (200, False)] + ([] if cuda else [(1, True), (40, True)])
+    for segment, on_demand in cases:
         sim = wd.Simulation(_scenes(), device=DEVICE, segment_steps=segment, grid_on_demand=on_demand)
         sim.step(1200)
         runs.append([sim.state(w) for w in range(3)])
         builds[segment, on_demand] = (sim.neighbor_builds, sim.stale_rebuilds)
-    assert builds[1, True] == builds[1, False] and builds[40, True] == builds[40, False]
-    assert builds[40, True][0] > 1
+    if cuda:
+        with pytest.raises(ValueError, match=r"grid_on_demand must be False on CUDA with graphs"):
+            wd.Simulation(_scenes(), device=DEVICE, grid_on_demand=True)
+        assert wd.Simulation(_scenes(), device=DEVICE, grid_on_demand=True, use_graphs=False).grid_on_demand
+    else:
+        assert builds[1, True] == builds[1, False] and builds[40, True] == builds[40, False]
+        assert builds[40, True][0] > 1
     for states in runs[1:]:
         for a, b in zip(runs[0], states):
             np.testing.assert_array_equal(a.centers_of_mass, b.centers_of_mass)

@@ -30,8 +30,8 @@ echo "$* [PYTHONPATH=$PYTHONPATH] [checkpoint=$ck]" >> "$CALLS"
 exit 0
 """
 
-TASKS = ["gputests", "opt_s0", "opt_s4", "g1lay", "g1off", "g1base", "g1on", "g1bb256", "g1skin25", "one_s0", "g16lay",
-         "g16off", "g16base", "g16on", "g16bb256", "g16skin25", "mid_s0", "mid_s4"]
+TASKS = ["gputests", "opt_s0", "opt_s4", "g1lay", "g1off", "g1base", "g1bb256", "g1skin25", "one_s0", "g16lay", "g16off",
+         "g16base", "g16bb256", "g16skin25", "mid_s0", "mid_s4"]
 PIECES = ["opt_s0", "opt_s4", "one_s0", "mid_s0", "mid_s4"]
 
 
@@ -79,7 +79,7 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     out, calls, done = queue(600)
     assert done == sorted(TASKS)
     benches = [c for c in calls if "bench.py" in c]
-    assert len(benches) == 12 and all("--device cuda" in c for c in benches)
+    assert len(benches) == 10 and all("--device cuda" in c for c in benches)
 
     def tree(c):  # which tree's bench.py ran, and which package was first on its path
         script, path = c.split()[0], c.split("PYTHONPATH=")[1].split("]")[0]
@@ -87,20 +87,19 @@ def test_the_queue_runs_every_task_once_in_order(queue):
         assert base == path.endswith("/base"), c  # the script's own package
         return "base" if base else "this"
 
-    lay1, off1, base1, on1, bb1, skin1, lay16, off16, base16, on16, bb16, skin16 = benches
+    lay1, off1, base1, bb1, skin1, lay16, off16, base16, bb16, skin16 = benches
     # each bed is laid once, by the baseline tree (whose checkpoint format both trees read) ...
     assert [tree(c) for c in (lay1, lay16)] == ["base", "base"] and "--steps 10 " in lay1
     assert "/home/bed1.npz " in lay1 and "--worlds 16" in lay16 and "/home/bed16.npz " in lay16
     # ... and every line times a fresh copy of it: the same bed for this tree and the baseline
-    assert [tree(c) for c in (off1, base1, on1, bb1, skin1, off16, base16, on16, bb16, skin16)] == \
-        ["this", "base", "this", "this", "this"] * 2
-    for c in (off1, base1, on1, bb1, skin1):
+    assert [tree(c) for c in (off1, base1, bb1, skin1, off16, base16, bb16, skin16)] == ["this", "base", "this", "this"] * 2
+    for c in (off1, base1, bb1, skin1):
         assert "/home/run_bed1.npz " in c and "--steps 4000 --warmup 1000" in c and "[checkpoint=bed by " in c
         assert c.split("[checkpoint=")[1].startswith("bed by " + lay1.split(" [")[0])  # the laid bed, not an earlier line's
-    for c in (off16, base16, on16, bb16, skin16):
+    for c in (off16, base16, bb16, skin16):
         assert "--worlds 16" in c and "/home/run_bed16.npz " in c
         assert c.split("[checkpoint=")[1].startswith("bed by " + lay16.split(" [")[0])
-    assert "--grid-on-demand off" in off1 + base1 + off16 + base16 and "--grid-on-demand on" in on1 and "--grid-on-demand on" in on16
+    assert all("--grid-on-demand off" in c for c in (off1, base1, bb1, skin1, off16, base16, bb16, skin16))
     assert "--body-block 256" in bb1 and "--body-block 256" in bb16 and "--body-block" not in off1 + off16
     assert "--skin 0.25" in skin1 and "--skin 0.25" in skin16 and "--skin" not in off1 + off16
     order = [t for t in (_task(c) for c in calls) if t]
@@ -135,25 +134,25 @@ def test_a_piece_starts_only_with_time_for_it(queue):
 
 
 def test_named_tasks_run_alone_in_the_order_given(queue):
-    out, calls, done = queue(600, "one_s0", "g1lay", "g1on")
-    assert done == ["g1lay", "g1on", "one_s0"]
+    out, calls, done = queue(600, "one_s0", "g1lay", "g1bb256")
+    assert done == ["g1bb256", "g1lay", "one_s0"]
     assert _task(calls[0]) == "one_s0" and "--replicates 1 --seed 0 --point optimum" in calls[0]
-    assert "--steps 10 " in calls[1] and "--grid-on-demand on" in calls[2]
+    assert "--steps 10 " in calls[1] and "--body-block 256" in calls[2]
     out, calls, done = queue(600, "nonsense", "g16lay")
     assert calls == [] and "no task nonsense" in (out / "times.txt").read_text()
 
 
 def test_without_a_baseline_tree_its_benches_are_skipped_and_said_so(queue):
-    out, calls, done = queue(600, "g1lay", "g1off", "g1base", "g1on", with_base=False)
-    assert done == ["g1base", "g1lay", "g1off", "g1on"]
+    out, calls, done = queue(600, "g1lay", "g1off", "g1base", "g1skin25", with_base=False)
+    assert done == ["g1base", "g1lay", "g1off", "g1skin25"]
     assert len(calls) == 3 and not any("/base/" in c.split(" [")[0] for c in calls)  # this tree lays the bed
     assert "/home/bed1.npz " in calls[0] and "/home/run_bed1.npz " in calls[1]
     assert "g1base: no baseline tree in" in (out / "times.txt").read_text()
 
 
 def test_benches_without_a_laid_bed_time_nothing(queue):
-    out, calls, done = queue(600, "g16off", "g16on")
-    assert calls == [] and done == ["g16off", "g16on"]
+    out, calls, done = queue(600, "g16off", "g16bb256")
+    assert calls == [] and done == ["g16bb256", "g16off"]
     assert "g16off: no bed bed16 to time" in (out / "times.txt").read_text()
 
 

@@ -38,11 +38,6 @@ ALL_WALLS = -1
 class vec7d(wp.types.vector(length=7, dtype=wp.float64)):
     """A body's force (3), torque (3) and rolling moment (1) sums, float64."""
 
-
-class vec15d(wp.types.vector(length=15, dtype=wp.float64)):
-    """A body's new pose as thread 0 hands it to its block: position (3, m), quaternion (4), velocity
-    (3, m/s), angular velocity (3, rad/s), the moved bound (m), and 1 where it was committed, else 0."""
-
 __all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "activate_bodies", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
            "launch_sphere_tops", "launch_spheres_from_bodies", "moved_bound", "moved_since_build", "place_sphere", "sphere_tops",
            "spheres_from_bodies"]
@@ -230,9 +225,10 @@ def integrate_bodies(
     spheres and a tile reduction adds the parts (a fixed order, so runs repeat exactly; on the CPU
     the block is one thread and the sum runs in sphere order). Thread 0 alone reads the status,
     integrates and writes the body (the status may be raised during the launch, and every thread of
-    a block must reach the tile operations), then hands the new pose, and whether it committed it, to
-    the block's threads through one tile: the other threads never read the body's arrays, which thread
-    0 may already have overwritten.
+    a block must reach the tile operations). Whether it committed the new pose reaches the block's
+    threads through a second reduction, one integer a thread, whose barrier also orders thread 0's
+    writes before the other threads read the new pose from the body's arrays (they read nothing of
+    the body before it: thread 0 may be overwriting it).
     """
     b, lane = wp.tid()
     now = step[0] + segment_step
@@ -257,7 +253,7 @@ def integrate_bodies(
     force = wp.vec3d(total[0], total[1], total[2])
     torque = wp.vec3d(total[3], total[4], total[5])
     rolling = total[6]
-    pose = vec15d()  # thread 0's new pose for the block's threads: x (3), q (4), v (3), w (3), bound, committed
+    committed = wp.int32(0)  # thread 0's: 1 where it wrote the body's new pose
     if lane == 0 and status[0] == OK:
         m = body_mass[b]
         v = body_v[b] + (force / m + world_gravity[body_world[b]]) * dt
@@ -296,18 +292,18 @@ def integrate_bodies(
                 if wp.float64(gap) > reach:
                     mask = mask & ~(wp.int32(1) << wp.int32(wall - first))
             body_wall_mask[b] = mask
-            pose = vec15d(x[0], x[1], x[2], q[0], q[1], q[2], q[3], v[0], v[1], v[2], w[0], w[1], w[2], bound,
-                          wp.float64(1.0))
+            committed = wp.int32(1)
     if next_spheres == 0:  # the same for every block
         return
-    pose = wp.tile(pose, preserve_type=True)[0]  # every thread gets thread 0's (a copy: the same bits)
-    if pose[14] == wp.float64(0.0):  # thread 0 committed nothing
+    # every thread learns whether thread 0 committed; the reduction's barrier also makes thread 0's writes
+    # visible to the block, whose threads then read the pose it stored (the same bits)
+    if wp.tile_sum(wp.tile(committed))[0] == 0:
         return
-    x = wp.vec3d(pose[0], pose[1], pose[2])
-    q = wp.quatd(pose[3], pose[4], pose[5], pose[6])
-    v = wp.vec3d(pose[7], pose[8], pose[9])
-    w = wp.vec3d(pose[10], pose[11], pose[12])
-    bound = pose[13]
+    x = body_x[b]
+    q = body_q[b]
+    v = body_v[b]
+    w = body_w[b]
+    bound = body_moved[b]
     s = first_sphere + lane
     while s < end:
         local = sphere_local[s]

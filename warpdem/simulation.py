@@ -97,7 +97,7 @@ class Simulation:
             conditional node on the list's rebuild flag, ``wp.capture_if``; CUDA 12.4+ on a GPU) instead of
             at every segment's start. The grid is read only by the rebuild, so the results are the same
             bits. None (the default): on for the CPU, where it is measured (docs/performance.md), off on
-            CUDA until it is measured there.
+            CUDA, where such a graph fails to instantiate (Warp 1.20.1; True is refused there with graphs).
         body_block: threads of the block that sums one body's sphere forces on CUDA, a multiple of 32 in
             [32, 1024] (the CPU uses one thread a body, whatever this says). More threads hold more of a
             body's loads in flight, which matters when few bodies fill the GPU (one world); the sum's
@@ -116,6 +116,10 @@ class Simulation:
         self.device = warp_device("device", device if device is not None else default_device())
         self.grid_on_demand = (not self.device.is_cuda) if grid_on_demand is None else \
             boolean("grid_on_demand", grid_on_demand)
+        if self.grid_on_demand and self.device.is_cuda and use_graphs is True:
+            raise ValueError("grid_on_demand must be False on CUDA with graphs (use_graphs=True): a conditional graph "
+                             "node holding the hash-grid build fails to instantiate there (wp_cuda_graph_create_exec: "
+                             "invalid argument, Warp 1.20.1; docs/performance.md)")
         self.rayleigh_fraction = real_in("rayleigh_fraction", rayleigh_fraction, 0.0, MAX_RAYLEIGH_FRACTION,
                                          low_open=True, high_open=False)
         max_initial_overlap = real_in("max_initial_overlap", max_initial_overlap, 0.0, 0.5, low_open=False,
@@ -435,4 +439,7 @@ class Simulation:
             s.status.zero_()
             s.needed.zero_()
             return
+        # the walls (block 0 of the failed step's integration may have moved them on) and spheres at the
+        # committed bodies and the clock, as a failed step leaves them
+        self._update_spheres()
         raise SimulationError(world, step, body, _CAUSES.get(code, f"unknown failure code {code}"))
