@@ -75,8 +75,13 @@ gputests() {
   [ -e $D/gputests ] && return 0; [ $(left) -lt 160 ] && return 1
   WARPDEM_TEST_DEVICE=cuda timed gputests 150 python -m pytest -q -x tests/test_normal_contact.py tests/test_friction.py \
     tests/test_bodies_and_batches.py tests/test_wall_prefilter.py tests/test_checkpoint.py; touch $D/gputests; }
+gpuquick() { # the step's own tests only (fused placement, failures), for a short lease
+  [ -e $D/gpuquick ] && return 0; [ $(left) -lt 100 ] && return 1
+  WARPDEM_TEST_DEVICE=cuda timed gpuquick 90 python -m pytest -q -x tests/test_bodies_and_batches.py tests/test_bad_input.py
+  touch $D/gpuquick; }
 task() { # task NAME: one task of the queue (1 when it did not finish)
   case $1 in
+    gpuquick) gpuquick ;;
     g1lay) lay g1lay 150 bed1 ;;
     g1off) bench g1off 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off ;;
     g1base) bench g1base 60 bed1 base --steps 4000 --warmup 1000 --grid-on-demand off ;;
