@@ -146,7 +146,8 @@ def main(argv=None) -> int:
     ap.add_argument("--baseline-frames", type=int, default=None, help="timed frames of 64 substeps for the baseline")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gap", type=float, default=BED_GAP, help="m between the stems as laid")
-    ap.add_argument("--skin", type=float, default=0.5, help="neighbour-list skin, in smallest sphere radii")
+    ap.add_argument("--skin", type=float, default=wd.Simulation.__init__.__kwdefaults__["skin"],
+                    help="neighbour-list skin, in smallest sphere radii (default: the Simulation's)")
     ap.add_argument("--segment-steps", type=int, default=SEGMENT_STEPS,
                     help="steps a segment (a grid build each; Simulation(segment_steps=...))")
     ap.add_argument("--grid-on-demand", choices=["on", "off"], default=None,

@@ -8,8 +8,8 @@
 #
 # The default order puts first what the session can least do without: the GPU tests, then the paper
 # optimum's two pieces (issue 12), then issue 13's one-world figures, the 16-world grid check and the
-# middle's pieces. The bb256 lines time blocks of 256 threads a body in integrate_bodies, the skin25 lines
-# a skin of 0.25 smallest radii instead of 0.5 (in a settled bed 97 % of the listed pairs do not touch). The benches
+# middle's pieces. The bb256 lines time blocks of 256 threads a body in integrate_bodies, the skin50 lines
+# this tree at the skin of 0.5 smallest radii it had before 0.25 became the default (as the baseline tree runs). The benches
 # lay their bed once (g1lay, g16lay) and time a fresh copy of it for each
 # line: this tree and the baseline tree (g1base, g16base), with the grid every segment (on demand it fails on CUDA),
 # where one came in .base (`git archive COMMIT warpdem scripts | tar -x -C .base`,
@@ -26,6 +26,8 @@ set -u
 export PYTHONUNBUFFERED=1 PYTHONPATH=$HOME/.warp-site:$PWD
 T0=$(date +%s); BUDGET=${1:-540}; D=$HOME/done; RES=$HOME/res; BASE=${BASE:-$PWD/.base}
 RESUME=${RESUME:-$PWD/.resume}; mkdir -p $D $RES
+# the baseline tree is carried in the first call only: keep a copy in $HOME for the later calls
+if [ -d $BASE/warpdem ]; then rm -rf $HOME/base && cp -r $BASE $HOME/base; fi; BASE=$HOME/base
 { nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader; date -u; git log -1 --format=%h 2>/dev/null; } >> $OUT/times.txt
 left() { echo $(( BUDGET - ($(date +%s) - T0) )); }
 log() { echo "$(date -u +%FT%TZ) $*" >> $OUT/times.txt; }
@@ -86,12 +88,12 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     g1off) bench g1off 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off ;;
     g1base) bench g1base 60 bed1 base --steps 4000 --warmup 1000 --grid-on-demand off ;;
     g1bb256) bench g1bb256 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --body-block 256 ;;
-    g1skin25) bench g1skin25 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --skin 0.25 ;;
+    g1skin50) bench g1skin50 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --skin 0.5 ;;
     g16lay) lay g16lay 150 bed16 --worlds 16 ;;
     g16off) bench g16off 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off ;;
     g16base) bench g16base 90 bed16 base --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off ;;
     g16bb256) bench g16bb256 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --body-block 256 ;;
-    g16skin25) bench g16skin25 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --skin 0.25 ;;
+    g16skin50) bench g16skin50 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --skin 0.5 ;;
     gputests) gputests ;;
     opt_s0) nb opt_s0 optimum 0 4 ;;
     opt_s4) nb opt_s4 optimum 4 4 ;;
@@ -101,7 +103,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests opt_s0 opt_s4 g1lay g1off g1base g1bb256 g1skin25 one_s0 g16lay g16off g16base g16bb256 g16skin25 mid_s0 mid_s4}
+ORDER=${*:-gputests opt_s0 opt_s4 g1lay g1off g1base g1bb256 g1skin50 one_s0 g16lay g16off g16base g16bb256 g16skin50 mid_s0 mid_s4}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

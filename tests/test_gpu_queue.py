@@ -30,8 +30,8 @@ echo "$* [PYTHONPATH=$PYTHONPATH] [checkpoint=$ck]" >> "$CALLS"
 exit 0
 """
 
-TASKS = ["gputests", "opt_s0", "opt_s4", "g1lay", "g1off", "g1base", "g1bb256", "g1skin25", "one_s0", "g16lay", "g16off",
-         "g16base", "g16bb256", "g16skin25", "mid_s0", "mid_s4"]
+TASKS = ["gputests", "opt_s0", "opt_s4", "g1lay", "g1off", "g1base", "g1bb256", "g1skin50", "one_s0", "g16lay", "g16off",
+         "g16base", "g16bb256", "g16skin50", "mid_s0", "mid_s4"]
 PIECES = ["opt_s0", "opt_s4", "one_s0", "mid_s0", "mid_s4"]
 
 
@@ -101,7 +101,7 @@ def test_the_queue_runs_every_task_once_in_order(queue):
         assert c.split("[checkpoint=")[1].startswith("bed by " + lay16.split(" [")[0])
     assert all("--grid-on-demand off" in c for c in (off1, base1, bb1, skin1, off16, base16, bb16, skin16))
     assert "--body-block 256" in bb1 and "--body-block 256" in bb16 and "--body-block" not in off1 + off16
-    assert "--skin 0.25" in skin1 and "--skin 0.25" in skin16 and "--skin" not in off1 + off16
+    assert "--skin 0.5" in skin1 and "--skin 0.5" in skin16 and "--skin" not in off1 + off16
     order = [t for t in (_task(c) for c in calls) if t]
     assert order == ["gputests", "opt_s0", "opt_s4", "one_s0", "mid_s0", "mid_s4"]
     names = sorted(p.name for p in out.iterdir())
@@ -143,11 +143,21 @@ def test_named_tasks_run_alone_in_the_order_given(queue):
 
 
 def test_without_a_baseline_tree_its_benches_are_skipped_and_said_so(queue):
-    out, calls, done = queue(600, "g1lay", "g1off", "g1base", "g1skin25", with_base=False)
-    assert done == ["g1base", "g1lay", "g1off", "g1skin25"]
+    out, calls, done = queue(600, "g1lay", "g1off", "g1base", "g1skin50", with_base=False)
+    assert done == ["g1base", "g1lay", "g1off", "g1skin50"]
     assert len(calls) == 3 and not any("/base/" in c.split(" [")[0] for c in calls)  # this tree lays the bed
     assert "/home/bed1.npz " in calls[0] and "/home/run_bed1.npz " in calls[1]
     assert "g1base: no baseline tree in" in (out / "times.txt").read_text()
+
+
+def test_a_later_call_without_the_carried_baseline_tree_uses_the_copy_the_first_call_kept(queue):
+    out, calls, done = queue(600, "g1lay")
+    assert done == ["g1lay"] and calls[0].split()[0].endswith("/home/base/scripts/bench.py")
+    out, calls, done = queue(600, "g1base", "g1off", with_base=False)
+    assert done == ["g1base", "g1lay", "g1off"] and len(calls) == 2
+    assert calls[0].split()[0].endswith("/home/base/scripts/bench.py") and "PYTHONPATH=" in calls[0]
+    assert calls[0].split("PYTHONPATH=")[1].split("]")[0].endswith("/home/base")
+    assert "no baseline tree" not in (out / "times.txt").read_text()
 
 
 def test_benches_without_a_laid_bed_time_nothing(queue):

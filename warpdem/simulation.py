@@ -43,6 +43,10 @@ _CAUSES = {
 }
 #: the largest time step, as a fraction of a world's Rayleigh step, accepted without allow_large_dt
 MAX_RAYLEIGH_FRACTION = 0.4
+#: default neighbour-list skin, in smallest sphere radii. 0.25, not 0.5: a settled stem bed lists 0.40
+#: neighbours a sphere at 0.5, of which 2.8 % touch, and on an H200 0.25 ran one paper world 11 % and 16
+#: worlds 7 % faster although the list is rebuilt twice as often (docs/performance.md, 2026-12-19)
+SKIN = 0.25
 #: default steps a segment (one grid build, at most one list rebuild, one captured graph). 40, not 10:
 #: a settled bed rebuilds its list about every 140 steps, yet every segment builds the grid; one paper
 #: world on an H100 took 65 us a step at 40 against 74 at 10, 5.3-5.5 ms against 5.8-5.9 on the CPU
@@ -81,7 +85,7 @@ class Simulation:
         contact_capacity: initial neighbour-list slots per sphere (grows when full).
         skin: neighbour-list skin as a multiple of the smallest sphere radius, in [0, 1000]: pairs closer
             than this are listed, and the list is rebuilt once a sphere has moved a quarter of it.
-            The results do not depend on it (only the speed does).
+            The results do not depend on it (only the speed does). Default :data:`SKIN` (0.25).
         cell_size_factor: broadphase cell size as a multiple of the smallest sphere radius, in [1, 1000].
         max_speed: speed (m/s, of a body's centre or its farthest point) above which a run is
             declared exploding.
@@ -106,7 +110,7 @@ class Simulation:
     """
 
     def __init__(self, scenes, device=None, *, dt=None, rayleigh_fraction=0.2, contact_capacity=6,
-                 skin=0.5, cell_size_factor=2.5, max_speed=100.0, overlap_limit=0.5, check_interval=200, use_graphs=True,
+                 skin=SKIN, cell_size_factor=2.5, max_speed=100.0, overlap_limit=0.5, check_interval=200, use_graphs=True,
                  allow_large_dt=False, max_initial_overlap=0.1, energy_tolerance=0.05, segment_steps=SEGMENT_STEPS,
                  grid_on_demand=None, body_block=BODY_BLOCK):
         if isinstance(scenes, Scene):
