@@ -28,7 +28,10 @@ T0=$(date +%s); BUDGET=${1:-540}; D=$HOME/done; RES=$HOME/res; BASE=${BASE:-$PWD
 RESUME=${RESUME:-$PWD/.resume}; mkdir -p $D $RES
 # the baseline tree is carried in the first call only: keep a copy in $HOME for the later calls
 if [ -d $BASE/warpdem ]; then rm -rf $HOME/base && cp -r $BASE $HOME/base; fi; BASE=$HOME/base
-{ nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader; date -u; git log -1 --format=%h 2>/dev/null; } >> $OUT/times.txt
+# the tree's sources by content (the device's copy of .git may be older than its files: 838152b was shown
+# for 4cc8d68 on 2026-12-19); here `cat warpdem/*.py warpdem/scenarios/*.py | sha256sum` at a commit matches it
+{ nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader; date -u
+  echo "warpdem sources sha256 $(cat warpdem/*.py warpdem/scenarios/*.py | sha256sum | cut -c1-16)"; } >> $OUT/times.txt
 left() { echo $(( BUDGET - ($(date +%s) - T0) )); }
 log() { echo "$(date -u +%FT%TZ) $*" >> $OUT/times.txt; }
 timed() { # timed NAME SECONDS cmd...: the command's output to $OUT/log.txt, its rc and duration to times.txt
