@@ -15,7 +15,7 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 from .kernels_status import NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS, raise_status
-from .kernels_walls import WallShape, move_wall, wall_distance, wall_origin_at
+from .kernels_walls import WallMotion, WallShape, move_wall, wall_distance, wall_motion, wall_origin_at
 
 if TYPE_CHECKING:
     from .model import Model
@@ -76,10 +76,7 @@ def spheres_from_bodies(
     segment_step: wp.int32,
     in_step: wp.int32,
     dt: wp.float64,
-    wall_origin0: wp.array(dtype=wp.vec3d),
-    wall_velocity0: wp.array(dtype=wp.vec3d),
-    wall_start: wp.array(dtype=wp.float64),
-    wall_stop: wp.array(dtype=wp.float64),
+    motion: WallMotion,
     sphere_x: wp.array(dtype=wp.vec3d),
     sphere_v: wp.array(dtype=wp.vec3f),
     rebuild: wp.array(dtype=wp.int32),
@@ -107,7 +104,7 @@ def spheres_from_bodies(
         return
     now = step[0] + segment_step
     if s < wall_origin.shape[0]:
-        move_wall(s, now, dt, wall_origin0, wall_velocity0, wall_start, wall_stop, wall_origin, wall_velocity)
+        move_wall(s, now, dt, motion, wall_origin, wall_velocity)
     if s >= sphere_body.shape[0]:
         return
     b = sphere_body[s]
@@ -175,10 +172,7 @@ def integrate_bodies(
     sphere_rolling: wp.array(dtype=wp.float32),
     world_wall_start: wp.array(dtype=wp.int32),
     wall_shape: wp.array(dtype=WallShape),
-    wall_origin0: wp.array(dtype=wp.vec3d),
-    wall_velocity0: wp.array(dtype=wp.vec3d),
-    wall_start: wp.array(dtype=wp.float64),
-    wall_stop: wp.array(dtype=wp.float64),
+    motion: WallMotion,
     wall_margin: wp.float64,
     body_x_ref: wp.array(dtype=wp.vec3d),
     body_q_ref: wp.array(dtype=wp.quatd),
@@ -235,7 +229,7 @@ def integrate_bodies(
     if next_spheres != 0 and b == 0 and status[0] == OK:
         k = lane
         while k < wall_origin.shape[0]:
-            move_wall(k, now + 1, dt, wall_origin0, wall_velocity0, wall_start, wall_stop, wall_origin, wall_velocity)
+            move_wall(k, now + 1, dt, motion, wall_origin, wall_velocity)
             k += wp.block_dim()
     if body_active[b] == 0:  # the same for the whole block, and fixed during the launch
         return
@@ -287,7 +281,7 @@ def integrate_bodies(
             mask = wp.int32(ALL_WALLS)
             reach = body_extent[b] + wall_margin + wp.length(v) * dt  # this step's motion: a wall left is still near
             for wall in range(first, wp.min(world_wall_start[world + 1], first + MASKED_WALLS)):
-                origin = wall_origin_at(wall, now, dt, wall_origin0, wall_velocity0, wall_start, wall_stop)
+                origin = wall_origin_at(wall, now, dt, motion)
                 _n, gap = wall_distance(wall_shape[wall], x, origin)
                 if wp.float64(gap) > reach:
                     mask = mask & ~(wp.int32(1) << wp.int32(wall - first))
@@ -383,7 +377,7 @@ def launch_spheres_from_bodies(model: Model, state: State, dt: float, soon: floa
     wp.launch(spheres_from_bodies, dim=dim, device=m.device,
               inputs=[s.status, s.body_x, s.body_q, s.body_v, s.body_w, m.sphere_body, m.sphere_local,
                       nl.body_x_ref, nl.body_q_ref, nl.body_moved, wp.float64(soon), wp.float64(late), s.step,
-                      wp.int32(segment_step), wp.int32(1 if in_step else 0), wp.float64(dt), m.wall_origin0, m.wall_velocity0, s.wall_start, s.wall_stop],
+                      wp.int32(segment_step), wp.int32(1 if in_step else 0), wp.float64(dt), wall_motion(m, s)],
               outputs=[s.sphere_x, s.sphere_v, nl.rebuild, s.wall_origin, s.wall_velocity])
 
 
@@ -399,8 +393,8 @@ def launch_integrate_bodies(model: Model, state: State, dt: float, max_speed: fl
     wp.launch_tiled(integrate_bodies, dim=[m.num_bodies], block_dim=block, device=m.device, inputs=[
         s.status, s.step, wp.int32(segment_step), wp.float64(dt), wp.float64(max_speed), m.body_sphere_start,
         m.body_world, m.body_local, s.body_active, m.body_mass, m.body_inertia, m.body_extent, m.world_gravity,
-        s.sphere_force, s.sphere_torque, s.sphere_rolling, m.world_wall_start, m.wall_shape, m.wall_origin0,
-        m.wall_velocity0, s.wall_start, s.wall_stop, wp.float64(wall_margin), nl.body_x_ref, nl.body_q_ref,
+        s.sphere_force, s.sphere_torque, s.sphere_rolling, m.world_wall_start, m.wall_shape, wall_motion(m, s),
+        wp.float64(wall_margin), nl.body_x_ref, nl.body_q_ref,
         wp.int32(1 if next_spheres else 0), m.sphere_local, wp.float64(soon), wp.float64(late),
     ], outputs=[s.body_x, s.body_q, s.body_v, s.body_w, s.body_wall_mask, nl.body_moved, s.sphere_x, s.sphere_v,
                 nl.rebuild, s.stale, s.wall_origin, s.wall_velocity])

@@ -14,8 +14,8 @@ from . import walls
 
 wp.set_module_options({"enable_backward": False})
 
-__all__ = ["NEVER", "WallShape", "cylinder_distance", "device_time", "move_wall", "plane_distance", "plate_distance",
-           "wall_distance", "wall_origin_at", "wall_table"]
+__all__ = ["NEVER", "WallMotion", "WallShape", "cylinder_distance", "device_time", "move_wall", "plane_distance", "plate_distance",
+           "wall_distance", "wall_motion", "wall_origin_at", "wall_table"]
 
 PLANE = wp.constant(walls.PLANE)
 CYLINDER = wp.constant(walls.CYLINDER)
@@ -56,41 +56,47 @@ def wall_table(geometries, device) -> wp.array:
     return wp.array(rows, dtype=WallShape, device=device)
 
 
+@wp.struct
+class WallMotion:
+    """How every wall moves: from ``origin0`` (m) with ``velocity`` (m/s) inside [``start``, ``stop``) (s),
+    one entry a wall of the batch (:func:`wall_motion` gathers the model's and the state's arrays)."""
+
+    origin0: wp.array(dtype=wp.vec3d)
+    velocity: wp.array(dtype=wp.vec3d)
+    start: wp.array(dtype=wp.float64)
+    stop: wp.array(dtype=wp.float64)
+
+
+def wall_motion(model, state) -> WallMotion:
+    """The batch's wall motion (the model's initial poses and velocities, the state's start and stop
+    times, which the host may change), as one kernel argument."""
+    motion = WallMotion()
+    motion.origin0 = model.wall_origin0
+    motion.velocity = model.wall_velocity0
+    motion.start = state.wall_start
+    motion.stop = state.wall_stop
+    return motion
+
+
 @wp.func
-def wall_origin_at(
-    w: wp.int32,
-    step: wp.int32,
-    dt: wp.float64,
-    origin0: wp.array(dtype=wp.vec3d),
-    velocity: wp.array(dtype=wp.vec3d),
-    start_time: wp.array(dtype=wp.float64),
-    stop_time: wp.array(dtype=wp.float64),
-):
-    """Wall ``w``'s reference point (m) at t = step * dt: ``origin0`` moved with ``velocity`` for the part
-    of [start, stop) before t. :func:`move_wall` stores it; a kernel that runs while the stored pose
+def wall_origin_at(w: wp.int32, step: wp.int32, dt: wp.float64, motion: WallMotion):
+    """Wall ``w``'s reference point (m) at t = step * dt: its ``origin0`` moved with its velocity for the
+    part of [start, stop) before t. :func:`move_wall` stores it; a kernel that runs while the stored pose
     is being moved on computes it with this instead (the same bits)."""
     t = wp.float64(step) * dt
-    moving = wp.min(wp.max(t - start_time[w], wp.float64(0.0)), stop_time[w] - start_time[w])
-    return origin0[w] + velocity[w] * moving
+    moving = wp.min(wp.max(t - motion.start[w], wp.float64(0.0)), motion.stop[w] - motion.start[w])
+    return motion.origin0[w] + motion.velocity[w] * moving
 
 
 @wp.func
-def move_wall(
-    w: wp.int32,
-    step: wp.int32,
-    dt: wp.float64,
-    origin0: wp.array(dtype=wp.vec3d),
-    velocity: wp.array(dtype=wp.vec3d),
-    start_time: wp.array(dtype=wp.float64),
-    stop_time: wp.array(dtype=wp.float64),
-    origin: wp.array(dtype=wp.vec3d),
-    origin_velocity: wp.array(dtype=wp.vec3f),
-):
-    """Pose and velocity of wall ``w`` at t = step * dt: it moves with ``velocity`` inside [start, stop)."""
+def move_wall(w: wp.int32, step: wp.int32, dt: wp.float64, motion: WallMotion, origin: wp.array(dtype=wp.vec3d),
+              origin_velocity: wp.array(dtype=wp.vec3f)):
+    """Pose and velocity of wall ``w`` at t = step * dt into ``origin`` (m) and ``origin_velocity`` (m/s):
+    it moves with its velocity inside [start, stop)."""
     t = wp.float64(step) * dt
-    origin[w] = wall_origin_at(w, step, dt, origin0, velocity, start_time, stop_time)
-    if t >= start_time[w] and t < stop_time[w]:
-        origin_velocity[w] = wp.vec3f(velocity[w])
+    origin[w] = wall_origin_at(w, step, dt, motion)
+    if t >= motion.start[w] and t < motion.stop[w]:
+        origin_velocity[w] = wp.vec3f(motion.velocity[w])
     else:
         origin_velocity[w] = wp.vec3f(0.0, 0.0, 0.0)
 
