@@ -126,7 +126,7 @@ def _latent(gp, x: np.ndarray, noise: float) -> tuple[np.ndarray, np.ndarray]:
     return mu, np.sqrt(np.maximum(sd ** 2 - noise ** 2, 0.0))
 
 
-def _check(target, target_sd, batch, replicates, max_runs, tolerance, params):
+def check_settings(target, target_sd, batch, replicates, max_runs, tolerance, params):
     from warpdem._checks import integer, real_in
 
     target = real_in("target", target, 0.0, 90.0, low_open=True, high_open=True, unit="deg")
@@ -151,7 +151,7 @@ def calibrate(campaign, target: float = MEASURED_ANGLE, target_sd: float = 0.5, 
     to fit). ``tolerance`` (deg; default the estimated replicate SD of one pile, at least
     ``target_sd``) is the stopping rule's distance of the best guess's mean from the target.
     """
-    target, target_sd, batch, replicates, max_runs, tolerance_arg, names = _check(
+    target, target_sd, batch, replicates, max_runs, tolerance_arg, names = check_settings(
         target, target_sd, batch, replicates, max_runs, tolerance, params)
     extra = sorted(set(ranges or {}) - set(names))
     if extra:

@@ -188,7 +188,7 @@ def vector_env_factory(preset, device=None, rolling_arm: str | None = None) -> C
     so a run is keyed, labelled and recorded alike whether its arm came from here or from an override."""
     from warpdem.scenarios import PRESETS, Preset, preset_variant
     if rolling_arm is not None:
-        if rolling_arm not in ROLLING_ARMS:
+        if not isinstance(rolling_arm, str) or rolling_arm not in ROLLING_ARMS:
             raise ValueError(f"rolling_arm must be one of {', '.join(ROLLING_ARMS)} or None (the preset's), "
                              f"got {rolling_arm!r}")
         base = preset if isinstance(preset, Preset) else PRESETS.get(preset)
@@ -411,7 +411,7 @@ class Campaign:
         preset = preset if preset is not None else own if own is not None else "quick"
         if config is None:
             config = getattr(env_factory, "preset_config", None)
-        if config is None and env_factory is None and preset not in PRESETS:
+        if config is None and env_factory is None and (not isinstance(preset, str) or preset not in PRESETS):
             raise ValueError(f"preset must be one of {', '.join(PRESETS)} or a Preset (or give an env_factory), "
                              f"got {preset!r}")
         self.preset, self.device = preset, device

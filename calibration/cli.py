@@ -20,8 +20,11 @@ __all__ = ["add_arguments", "calibrate_command"]
 
 
 def add_arguments(parser, presets) -> None:
+    from warpdem.cli import device_arg, seed_arg
+    from warpdem.errors import EXIT_PAUSED
+    from warpdem.study import MEASURED_ANGLE
     parser.add_argument("method", choices=["doe", "bayes"], help="the study's DOE path or Bayesian calibration")
-    parser.add_argument("--target", type=float, default=None, help="the measured angle, deg (default 30.82)")
+    parser.add_argument("--target", type=float, default=None, help=f"the measured angle, deg (default {MEASURED_ANGLE:g})")
     parser.add_argument("--target-sd", type=float, default=0.5,
                         help="bayes: the measurement's standard uncertainty, deg (default 0.5)")
     parser.add_argument("--preset", default="quick", choices=list(presets))
@@ -30,11 +33,11 @@ def add_arguments(parser, presets) -> None:
     parser.add_argument("--replicates", type=int, default=1, help="runs of every setting on distinct seeds")
     parser.add_argument("--batch", type=int, default=8, help="worlds per simulation (bayes: settings per batch)")
     parser.add_argument("--max-runs", type=int, default=64, help="bayes: the budget of simulations")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--device", default=None, help="cpu or cuda (default: cuda if present)")
+    parser.add_argument("--seed", type=seed_arg, default=0, help="an integer >= 0 (default 0)")
+    parser.add_argument("--device", type=device_arg, default=None, help="cpu or cuda (default: cuda if present)")
     parser.add_argument("--out", default="calibration_out", help="the output folder (and its campaign store)")
     parser.add_argument("--wall-limit", type=float, default=None, metavar="S",
-                        help="stop after S s (exit status 3); run again to continue")
+                        help=f"stop after S s (exit status {EXIT_PAUSED}); run again to continue")
     parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                         help="run batches as Ray tasks: a local Ray (no ADDRESS), 'auto' or a cluster address")
     parser.add_argument("--ray-gpus", type=float, default=0.0, help="with --ray: GPUs per task (1: a batch per GPU)")
@@ -42,6 +45,7 @@ def add_arguments(parser, presets) -> None:
 
 
 def calibrate_command(args) -> int:
+    from warpdem.errors import EXIT_PAUSED, EXIT_SETTINGS
     from warpdem.scenarios import preset_variant
     from warpdem.study import MEASURED_ANGLE
 
@@ -58,6 +62,7 @@ def calibrate_command(args) -> int:
                          f"{args.method}, got {args.batch}")
     if args.stand_in and args.override:
         raise SystemExit("warpdem calibrate: --stand-in runs no preset: --override does not apply")
+    _check_options(args, target)
     try:
         preset = preset_variant(args.preset, args.override)
     except ValueError as e:
@@ -93,10 +98,10 @@ def calibrate_command(args) -> int:
             summary = _bayes(args, out, target, factory, preset, executor)
     except StoreSettingsError as e:
         print(f"warpdem calibrate: {e}", file=sys.stderr)
-        return 2
+        return EXIT_SETTINGS
     except CampaignPaused as e:
         print(f"warpdem calibrate: paused: {e}")
-        return 3
+        return EXIT_PAUSED
     except ValueError as e:  # a setting out of range (named by the check that refused it)
         raise SystemExit(f"warpdem calibrate: {e}") from None
     finally:
@@ -106,7 +111,32 @@ def calibrate_command(args) -> int:
     return 0
 
 
+def _check_options(args, target: float) -> None:
+    """The options the campaign and the calibration would refuse, refused before anything is created."""
+    from warpdem.cli import check_wall_limit
+
+    check_wall_limit("warpdem calibrate", args.wall_limit)  # saved in the output folder's checkpoints
+    if args.ray is None and args.ray_gpus != 0.0:
+        raise SystemExit("warpdem calibrate: --ray-gpus applies to Ray tasks: give --ray too")
+    if not (math.isfinite(args.ray_gpus) and args.ray_gpus >= 0):
+        raise SystemExit(f"warpdem calibrate: --ray-gpus must be a finite number >= 0, got {args.ray_gpus}")
+    from warpdem._checks import output_folder
+
+    try:
+        output_folder("--out", args.out)
+    except ValueError as e:
+        raise SystemExit(f"warpdem calibrate: {e}") from None
+    if args.method == "bayes":
+        from .bayes import DEFAULT_PARAMS, check_settings
+        try:
+            check_settings(target, args.target_sd, args.batch, args.replicates, args.max_runs, None, DEFAULT_PARAMS)
+        except ValueError as e:  # named by the calibration's arguments: target_sd, batch, replicates, max_runs
+            raise SystemExit(f"warpdem calibrate: {e} (--{str(e).split()[0].replace('_', '-')})") from None
+
+
 def _bayes(args, out: Path, target: float, factory, preset, executor=None) -> dict:
+    from warpdem.atomic import write_atomically
+
     from . import bayes
     from .campaign import Campaign
     from .plots import consistent_set_plot
@@ -128,7 +158,7 @@ def _bayes(args, out: Path, target: float, factory, preset, executor=None) -> di
     consistent_set_plot(res.samples, res.params, out / "consistent_set.png", runs=ran, target=target)
     res.samples.to_csv(out / "posterior_samples.csv", index=False)
     summary = res.summary()
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    write_atomically(out / "summary.json", json.dumps(summary, indent=2))
     ident = res.identified
     lines = [f"# Bayesian calibration: target angle of repose {target:g} +- {args.target_sd:g} deg", "",
              f"Preset `{camp.preset}`, {args.replicates} replicate(s) per setting, batches of {args.batch} "
@@ -153,7 +183,7 @@ def _bayes(args, out: Path, target: float, factory, preset, executor=None) -> di
         lines.append(f"| {h.design} | {h.runs_so_far} | {pred} | {got} |")
     if factory is not None:
         lines.insert(2, "> **DRY RUN on the known-response stand-in (calibration.standin), not simulations.**\n")
-    (out / "report.md").write_text("\n".join(lines) + "\n")
+    write_atomically(out / "report.md", "\n".join(lines) + "\n")
     print(f"Bayesian calibration: {'converged' if res.converged else 'not converged'} after {res.runs} runs; best "
           + ", ".join(f"{k} = {v:.4g}" for k, v in res.best.items()) + f" gives {res.best_mean:.2f} deg; identified: "
           + (", ".join(ident.index[ident["identified"]]) or "none"))

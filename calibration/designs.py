@@ -42,12 +42,18 @@ def _frame(coded: np.ndarray, factors: dict, point_type, seed) -> pd.DataFrame:
     return df
 
 
+def _recode(values: pd.DataFrame | dict, factors: Mapping, to: str) -> pd.DataFrame:
+    """A copy of ``values`` with the columns named in ``factors`` (name -> (low, high)) converted by
+    :class:`~warpdem.study.ParameterSpace`'s ``to_coded`` or ``to_natural`` (``to``)."""
+    space = ParameterSpace(factors)
+    df = pd.DataFrame(values).copy()
+    df[list(space.names)] = getattr(space, to)(df[list(space.names)].to_numpy(dtype=np.float64))
+    return df
+
+
 def encode(natural: pd.DataFrame | dict, factors: Mapping) -> pd.DataFrame:
     """Natural values -> coded levels for the factor columns named in ``factors`` (name -> (low, high))."""
-    space = ParameterSpace(factors)
-    df = pd.DataFrame(natural).copy()
-    df[list(space.names)] = space.to_coded(df[list(space.names)].to_numpy(dtype=np.float64))
-    return df
+    return _recode(natural, factors, "to_coded")
 
 
 def natural_design(natural, names) -> pd.DataFrame:
@@ -64,10 +70,7 @@ def natural_design(natural, names) -> pd.DataFrame:
 
 def decode(coded: pd.DataFrame | dict, factors: Mapping) -> pd.DataFrame:
     """Coded levels -> natural values for the factor columns named in ``factors``, exact at -1, 0, +1."""
-    space = ParameterSpace(factors)
-    df = pd.DataFrame(coded).copy()
-    df[list(space.names)] = space.to_natural(df[list(space.names)].to_numpy(dtype=np.float64))
-    return df
+    return _recode(coded, factors, "to_natural")
 
 
 def to_natural(design: pd.DataFrame) -> pd.DataFrame:

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from warpdem.atomic import write_atomically
 from warpdem.replicates import summarize
 from warpdem.study import MEASURED_ANGLE, SIMULATED_OPTIMUM_ANGLE, STUDY_OPTIMUM, STUDY_SPACE
 
@@ -196,9 +197,9 @@ def reproduce_study(out_dir, opts: StudyOptions | None = None) -> dict:
         "study_optimum": None if transfer is None else {"angles": list(transfer.angles), "mean": transfer.mean,
                                                         "sd": transfer.sd, "ci95": list(transfer.ci95)},
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    (out / "report.md").write_text(_report(opts, screening, sa_nat, best, data, full, reduced, model, solution, ridge,
-                                           angles, summary))
+    write_atomically(out / "summary.json", json.dumps(summary, indent=2))
+    write_atomically(out / "report.md", _report(opts, screening, sa_nat, best, data, full, reduced, model, solution,
+                                                ridge, angles, summary))
     return summary
 
 

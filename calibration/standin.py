@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from envs import CylinderLiftVectorEnv
-from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
+from warpdem.study import BBD_COEFFICIENTS, MEASURED_ANGLE, STUDY_SPACE
 
 __all__ = ["LABEL", "NOISE_SD", "SECTORS", "SIGNIFICANT", "StandInFactory", "StandInVectorEnv", "env_factory",
            "known_response"]
@@ -38,7 +38,7 @@ __all__ = ["LABEL", "NOISE_SD", "SECTORS", "SIGNIFICANT", "StandInFactory", "Sta
 #: standard deviation (deg) of the seeded Gaussian noise added to :func:`known_response`
 NOISE_SD = 0.1
 #: the coefficients :func:`known_response` depends on; the other five do not matter at all
-SIGNIFICANT = ("stem_stem_static_friction", "stem_stem_rolling_friction", "stem_steel_rolling_friction")
+SIGNIFICANT = BBD_COEFFICIENTS
 #: the preset name recorded for stand-in runs (in a campaign store, summary and report)
 LABEL = "stand-in"
 #: sectors of ``info["sector_angles"]`` (all equal to the angle: the stand-in has no pile)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from warpdem.study import STUDY_OPTIMUM, STUDY_SPACE, ParameterSpace
+from warpdem.study import BBD_COEFFICIENTS, STUDY_OPTIMUM, STUDY_SPACE, ParameterSpace
 
 __all__ = ["BBD_FACTORS", "BBD_NAMES", "CLAIMED_OPTIMUM", "EQ8", "EQ9", "EQ9_STATS", "TABLE3", "TABLE4", "TABLE5",
            "TABLE6", "TABLE7", "VERIFICATION_ANGLES", "table3", "table6"]
@@ -42,7 +42,7 @@ TABLE5 = np.array([[0.2, 0.05, 0.2, 29.16], [0.28, 0.07, 0.24, 31.66], [0.36, 0.
                    [0.44, 0.11, 0.32, 36.15], [0.52, 0.13, 0.36, 41.63], [0.6, 0.15, 0.4, 52.27]])
 
 #: the coefficients the study calls A, B, C in Tables 5-7 (its X4, X5, X8)
-BBD_NAMES = {"A": "stem_stem_static_friction", "B": "stem_stem_rolling_friction", "C": "stem_steel_rolling_friction"}
+BBD_NAMES = dict(zip("ABC", BBD_COEFFICIENTS))
 #: the Box-Behnken factors A, B, C and their ranges
 BBD_FACTORS = {"A": (0.2, 0.36), "B": (0.05, 0.09), "C": (0.2, 0.28)}
 

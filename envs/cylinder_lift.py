@@ -19,9 +19,9 @@ from gymnasium.vector.utils import batch_space
 
 from pathlib import Path
 
-from warpdem._checks import integer, output_path, real_array, real_in, sequence, warp_device
+from warpdem._checks import integer, output_folder, output_path, real_array, real_in, sequence, time_or_never, warp_device
 from warpdem.identity import digest, json_safe
-from warpdem.scenarios import Preset, cylinder_lift_batch, preset_variant
+from warpdem.scenarios import Preset, cylinder_lift_batch, preset_variant, resolve_preset
 from warpdem.materials import ROLLING_ARMS
 from warpdem.replicates import summarize
 from warpdem.study import MEASURED_ANGLE, STUDY_SPACE
@@ -69,7 +69,7 @@ class CylinderLiftVectorEnv(VectorEnv):
                  target_angle: float = MEASURED_ANGLE, log=None, render_mode=None, replicates: int = 1,
                  rolling_arm: str | None = None, checkpoint_dir=None, wall_limit: float | None = None):
         num_envs = integer("num_envs", num_envs, 1, MAX_ENVS)
-        if rolling_arm is not None and rolling_arm not in ROLLING_ARMS:
+        if rolling_arm is not None and (not isinstance(rolling_arm, str) or rolling_arm not in ROLLING_ARMS):
             raise ValueError(f"rolling_arm must be one of {', '.join(ROLLING_ARMS)} or None (the preset's), "
                              f"got {rolling_arm!r}")
         self.rolling_arm = rolling_arm
@@ -82,10 +82,10 @@ class CylinderLiftVectorEnv(VectorEnv):
         if rolling_arm is not None and self.preset_config is not None and rolling_arm != self.preset_config.rolling_arm:
             self._run_preset = preset_variant(self.preset_config, [f"rolling_arm={rolling_arm}"])
         warp_device("device", device)
-        if checkpoint_dir is not None and (not isinstance(checkpoint_dir, (str, Path)) or not str(checkpoint_dir)):
-            raise ValueError(f"checkpoint_dir must be a folder path, got {checkpoint_dir!r}")
+        if checkpoint_dir is not None:
+            output_folder("checkpoint_dir", checkpoint_dir)
         if wall_limit is not None:
-            wall_limit = real_in("wall_limit", wall_limit, 0.0, math.inf, low_open=True, high_open=False, unit="s")
+            wall_limit = time_or_never("wall_limit", wall_limit, low_open=True)
         self.checkpoint_dir, self.wall_limit = checkpoint_dir, wall_limit
         if log is not None:
             output_path("log", log, allow_spawn=True)
@@ -199,13 +199,9 @@ class CylinderLiftVectorEnv(VectorEnv):
         return obs, reward, np.ones(self.num_envs, dtype=bool), np.zeros(self.num_envs, dtype=bool), info
 
     @staticmethod
-    def _check_preset(preset) -> Preset:
-        from warpdem.scenarios import PRESETS
-        if isinstance(preset, Preset):
-            return preset
-        if not isinstance(preset, str) or preset not in PRESETS:
-            raise ValueError(f"preset must be one of {', '.join(PRESETS)} or a Preset, got {preset!r}")
-        return PRESETS[preset]
+    def _check_preset(preset) -> Preset | None:
+        """The preset the env runs (a stand-in of no preset returns None)."""
+        return resolve_preset(preset)
 
     def _run(self, params: list[dict], seeds: list[int]) -> list:
         """One whole test per parameter set (all eight coefficients) and seed, as worlds of one simulation:

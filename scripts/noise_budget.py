@@ -43,7 +43,9 @@ from pathlib import Path
 import numpy as np
 
 import warpdem as wd
-from warpdem.cli import parse_set
+from warpdem.atomic import write_atomically
+from warpdem.cli import check_wall_limit, device_arg, distinct_outputs, parse_set, seed_arg, writable
+from warpdem.errors import EXIT_PAUSED, WarpDemError
 from warpdem.identity import json_safe
 from warpdem.piles import save_piles
 from warpdem.replicates import summarize
@@ -64,8 +66,8 @@ def main(argv=None) -> int:
     ap.add_argument("--point", action="append", choices=list(POINTS), default=None,
                     help="a parameter point (repeatable): its N seeds join the batch (default: middle, or optimum)")
     ap.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE", help="a preset field")
-    ap.add_argument("--seed", type=int, default=0, help="first seed")
-    ap.add_argument("--device", default=None)
+    ap.add_argument("--seed", type=seed_arg, default=0, help="first seed (an integer >= 0)")
+    ap.add_argument("--device", type=device_arg, default=None)
     ap.add_argument("--out", default=None, help="write the budget as JSON here")
     ap.add_argument("--piles", default=None, help="keep each world's final spheres in this .npz")
     ap.add_argument("--checkpoint", default=None)
@@ -81,18 +83,22 @@ def main(argv=None) -> int:
             record = json_safe(merge_budgets(args.merge))  # JSON-safe once, for the report and the file
         except (OSError, ValueError, KeyError) as e:
             raise SystemExit(f"noise_budget: --merge: {e}") from None
+        writable("--out", args.out, prog="noise_budget")
         report(record)
-        with open(args.out, "w") as fh:
-            json.dump(record, fh, indent=2)
+        write_atomically(args.out, json.dumps(record, indent=2))
         print(f"written to {args.out}")
         return 0
     if args.replicates < 1:
         raise SystemExit(f"noise_budget: --replicates must be >= 1, got {args.replicates}")
     if args.point and args.optimum:
         raise SystemExit("noise_budget: give --optimum or --point, not both")
+    _check_outputs(args)
     names = list(dict.fromkeys(args.point or (["optimum"] if args.optimum else ["middle"])))
     extra = parse_set(args.set, prog="noise_budget")
-    points = {name: STUDY_SPACE.resolve({**POINTS[name], **extra}) for name in names}
+    try:
+        points = {name: STUDY_SPACE.resolve({**POINTS[name], **extra}) for name in names}
+    except ValueError as e:
+        raise SystemExit(f"noise_budget: --set: {e}") from None
     try:
         pr = preset_variant(args.preset, args.override)
     except ValueError as e:
@@ -108,7 +114,9 @@ def main(argv=None) -> int:
                                       wall_limit=args.wall_limit)
     except RunPaused as paused:
         print(f"paused: {paused}")
-        return 3
+        return EXIT_PAUSED
+    except WarpDemError as e:  # a checkpoint of another run or damaged (CheckpointError), an unstable world
+        raise SystemExit(f"noise_budget: {type(e).__name__}: {e}") from None
     wall = results[0].wall_time  # the batch's, with the wall time of the runs it resumed from
     worlds = len(results)
     by_point = {name: results[k * len(seeds):(k + 1) * len(seeds)] for k, name in enumerate(points)}
@@ -142,8 +150,7 @@ def main(argv=None) -> int:
         else:
             record["points"] = records
             record["difference"] = {"of": f"{names[-1]} - {names[0]}", **difference}
-        with open(args.out, "w") as fh:
-            json.dump(json_safe(record), fh, indent=2)
+        write_atomically(args.out, json.dumps(json_safe(record), indent=2))
         print(f"written to {args.out}")
     if args.piles:
         for name, runs in by_point.items():
@@ -152,6 +159,15 @@ def main(argv=None) -> int:
             save_piles(path, [r.final_state for r in runs], stem_template(pr), seeds)
             print(f"final piles written to {path}")
     return 0
+
+
+def _check_outputs(args) -> None:
+    """The outputs and the limit, before the batch runs."""
+    for option, path in (("--out", args.out), ("--piles", args.piles), ("--checkpoint", args.checkpoint)):
+        if path is not None:
+            writable(option, path, prog="noise_budget")
+    distinct_outputs("noise_budget", **{"--out": args.out, "--piles": args.piles, "--checkpoint": args.checkpoint})
+    check_wall_limit("noise_budget", args.wall_limit, needs_checkpoint=True, checkpoint=args.checkpoint)
 
 
 def _points_of(record: dict) -> dict:

@@ -1,6 +1,6 @@
 """Find contact coefficients that reproduce a target angle of repose, through the Gymnasium env.
 
-    python scripts/optimize_angle.py [--preset quick] [--target 30.82]
+    python scripts/optimize_angle.py [--preset quick] [--override FIELD=VALUE ...] [--target 30.82]
         [--params stem_stem_static_friction stem_stem_rolling_friction stem_steel_rolling_friction]
         [--popsize 4] [--generations 4] [--seed 0] [--replicates 1] [--device cpu|cuda] [--out evaluations.csv]
         [--stand-in]
@@ -11,18 +11,19 @@ native vector env, i.e. the whole population runs as worlds of one simulation. E
 simulated with the same particle seed (common random numbers), so differences between candidates
 come from the coefficients rather than from the packing. With ``--replicates k`` each candidate is
 k piles on the same k seeds, and the objective is their mean angle (the CSV keeps the replicate
-SD beside it). Prints a progress line per generation
+SD beside it). ``--override FIELD=VALUE`` (repeatable) changes a field of the preset, as in
+scripts/noise_budget.py (e.g. ``stiffness_scale=0.1``, ``stems=250``). Prints a progress line per generation
 and a table of the best evaluations; writes every evaluation to a CSV file.
 
 ``--stand-in``: a dry run of the optimiser on calibration.standin's known-response stand-in
 (a made-up angle plus seeded noise of SD 0.1 deg) instead of simulations; ``--preset`` and
 ``--device`` are then ignored and nothing it writes is a result.
 
-Tiny modes on a CPU: one generation of the smallest population (5 worlds) on the tiny preset,
-about 17 s of simulation,
+Tiny modes on a CPU: one generation of the smallest population (5 worlds) on the tiny preset with
+24 stems, about 10 s of simulation,
 
-    python scripts/optimize_angle.py --preset tiny --params stem_stem_static_friction --popsize 1 \
-        --generations 0 --device cpu --out evaluations.csv
+    python scripts/optimize_angle.py --preset tiny --override stems=24 --params stem_stem_static_friction \
+        --popsize 1 --generations 0 --device cpu --out evaluations.csv
 
 and a dry run of six generations, a couple of seconds:
 
@@ -42,10 +43,10 @@ from scipy.optimize import differential_evolution
 
 import envs
 from calibration.standin import StandInVectorEnv
-from warpdem.scenarios import PRESETS
-from warpdem.study import MEASURED_ANGLE
+from warpdem.scenarios import PRESETS, preset_variant
+from warpdem.study import BBD_COEFFICIENTS, MEASURED_ANGLE
 
-SIGNIFICANT = ["stem_stem_static_friction", "stem_stem_rolling_friction", "stem_steel_rolling_friction"]
+SIGNIFICANT = list(BBD_COEFFICIENTS)
 
 
 class BatchedObjective:
@@ -87,6 +88,7 @@ class BatchedObjective:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--preset", default="quick", choices=list(PRESETS))
+    ap.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE", help="a preset field")
     ap.add_argument("--target", type=float, default=MEASURED_ANGLE, help="target angle of repose, degrees")
     ap.add_argument("--params", nargs="+", default=SIGNIFICANT, help="coefficients to optimise")
     ap.add_argument("--popsize", type=int, default=4, help="population per coefficient (scipy's popsize)")
@@ -99,6 +101,12 @@ def main(argv=None) -> int:
     ap.add_argument("--stand-in", action="store_true",
                     help="dry run on the known-response stand-in (calibration.standin) instead of simulations")
     args = ap.parse_args(argv)
+    if args.stand_in and args.override:
+        raise SystemExit("optimize_angle: --stand-in runs no preset: --override does not apply")
+    try:
+        args.preset = preset_variant(args.preset, args.override)
+    except ValueError as e:
+        raise SystemExit(f"optimize_angle: --override: {e}") from None
     import warp as wp
     wp.config.log_level = wp.LOG_WARNING
 
@@ -109,7 +117,7 @@ def main(argv=None) -> int:
     else:
         probe = envs.CylinderLiftEnv(preset=args.preset, device=args.device, params=args.params)
         space = probe.action_space
-        where = f"the {args.preset} preset"
+        where = f"the {args.preset.name} preset"
     args.params = list(probe.param_names)
     bounds = list(zip(space.low, space.high))
     objective = BatchedObjective(args)

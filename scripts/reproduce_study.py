@@ -47,6 +47,8 @@ from pathlib import Path
 from calibration import standin
 from calibration.campaign import CampaignPaused, StoreSettingsError
 from calibration.pipeline import StudyOptions, reproduce_study
+from warpdem.errors import EXIT_PAUSED, EXIT_SETTINGS
+from warpdem.materials import ROLLING_ARMS
 from warpdem.scenarios import PRESETS, preset_variant
 from warpdem.study import MEASURED_ANGLE
 
@@ -66,7 +68,7 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=6, help="steepest-ascent steps")
     ap.add_argument("--bbd-center-points", type=int, default=4)
     ap.add_argument("--verify", type=int, default=3, help="verification runs")
-    ap.add_argument("--rolling-arm", choices=["body", "sphere"], default=None,
+    ap.add_argument("--rolling-arm", choices=list(ROLLING_ARMS), default=None,
                     help="the rolling torque's lever arm (default: the preset's, body)")
     ap.add_argument("--replicates", type=int, default=1,
                     help="runs of every design point on distinct seeds (the fits use every replicate)")
@@ -76,7 +78,7 @@ def main(argv=None) -> int:
                     help="the preset of the verification and transfer runs (default: the design stages')")
     ap.add_argument("--verify-override", action="append", default=[], metavar="FIELD=VALUE")
     ap.add_argument("--transfer", type=int, default=0, help="runs of the study's own optimum (transfer check)")
-    ap.add_argument("--wall-limit", type=float, default=None, help="stop after this many seconds (exit status 3)")
+    ap.add_argument("--wall-limit", type=float, default=None, help=f"stop after this many seconds (exit status {EXIT_PAUSED})")
     ap.add_argument("--checkpoint-dir", default=None, help="where a batch cut off by --wall-limit is saved")
     ap.add_argument("--stand-in", action="store_true",
                     help="dry run of the whole pipeline on the known-response stand-in instead of simulations")
@@ -106,10 +108,10 @@ def main(argv=None) -> int:
         summary = reproduce_study(out, opts)
     except StoreSettingsError as e:  # raised when the store opens, before anything runs
         print(f"reproduce_study.py: {e}", file=sys.stderr)
-        return 2
+        return EXIT_SETTINGS
     except CampaignPaused as e:
         print(f"reproduce_study.py: paused: {e}")
-        return 3
+        return EXIT_PAUSED
     if args.stand_in:  # the banner under the report's title; its "went through the env" is then untrue
         report = out / "report.md"
         title, _, rest = report.read_text().partition("\n")

@@ -32,6 +32,10 @@ from pathlib import Path
 
 from calibration.campaign import Campaign, CampaignPaused, StoreSettingsError
 from calibration.fidelity import compare_path, path_design, select_points
+from warpdem._checks import output_folder
+from warpdem.atomic import write_atomically
+from warpdem.cli import check_wall_limit, device_arg, seed_arg
+from warpdem.errors import EXIT_PAUSED, EXIT_SETTINGS
 from warpdem.scenarios import PRESETS, preset_variant
 
 
@@ -41,8 +45,8 @@ def main(argv=None) -> int:
     ap.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE", help="a preset field")
     ap.add_argument("--replicates", type=int, default=3)
     ap.add_argument("--points", default=None, help="comma-separated labels (centre, 1..6; default all)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--device", default=None)
+    ap.add_argument("--seed", type=seed_arg, default=0, help="an integer >= 0")
+    ap.add_argument("--device", type=device_arg, default=None)
     ap.add_argument("--batch-size", type=int, default=21, help="worlds per simulation")
     ap.add_argument("--out", default="path_out")
     ap.add_argument("--wall-limit", type=float, default=None)
@@ -56,6 +60,15 @@ def main(argv=None) -> int:
         raise SystemExit(f"study_path.py: {e}") from None
     if args.replicates < 1:
         raise SystemExit(f"study_path.py: --replicates must be >= 1, got {args.replicates}")
+    if args.batch_size < 1:
+        raise SystemExit(f"study_path.py: --batch-size must be >= 1, got {args.batch_size}")
+    check_wall_limit("study_path.py", args.wall_limit)  # saved in --checkpoint-dir (default: in --out)
+    for option, folder in (("--out", args.out), ("--checkpoint-dir", args.checkpoint_dir)):
+        try:
+            if folder is not None:
+                output_folder(option, folder)
+        except ValueError as e:
+            raise SystemExit(f"study_path.py: {e}") from None
     import warp as wp
     wp.config.log_level = wp.LOG_WARNING
     out = Path(args.out)
@@ -67,13 +80,13 @@ def main(argv=None) -> int:
                         checkpoint_dir=args.checkpoint_dir or out / "checkpoints")
     except StoreSettingsError as e:
         print(f"study_path.py: {e}", file=sys.stderr)
-        return 2
+        return EXIT_SETTINGS
     print(f"study path: preset {preset.name!r}, {len(points)} points x {args.replicates} replicates", flush=True)
     try:
         runs = camp.run(path_design(points), "study_path", replicates=args.replicates, seed=args.seed)
     except CampaignPaused as e:
         print(f"study_path.py: paused: {e}")
-        return 3
+        return EXIT_PAUSED
     finally:
         camp.close()
     wall = time.perf_counter() - t0
@@ -87,8 +100,8 @@ def main(argv=None) -> int:
               "date": datetime.date.today().isoformat(), "warp": wp.config.version, "warpdem": wd.__version__,
               "wall_time_this_call": wall, "comparison": cmp.to_dict(),
               "runs": runs[["row", "replicate", "seed", "angle"]].to_dict("records")}
-    (out / "path.json").write_text(json.dumps(record, indent=2))
-    (out / "path.md").write_text(f"Preset `{preset.name}`, {args.replicates} replicate(s) per point.\n\n{text}\n")
+    write_atomically(out / "path.json", json.dumps(record, indent=2))
+    write_atomically(out / "path.md", f"Preset `{preset.name}`, {args.replicates} replicate(s) per point.\n\n{text}\n")
     print(f"written to {out}/path.md and {out}/path.json")
     return 0
 

@@ -412,3 +412,22 @@ def test_cylinder_moves_with_prescribed_velocity_between_start_and_stop():
         sim.step(int(round(t / sim.dt)) - sim.step_count)
         lift = 0.05 * min(max(sim.time - 0.002, 0.0), 0.004)
         np.testing.assert_allclose(sim.state(0).wall_origins[1], [0, 0, lift], atol=1e-12)
+
+
+def test_one_walls_origin_in_every_world_comes_from_one_copy():
+    scenes = []
+    for speed in (0.05, 0.1):
+        scene = ball_scene(gravity=(0, 0, -9.81))
+        scene.add_wall(wd.Cylinder(center=(0, 0, 0), radius=0.02, height=0.03), material="steel",
+                       velocity=(0, 0, speed), start_time=0.0)
+        scene.add_particles(wd.MultiSphere([[0, 0, 0]], [2e-3]), "glass", positions=[[0, 0, 0.05]])
+        scenes.append(scene)
+    sim = wd.Simulation(scenes, device=DEVICE, dt=1e-5)
+    sim.step(400)
+    tubes = sim.wall_origin_per_world(1)
+    assert tubes.shape == (2, 3)
+    for w in range(2):
+        np.testing.assert_array_equal(tubes[w], sim.state(w).wall_origins[1])
+    assert tubes[1, 2] > tubes[0, 2] > 0
+    with pytest.raises(ValueError, match=r"wall must lie in \[0, 1\]"):
+        sim.wall_origin_per_world(2)

@@ -220,13 +220,14 @@ def test_reanalyse_study_tables_reproduces_table4(script, tmp_path, capsys):
 
 
 def test_optimize_angle_tiny(script, tmp_path, capsys):
-    """The real env: one generation of scipy's smallest population (5 worlds) on the tiny preset (~17 s)."""
+    """The real env: one generation of scipy's smallest population (5 worlds) on the tiny preset with 24 stems."""
     out = tmp_path / "ev.csv"
-    code = script("optimize_angle").main(["--preset", "tiny", "--params", "stem_stem_static_friction",
+    code = script("optimize_angle").main(["--preset", "tiny", "--override", "stems=24", "--params", "stem_stem_static_friction",
                                           "--popsize", "1", "--generations", "0", "--device", DEVICE,
                                           "--out", str(out)])
     assert code == 0
     text = capsys.readouterr().out
+    assert "on the tiny[stems=24] preset" in text
     rows = list(csv.DictReader(out.open()))
     assert len(rows) == 5  # one vector-env step of 5 worlds
     for r in rows:

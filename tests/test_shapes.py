@@ -125,7 +125,7 @@ def test_preset_variants_set_the_stem_template():
                                                                                name="paper[stem_rings=None]")
     assert preset_variant("tiny", []) is PRESETS["tiny"]
     assert preset_variant("tiny", ["stiffness_scale=0.1234567"]).name == "tiny[stiffness_scale=0.1234567]"  # exact
-    with pytest.raises(ValueError, match="preset must be one of paper, quick, tiny, got 'huge'"):
+    with pytest.raises(ValueError, match="preset must be one of paper, quick, tiny or a Preset, got 'huge'"):
         preset_variant("huge", [])
     for bad, match in [(["stem_stagger=maybe"], "stem_stagger takes true or false"),
                        (["stem_rings=2.5"], "stem_rings takes an integer or none"),
@@ -133,6 +133,6 @@ def test_preset_variants_set_the_stem_template():
                        (["stems=3", "stems=4"], "overridden twice"), (["stems=0"], "stems must be an integer >= 1"),
                        (["stiffness_scale=nan"], "stiffness_scale must be finite"),
                        (["lift_time_limit=-1"], r"lift_time_limit must lie in \(0, 1e\+12\]"),
-                       (["stem_spheres_per_ring=2"], "stem template cannot be built: spheres_per_ring must lie in \\[3")]:
+                       (["stem_spheres_per_ring=2"], "stem template: stem_spheres_per_ring must lie in \\[3")]:
         with pytest.raises(ValueError, match=match):
             preset_variant("paper", bad)

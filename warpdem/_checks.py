@@ -21,16 +21,21 @@ from __future__ import annotations
 import math
 import numbers
 import os
+import tempfile
 
 import numpy as np
 
-__all__ = ["COORDINATE_LIMIT", "LENGTH_RANGE", "finite_array", "integer", "name_string", "output_path", "real",
+__all__ = ["ANGULAR_SPEED_LIMIT", "COORDINATE_LIMIT", "LENGTH_RANGE", "SPEED_LIMIT", "finite_array", "integer", "name_string", "output_path", "real",
            "MAX_TIME", "real_array", "real_in", "sequence", "time_or_never", "vector", "warp_device"]
 
 #: smallest and largest size (sphere radius, wall size, length), m
 LENGTH_RANGE = (1e-9, 1e6)
 #: largest magnitude of a coordinate (a point, a position), m
 COORDINATE_LIMIT = 1e6
+#: largest magnitude of a velocity component (a body's, a wall's, a factory's), m/s
+SPEED_LIMIT = 1e6
+#: largest magnitude of an angular velocity component, rad/s
+ANGULAR_SPEED_LIMIT = 1e9
 
 
 def _show(value) -> str:
@@ -92,7 +97,8 @@ def real_in(name: str, value, low: float, high: float, *, low_open: bool, high_o
     above = x >= high if high_open else x > high
     if below or above:
         u = f" {unit}" if unit else ""
-        raise ValueError(f"{name} must lie in {_interval(low, high, low_open, high_open)}{u}, got {x:g}")
+        shown = f"{x:g}" if float(f"{x:g}") != low and float(f"{x:g}") != high else repr(x)  # 0.5000001, not 0.5
+        raise ValueError(f"{name} must lie in {_interval(low, high, low_open, high_open)}{u}, got {shown}")
     return x
 
 
@@ -152,14 +158,14 @@ def real_array(name: str, value, dtype=np.float64) -> np.ndarray:
     return a.astype(dtype, copy=False) if dtype is not None else a
 
 
-def _limit(name: str, a: np.ndarray, limit: float | None) -> None:
+def _limit(name: str, a: np.ndarray, limit: float | None, unit: str = "m") -> None:
     if limit is not None and a.size and float(np.max(np.abs(a))) > limit:
-        raise ValueError(f"{name} must have every component in [-{limit:g}, {limit:g}] m, got a component of "
+        raise ValueError(f"{name} must have every component in [-{limit:g}, {limit:g}] {unit}, got a component of "
                          f"magnitude {float(np.max(np.abs(a))):g}")
 
 
 def finite_array(name: str, value, shape_tail: tuple[int, ...], dtype=np.float64, *,
-                 limit: float | None = None) -> np.ndarray:
+                 limit: float | None = None, unit: str = "m") -> np.ndarray:
     """Return ``value`` as a finite real array whose trailing dimensions are ``shape_tail``.
 
     A 1-D input of length ``shape_tail[0]`` is promoted to one row. ``limit``: the largest magnitude
@@ -173,11 +179,11 @@ def finite_array(name: str, value, shape_tail: tuple[int, ...], dtype=np.float64
         raise ValueError(f"{name} must have shape {want}, got {a.shape}")
     if not np.all(np.isfinite(a)):
         raise ValueError(f"{name} must be finite (no NaN or inf)")
-    _limit(name, a, limit)
+    _limit(name, a, limit, unit)
     return a
 
 
-def vector(name: str, value, n: int = 3, *, limit: float | None = None) -> np.ndarray:
+def vector(name: str, value, n: int = 3, *, limit: float | None = None, unit: str = "m") -> np.ndarray:
     """Return ``value`` as a finite float64 array of shape exactly (n,) (a (2, 3) array is refused,
     not cut to its first row)."""
     a = real_array(name, value)
@@ -185,7 +191,7 @@ def vector(name: str, value, n: int = 3, *, limit: float | None = None) -> np.nd
         raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
     if not np.all(np.isfinite(a)):
         raise ValueError(f"{name} must be finite (no NaN or inf), got {_show(value)}")
-    _limit(name, a, limit)
+    _limit(name, a, limit, unit)
     return a
 
 
@@ -223,6 +229,24 @@ def output_path(name: str, value, *, allow_spawn: bool = False):
         raise ValueError(f"{name}: the directory {folder!r} does not exist")
     if not os.access(folder, os.W_OK):
         raise ValueError(f"{name}: the directory {folder!r} is not writable")
+    return value
+
+
+def output_folder(name: str, value):
+    """A folder to write in (str or os.PathLike): one that exists and is writable, or one that can be
+    created (its nearest existing ancestor is a writable folder). Returns ``value`` unchanged."""
+    if isinstance(value, bytes) or not isinstance(value, (str, os.PathLike)) or not os.fspath(value):
+        raise ValueError(f"{name} must be a folder path, got {_show(value)}")
+    path = os.path.abspath(os.fspath(value))
+    existing = path
+    while not os.path.exists(existing):
+        existing = os.path.dirname(existing)
+    if not os.path.isdir(existing):
+        raise ValueError(f"{name}: {existing!r} is a file, not a folder")
+    try:  # tried, not asked (os.access says yes to root, and to /proc)
+        tempfile.TemporaryDirectory(dir=existing, prefix=".warpdem-check-").cleanup()
+    except OSError as e:
+        raise ValueError(f"{name}: cannot create a folder in {existing!r} ({e.strerror})") from None
     return value
 
 

@@ -59,7 +59,8 @@ def save_checkpoint(sim, path, extra: dict | None = None, extra_arrays: dict | N
     for k, v in (extra_arrays or {}).items():
         arrays[f"extra_{k}"] = np.asarray(v)
     meta = {"format": FORMAT_VERSION, "identity": sim.model.identity, "steps": d["steps"], "dt": d["dt"],
-            "check_interval": sim.check_interval,
+            "check_interval": sim.check_interval, "device_kind": "cuda" if sim.device.is_cuda else "cpu",
+            "body_block": sim.body_block,
             "runs": d["spawner"]["runs"], "extra": extra or {}, "checksum": _checksum(arrays)}
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     path = Path(path)
@@ -143,6 +144,10 @@ def load_checkpoint(sim, path, read=None) -> tuple[dict, dict]:
     if meta.get("check_interval") != sim.check_interval:  # it sets when a factory that fell behind tries again
         raise CheckpointError(f"checkpoint {path} was run with check_interval {meta.get('check_interval')!r}, this "
                               f"simulation has {sim.check_interval!r}")
+    # on CUDA the block that sums a body's forces sets their order, so the bits (the CPU sums one way)
+    if sim.device.is_cuda and meta.get("device_kind") == "cuda" and meta.get("body_block", sim.body_block) != sim.body_block:
+        raise CheckpointError(f"checkpoint {path} was run on CUDA with body_block {meta.get('body_block')!r}, this "
+                              f"simulation has {sim.body_block!r} (its sums would follow another order)")
     state = _validated(sim, path, meta, arrays)
     sim.load_state_dict(state)
     extra_arrays = {k[len("extra_"):]: v for k, v in arrays.items() if k.startswith("extra_")}

@@ -18,13 +18,34 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from .atomic import write_atomically
+
+
+#: the most stems ``warpdem settle`` lays (31 million spheres)
+MAX_SETTLE_STEMS = 100_000
+
+
+def _check_settle(args) -> None:
+    """Every option of ``warpdem settle``, before the bed is built."""
+    from ._checks import MAX_TIME
+
+    if not 1 <= args.stems <= MAX_SETTLE_STEMS:
+        raise SystemExit(f"warpdem settle: --stems must be an integer in [1, {MAX_SETTLE_STEMS}], got {args.stems}")
+    for option, value, unit in (("--time", args.time, "s"), ("--report", args.report, "s"),
+                                ("--rest-energy", args.rest_energy, "J")):
+        if not (math.isfinite(value) and 0 < value <= MAX_TIME):
+            raise SystemExit(f"warpdem settle: {option} must be a finite number of {unit} in (0, {MAX_TIME:g}], got {value}")
+    if not (math.isfinite(args.min_time) and 0 <= args.min_time <= MAX_TIME):  # beyond --time: rest is never taken
+        raise SystemExit(f"warpdem settle: --min-time must be a finite number of s in [0, {MAX_TIME:g}], got {args.min_time}")
+    if args.out is not None:
+        writable("--out", args.out, prog="warpdem settle")
 
 
 def _settle(args) -> int:
@@ -34,7 +55,17 @@ def _settle(args) -> int:
     from warpdem.study import settling_bed_scene
 
     wp.config.log_level = wp.LOG_WARNING
-    scene = settling_bed_scene(args.stems, seed=args.seed)
+    _check_settle(args)
+    from .simulation import RAYLEIGH_FRACTION
+    from .state import MAX_STEPS
+    dt = RAYLEIGH_FRACTION * settling_bed_scene(1).rayleigh_step()  # the bed's step: one stem's scene tells it
+    if args.time / dt > MAX_STEPS:
+        raise SystemExit(f"warpdem settle: --time {args.time:g} s is {args.time / dt:.3g} steps of {dt:.3g} s, "
+                         f"more than {MAX_STEPS}")
+    try:
+        scene = settling_bed_scene(args.stems, seed=args.seed)
+    except ValueError as e:
+        raise SystemExit(f"warpdem settle: --stems {args.stems}: {e}") from None
     sim = wd.Simulation(scene, device=args.device)
     print(f"warpdem {wd.__version__}, warp {wp.config.version}, device {sim.device.alias}: {args.stems} stems, "
           f"{sim.model.num_spheres} spheres, dt {sim.dt:.3g} s ({sim.rayleigh_fraction:.0%} of Rayleigh)", flush=True)
@@ -63,8 +94,7 @@ def _settle(args) -> int:
     state = "at rest" if at_rest else f"time limit {args.time:g} s reached before rest"
     print(f"bed height {top * 1e3:.2f} mm after {sim.time:.4f} s ({state})")
     if args.out:
-        with open(args.out, "w") as fh:
-            json.dump(result, fh, indent=2)
+        write_atomically(args.out, json.dumps(result, indent=2))
         print(f"result written to {args.out}")
     return 0
 
@@ -85,7 +115,7 @@ def parse_set(items, prog: str = "warpdem pile") -> dict[str, float]:
     return params
 
 
-def _seed(text: str) -> int:
+def seed_arg(text: str) -> int:
     """argparse type of --seed: an integer >= 0 (NumPy's generators take no negative seed)."""
     try:
         seed = int(text)
@@ -96,7 +126,7 @@ def _seed(text: str) -> int:
     return seed
 
 
-def _device(text: str) -> str:
+def device_arg(text: str) -> str:
     """argparse type of --device: a Warp device present here ("cpu", "cuda", "cuda:0", ...)."""
     from ._checks import warp_device
 
@@ -107,45 +137,64 @@ def _device(text: str) -> str:
     return text
 
 
-def _writable(option: str, path) -> None:
-    """SystemExit naming ``option`` unless a file can be created beside ``path`` (checked before any work)."""
-    folder = Path(path).expanduser().resolve().parent
+def writable(option: str, path, prog: str = "warpdem pile") -> None:
+    """SystemExit naming ``option`` (of the command ``prog``) unless ``path`` names a file that can be
+    written: not empty, not a folder, in a folder that exists and takes a new file (checked before any work)."""
+    if path is None or str(path).strip() == "":
+        raise SystemExit(f"{prog}: {option} needs a file path, got {str(path)!r}")
+    target = Path(path).expanduser()
+    if target.is_dir():
+        raise SystemExit(f"{prog}: {option} {path} is a folder, not a file")
+    folder = target.resolve().parent
     if not folder.is_dir():
-        raise SystemExit(f"warpdem pile: {option} {path}: the folder {folder} does not exist")
+        raise SystemExit(f"{prog}: {option} {path}: the folder {folder} does not exist")
     try:
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".warpdem-check-"):
             pass
     except OSError as e:
-        raise SystemExit(f"warpdem pile: {option} {path}: cannot write in {folder} ({e.strerror})") from None
+        raise SystemExit(f"{prog}: {option} {path}: cannot write in {folder} ({e.strerror})") from None
 
 
-def _write_atomically(path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder, renamed over it."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.resolve().parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
+def distinct_outputs(prog: str, **paths) -> None:
+    """SystemExit unless the output options ``paths`` (option -> path, None where not given) name different
+    files: a result written over a checkpoint (or a recording) would lose it."""
+    seen = {}
+    for option, path in paths.items():
+        if path is None or path == "spawn":
+            continue
+        key = Path(path).expanduser().resolve()
+        if key in seen:
+            raise SystemExit(f"{prog}: {seen[key]} and {option} name the same file {path}: give each its own")
+        seen[key] = option
 
 
 def _check_outputs(args) -> None:
     """Every output and limit of ``warpdem pile``, before the run starts."""
-    _writable("--out", args.out)
+    writable("--out", args.out)
     if args.checkpoint is not None:
-        _writable("--checkpoint", args.checkpoint)
+        writable("--checkpoint", args.checkpoint)
     if args.rerun not in (None, "spawn"):
-        _writable("--rerun", args.rerun)
-    if args.wall_limit is not None:
-        if args.checkpoint is None:
-            raise SystemExit("warpdem pile: --wall-limit needs --checkpoint PATH (the run is saved there to continue)")
-        if not (math.isfinite(args.wall_limit) and args.wall_limit > 0):
-            raise SystemExit(f"warpdem pile: --wall-limit must be a finite number of seconds > 0, got {args.wall_limit}")
+        writable("--rerun", args.rerun)
+    distinct_outputs("warpdem pile", **{"--out": args.out, "--checkpoint": args.checkpoint, "--rerun": args.rerun})
+    check_wall_limit("warpdem pile", args.wall_limit, needs_checkpoint=True, checkpoint=args.checkpoint)
+
+
+def check_wall_limit(prog: str, wall_limit, needs_checkpoint: bool = False, checkpoint=None) -> None:
+    """SystemExit unless ``--wall-limit`` (None: not given) is a finite number of seconds > 0, and, for a
+    command that saves a paused run in ``--checkpoint`` (``needs_checkpoint``), that one is given."""
+    if wall_limit is None:
+        return
+    if needs_checkpoint and checkpoint is None:
+        raise SystemExit(f"{prog}: --wall-limit needs --checkpoint PATH (the run is saved there to continue)")
+    if not (math.isfinite(wall_limit) and wall_limit > 0):
+        raise SystemExit(f"{prog}: --wall-limit must be a finite number of seconds > 0, got {wall_limit}")
 
 
 def _pile(args) -> int:
     import warp as wp
 
     from . import scenarios
+    from .errors import EXIT_PAUSED, WarpDemError
 
     wp.config.log_level = wp.LOG_WARNING
     _check_outputs(args)
@@ -169,7 +218,9 @@ def _pile(args) -> int:
                                          wall_limit=args.wall_limit)
     except scenarios.RunPaused as paused:
         print(f"paused: {paused}")
-        return 3
+        return EXIT_PAUSED
+    except WarpDemError as e:  # a checkpoint of another run or damaged (CheckpointError), an unstable world
+        raise SystemExit(f"warpdem pile: {type(e).__name__}: {e}") from None
     for ph in result.phases:
         print(f"  {ph['name']:<7} {ph['start']:7.3f} -> {ph['end']:7.3f} s  ({ph['reason']})")
     print(f"  factory: {result.factory}")
@@ -187,12 +238,14 @@ def _pile(args) -> int:
         result.methods.items()) + f"; drift over the last {result.drift_time:.2f} s {result.drift:+.2f} deg")
     print(f"  {args.preset}: {scenarios.REPEATABILITY[args.preset]}: one seed is one draw (see docs/precision.md; "
           f"scripts/noise_budget.py runs replicates)")
-    _write_atomically(args.out, result.to_json(indent=2))
+    write_atomically(args.out, result.to_json(indent=2))
     print(f"result written to {args.out}" + (f"; rerun recording {args.rerun}" if args.rerun else ""))
     return 0
 
 
 def main(argv=None) -> int:
+    from .errors import EXIT_PAUSED
+    from .materials import ROLLING_ARMS
     from .scenarios import PRESETS  # warpdem/__init__.py has imported it already: no cost
 
     ap = argparse.ArgumentParser(prog="warpdem", description="DEM calibration tools on NVIDIA Warp")
@@ -201,28 +254,29 @@ def main(argv=None) -> int:
     p.add_argument("--preset", default="quick", choices=list(PRESETS))
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="a coefficient by its name (repeatable); the others take the middle of their range")
-    p.add_argument("--rolling-arm", choices=["body", "sphere"], default=None,
+    p.add_argument("--rolling-arm", choices=list(ROLLING_ARMS), default=None,
                    help="the rolling torque's lever arm: body (EDEM's wording, the default) or sphere")
     p.add_argument("--override", action="append", metavar="FIELD=VALUE",
                    help="a preset field (repeatable), e.g. floor_radius=0.15 or stiffness_scale=0.1: the preset's "
                         "variant, named after it")
-    p.add_argument("--seed", type=_seed, default=0, help="an integer >= 0 (default 0)")
-    p.add_argument("--device", type=_device, default=None, help="cpu or cuda (default: cuda if present)")
+    p.add_argument("--seed", type=seed_arg, default=0, help="an integer >= 0 (default 0)")
+    p.add_argument("--device", type=device_arg, default=None, help="cpu or cuda (default: cuda if present)")
     p.add_argument("--rerun", default=None, metavar="PATH|spawn", help="write a rerun recording (or spawn a viewer)")
     p.add_argument("--out", default="result.json", help="where to write the result JSON (default result.json)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--checkpoint", default=None, metavar="PATH",
                    help="resume from PATH if it exists; save the run there every minute and at the end")
     p.add_argument("--wall-limit", type=float, default=None, metavar="S",
-                   help="with --checkpoint: save and stop (exit code 3) after S s of wall time; rerun to continue")
+                   help=f"with --checkpoint: save and stop (exit code {EXIT_PAUSED}) after S s of wall time; rerun to "
+                        "continue")
     s = sub.add_parser("settle", help="settle a bed of study stems in the steel tube")
     s.add_argument("--stems", type=int, default=30)
     s.add_argument("--time", type=float, default=0.05, help="time limit, simulated s")
     s.add_argument("--min-time", type=float, default=0.01, help="earliest simulated time to accept rest, s")
     s.add_argument("--rest-energy", type=float, default=1e-9, help="kinetic energy per body counted as rest, J")
     s.add_argument("--report", type=float, default=0.0025, help="simulated s between progress lines")
-    s.add_argument("--seed", type=_seed, default=0, help="an integer >= 0 (default 0)")
-    s.add_argument("--device", type=_device, default=None, help="cpu or cuda (default: cuda if present)")
+    s.add_argument("--seed", type=seed_arg, default=0, help="an integer >= 0 (default 0)")
+    s.add_argument("--device", type=device_arg, default=None, help="cpu or cuda (default: cuda if present)")
     s.add_argument("--out", default=None, help="write the result as JSON here")
     c = sub.add_parser("calibrate", help="calibrate to a measured angle: the study's DOE path or Bayesian")
     from calibration.cli import add_arguments, calibrate_command

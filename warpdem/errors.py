@@ -1,8 +1,14 @@
-"""Errors raised by a running simulation."""
+"""Errors raised by a running simulation, and the exit codes the command lines give for them."""
 
 from __future__ import annotations
 
-__all__ = ["CheckpointError", "ContactCapacityError", "SimulationError", "WarpDemError"]
+__all__ = ["EXIT_PAUSED", "EXIT_SETTINGS", "CheckpointError", "ContactCapacityError", "SimulationError",
+           "WarpDemError"]
+
+#: A command line's exit code when a campaign store holds runs of other settings than those asked for.
+EXIT_SETTINGS = 2
+#: A command line's exit code when the run paused at its wall-time limit (run it again to continue).
+EXIT_PAUSED = 3
 
 
 class WarpDemError(RuntimeError):

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._checks import COORDINATE_LIMIT, LENGTH_RANGE, integer, name_string, real_in, vector
+from ._checks import COORDINATE_LIMIT, LENGTH_RANGE, SPEED_LIMIT, integer, name_string, real_in, vector
 from .shapes import MultiSphere
 
 __all__ = ["Box", "Disc", "Factory", "FactoryReport", "MAX_ATTEMPTS", "random_quaternions"]
@@ -112,7 +112,7 @@ class Factory:
         object.__setattr__(self, "count", integer("count", self.count, 1, most))
         object.__setattr__(self, "start_time", real_in("start_time", self.start_time, 0.0, math.inf, low_open=False,
                                                        high_open=True))
-        object.__setattr__(self, "velocity", tuple(vector("velocity", self.velocity)))
+        object.__setattr__(self, "velocity", tuple(vector("velocity", self.velocity, limit=SPEED_LIMIT, unit="m/s")))
         object.__setattr__(self, "max_attempts", integer("max_attempts", self.max_attempts, 1, MAX_ATTEMPTS))
         object.__setattr__(self, "seed", integer("seed", self.seed, 0))
 

@@ -32,7 +32,7 @@ STALE_NEIGHBORS = wp.constant(5)  # not a failure: the host rebuilds the neighbo
 @wp.func
 def raise_status(status: wp.array(dtype=wp.int32), code: wp.int32, world: wp.int32, step: wp.int32, index: wp.int32):
     """Record the first failure only: later ones in the same step leave it unchanged."""
-    if wp.atomic_cas(status, 0, 0, code) == 0:
+    if wp.atomic_cas(status, 0, OK, code) == OK:  # status[0] was OK: this is the first failure
         status[1] = world
         status[2] = step
         status[3] = index

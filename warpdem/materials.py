@@ -86,7 +86,7 @@ class Interaction:
             "rolling_friction",
             real_in("rolling_friction", self.rolling_friction, 0.0, FRICTION_MAX, low_open=False, high_open=False),
         )
-        if self.rolling_arm not in ROLLING_ARMS:
+        if not isinstance(self.rolling_arm, str) or self.rolling_arm not in ROLLING_ARMS:
             raise ValueError(f"rolling_arm must be one of {', '.join(map(repr, ROLLING_ARMS))}, got {self.rolling_arm!r}")
 
 

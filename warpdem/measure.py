@@ -50,7 +50,7 @@ from .measure_base import ReposeAngle, pile_axis, sector_result, surface_map
 
 __all__ = ["DEFAULT_METHOD", "METHODS", "ReposeAngle", "repose_angle", "repose_angles"]
 
-_MAX_SECTORS = 3600  # most sectors or views
+MAX_SECTORS = 3600  #: most sectors or views
 _MAX_BINS = 1_000_000  # most bins across the pile
 
 #: The measurement methods; see the module docstring.
@@ -104,8 +104,8 @@ def repose_angle(sphere_positions, sphere_radii, floor_z: float = 0.0, center=No
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     n_views = integer("views", views, 1)
     for name, n in (("sectors", n_sec), ("views", n_views)):
-        if n > _MAX_SECTORS:
-            raise ValueError(f"{name} must be at most {_MAX_SECTORS}, got {n}")
+        if n > MAX_SECTORS:
+            raise ValueError(f"{name} must be at most {MAX_SECTORS}, got {n}")
     integer("min_points", min_points, 2)  # a line needs two points
     if center is not None:
         center = vector("center", center, 2, limit=COORDINATE_LIMIT)

@@ -17,7 +17,6 @@ from .materials import ROLLING_ARMS, damping_ratio, effective_shear_modulus, eff
 from .scene import ParticleGroup, Scene
 from .identity import scene_identity
 from .kernels_walls import device_time, wall_table
-from .timestep import rayleigh_time_step
 
 __all__ = ["Model"]
 
@@ -95,7 +94,7 @@ class Model:
         self._build_tables(scenes)
         self._build_walls(scenes)
         #: each world's smallest Rayleigh step over its particle materials, s
-        self.world_rayleigh_steps = np.array([self._rayleigh_steps(s) for s in scenes])
+        self.world_rayleigh_steps = np.array([s.rayleigh_step() for s in scenes])
         self.min_rayleigh_step = float(self.world_rayleigh_steps.min())
 
     # -- bodies and spheres ------------------------------------------------------------------------
@@ -229,12 +228,3 @@ class Model:
         self.wall_stop = arr([device_time(spec.stop_time) for spec in specs], wp.float64)
         self.wall_material = arr(material, wp.int32)
 
-    @staticmethod
-    def _rayleigh_steps(scene: Scene) -> float:
-        """Smallest Rayleigh step over the materials of the scene's bodies, factories' included (s)."""
-        bodies = [(g.material, g.shape) for g in scene.particles] + [(f.material, f.shape) for f in scene.factories]
-        steps = []
-        for name in {m for m, _ in bodies}:
-            r_min = min(float(shape.radii.min()) for m, shape in bodies if m == name)
-            steps.append(rayleigh_time_step(scene.materials[name], r_min))
-        return min(steps)

@@ -7,11 +7,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import COORDINATE_LIMIT, finite_array, time_or_never, vector
+from ._checks import ANGULAR_SPEED_LIMIT, COORDINATE_LIMIT, SPEED_LIMIT, finite_array, time_or_never, vector
 from .factory import Factory
 from .materials import Interaction, Material
 from .shapes import MultiSphere
 from .walls import WallGeometry
+from .timestep import rayleigh_time_step
 
 __all__ = ["ParticleGroup", "Scene", "WallSpec"]
 
@@ -60,10 +61,10 @@ def _quaternions(value, n: int) -> np.ndarray:
     return q / norm[:, None]
 
 
-def _vectors(name: str, value, n: int) -> np.ndarray:
+def _vectors(name: str, value, n: int, limit: float, unit: str) -> np.ndarray:
     if value is None:
         return np.zeros((n, 3))
-    v = finite_array(name, value, (3,))
+    v = finite_array(name, value, (3,), limit=limit, unit=unit)
     if len(v) == 1 and n > 1:
         v = np.repeat(v, n, axis=0)
     if len(v) != n:
@@ -132,9 +133,9 @@ class Scene:
         :meth:`Simulation.set_wall_motion` starts it (``stop_time=math.inf``: it never stops; NaN is
         refused). Returns the wall's index in the scene."""
         if not isinstance(geometry, WallGeometry):
-            raise ValueError(f"wall geometry must be a warpdem wall geometry (Plane, Cylinder, Plate), got {type(geometry).__name__}")
+            raise ValueError(f"wall geometry must be a warpdem.WallGeometry (one of {', '.join(c.__name__ for c in WallGeometry.__subclasses__())}), got {type(geometry).__name__}")
         self._known(material)
-        v = vector("velocity", velocity)
+        v = vector("velocity", velocity, limit=SPEED_LIMIT, unit="m/s")
         t0 = time_or_never("start_time", start_time)
         t1 = time_or_never("stop_time", stop_time)
         if t1 < t0:
@@ -159,8 +160,8 @@ class Scene:
         n = len(p)
         if n == 0:
             raise ValueError("positions must hold at least one body, got none")
-        group = ParticleGroup(shape, material, p, _quaternions(orientations, n), _vectors("velocities", velocities, n),
-                              _vectors("angular_velocities", angular_velocities, n))
+        group = ParticleGroup(shape, material, p, _quaternions(orientations, n), _vectors("velocities", velocities, n, SPEED_LIMIT, "m/s"),
+                              _vectors("angular_velocities", angular_velocities, n, ANGULAR_SPEED_LIMIT, "rad/s"))
         first = self.body_count
         self.particles.append(group)
         return range(first, first + n)
@@ -182,6 +183,18 @@ class Scene:
     def sphere_count(self) -> int:
         return (sum(g.count * g.shape.sphere_count for g in self.particles)
                 + sum(f.count * f.shape.sphere_count for f in self.factories))
+
+    def rayleigh_step(self) -> float:
+        """The smallest Rayleigh step (s) over the materials of the scene's bodies, its factories' included,
+        each at its smallest sphere (:func:`~warpdem.rayleigh_time_step`)."""
+        bodies = [(g.material, g.shape) for g in self.particles] + [(f.material, f.shape) for f in self.factories]
+        if not bodies:
+            raise ValueError("scene has no particles: call scene.add_particles(...) or scene.add_factory(...) first")
+        steps = []
+        for name in {m for m, _ in bodies}:
+            r_min = min(float(shape.radii.min()) for m, shape in bodies if m == name)
+            steps.append(rayleigh_time_step(self.materials[name], r_min))
+        return min(steps)
 
     def check(self) -> None:
         """Raise ValueError if the scene cannot be simulated (no bodies, a missing interaction)."""

@@ -41,12 +41,20 @@ _CAUSES = {
     RUNAWAY_SPEED: "a body exceeded max_speed: the run is exploding (time step too large or bodies created overlapping)",
     DEEP_OVERLAP: "an overlap exceeded overlap_limit of a sphere radius: contacts too soft or bodies created overlapping",
 }
+#: the default time step, as a fraction of the batch's smallest Rayleigh step (EDEM's usual 20 %)
+RAYLEIGH_FRACTION = 0.2
 #: the largest time step, as a fraction of a world's Rayleigh step, accepted without allow_large_dt
 MAX_RAYLEIGH_FRACTION = 0.4
 #: default neighbour-list skin, in smallest sphere radii. 0.25, not 0.5: a settled stem bed lists 0.40
 #: neighbours a sphere at 0.5, of which 2.8 % touch, and on an H200 0.25 ran one paper world 11 % and 16
 #: worlds 7 % faster although the list is rebuilt twice as often (docs/performance.md, 2026-12-19)
 SKIN = 0.25
+#: the neighbour list is rebuilt at the next segment once a sphere has moved this fraction of the skin from
+#: where the list was built (a pair it does not list cannot touch before one of them has moved half the skin)
+REBUILD_AT = 0.25
+#: within a segment, a sphere that has moved this fraction of the skin stops the step, as the list may soon
+#: miss a contact (0.05 skin is left for rounding): the host rebuilds it and redoes the step
+STALE_AT = 0.45
 #: default steps a segment (one grid build, at most one list rebuild, one captured graph). 40, not 10:
 #: a settled bed rebuilds its list about every 140 steps, yet every segment builds the grid; one paper
 #: world on an H100 took 65 us a step at 40 against 74 at 10, 5.3-5.5 ms against 5.8-5.9 on the CPU
@@ -109,7 +117,7 @@ class Simulation:
             (:data:`kernels_bodies.BODY_BLOCK`).
     """
 
-    def __init__(self, scenes, device=None, *, dt=None, rayleigh_fraction=0.2, contact_capacity=6,
+    def __init__(self, scenes, device=None, *, dt=None, rayleigh_fraction=RAYLEIGH_FRACTION, contact_capacity=6,
                  skin=SKIN, cell_size_factor=2.5, max_speed=100.0, overlap_limit=0.5, check_interval=200, use_graphs=True,
                  allow_large_dt=False, max_initial_overlap=0.1, energy_tolerance=0.05, segment_steps=SEGMENT_STEPS,
                  grid_on_demand=None, body_block=BODY_BLOCK):
@@ -144,6 +152,7 @@ class Simulation:
                              f"{BODY_BLOCK_RANGE[1]}], got {self.body_block}")
         capacity = integer("contact_capacity", contact_capacity, 1, MAX_CAPACITY)
         boolean("use_graphs", use_graphs)
+        boolean("allow_large_dt", allow_large_dt)
         self.model = Model(scenes, self.device)
         self.rayleigh_time_step = self.model.min_rayleigh_step
         if dt is None:
@@ -248,9 +257,20 @@ class Simulation:
         m = self.model
         return self.batch_wall_origins()[m.world_wall_start_host[world]:m.world_wall_start_host[world + 1]]
 
+    def wall_origin_per_world(self, wall: int) -> np.ndarray:
+        """Wall ``wall``'s reference point now (m) in every world, (worlds, 3), from one copy (each world must
+        have that wall)."""
+        starts, ends = self.model.world_wall_start_host[:-1], self.model.world_wall_start_host[1:]
+        if int(np.min(ends - starts)) == 0:
+            raise ValueError(f"wall: world {int(np.argmin(ends - starts))} has no walls")
+        wall = integer("wall", wall, 0, int(np.min(ends - starts)) - 1)
+        return self.batch_wall_origins()[starts + wall]
+
     def batch_wall_origins(self) -> np.ndarray:
         """Every wall's reference point now (m), (all walls, 3), world by world in one copy
-        (``model.world_wall_start_host`` says where each world's start)."""
+        (``model.world_wall_start_host`` says where each world's start). The walls are first brought to
+        now (a segment's last step leaves them at its own pose, as it places no next step)."""
+        self._update_spheres()
         return self.state_arrays.wall_origin.numpy().copy()
 
     def state_dict(self) -> dict:
@@ -358,7 +378,7 @@ class Simulation:
     def _update_spheres(self) -> None:
         """Walls and sphere poses at the current step (as a step would compute them first)."""
         with wp.ScopedDevice(self.device):
-            launch_spheres_from_bodies(self.model, self.state_arrays, self.dt, 0.25 * self.skin, math.inf)
+            launch_spheres_from_bodies(self.model, self.state_arrays, self.dt, REBUILD_AT * self.skin, math.inf)
 
     def _run_factories(self):
         """Create the factory bodies due now, placed against the current spheres and walls."""
@@ -389,13 +409,14 @@ class Simulation:
         return capture.graph
 
     def _launch_segment(self, length: int, captured: bool = False):
-        """``length`` steps. The first builds the grid and, if a sphere has moved a quarter of the skin,
-        the neighbour list (with ``grid_on_demand`` in a captured segment, the grid too only then); in
-        the others a sphere beyond 0.45 skin stops the step (the host then rebuilds the list and redoes it)."""
+        """``length`` steps. The first builds the grid and, if a sphere has moved :data:`REBUILD_AT` of the
+        skin, the neighbour list (with ``grid_on_demand`` in a captured segment, the grid too only then); in
+        the others a sphere beyond :data:`STALE_AT` of the skin stops the step (the host then rebuilds the
+        list and redoes it)."""
         m, s = self.model, self.state_arrays
         # step k of the segment is the clock's step + k (the clock advances at the end); the first places the
         # spheres and walls, each later one gets them from the integration of the step before
-        launch_spheres_from_bodies(m, s, self.dt, 0.25 * self.skin, math.inf, 0, in_step=True)
+        launch_spheres_from_bodies(m, s, self.dt, REBUILD_AT * self.skin, math.inf, 0, in_step=True)
         if captured and self.grid_on_demand:
             wp.capture_if(s.neighbors.rebuild, on_true=launch_rebuild, model=m, state=s, grid=self.grid,
                           cell_size=self.cell_size, skin=self.skin)
@@ -404,7 +425,8 @@ class Simulation:
         for k in range(length):
             launch_sphere_contacts(m, s, self.dt, self.overlap_limit, k)
             launch_integrate_bodies(m, s, self.dt, self.max_speed, self.wall_margin, self.body_block, k,
-                                    next_spheres=k + 1 < length, soon=0.25 * self.skin, late=0.45 * self.skin)
+                                    next_spheres=k + 1 < length, soon=REBUILD_AT * self.skin,
+                                    late=STALE_AT * self.skin)
         launch_advance_clock(s, length)
 
     def _settle(self, launched: int) -> None:

@@ -23,7 +23,7 @@ from .shapes import hollow_stem
 from .timestep import rayleigh_time_step
 from .walls import Cylinder, Plane
 
-__all__ = ["MEASURED_ANGLE", "SIMULATED_OPTIMUM_ANGLE", "STEEL", "STEM_DENSITY", "STUDY_OPTIMUM", "stiffest_rayleigh_step",
+__all__ = ["BBD_COEFFICIENTS", "MEASURED_ANGLE", "SIMULATED_OPTIMUM_ANGLE", "STEEL", "STEM_DENSITY", "STUDY_OPTIMUM", "stiffest_rayleigh_step",
            "STUDY_SPACE", "ParameterSpace", "settling_bed_scene", "study_scene"]
 
 
@@ -148,9 +148,10 @@ STUDY_SPACE = ParameterSpace({
 MEASURED_ANGLE = 30.82
 #: The mean angle of the study's three verification simulations at its optimum, degrees.
 SIMULATED_OPTIMUM_ANGLE = 30.66
-#: The study's optimum for :data:`MEASURED_ANGLE`: its three Box-Behnken factors (A, B, C in its Tables 5-7).
-STUDY_OPTIMUM = MappingProxyType({"stem_stem_static_friction": 0.27, "stem_stem_rolling_friction": 0.07,
-                                  "stem_steel_rolling_friction": 0.26})
+#: The study's three significant factors (its Table 4), in the order of its Box-Behnken factors A, B, C (Tables 5-7).
+BBD_COEFFICIENTS = ("stem_stem_static_friction", "stem_stem_rolling_friction", "stem_steel_rolling_friction")
+#: The study's optimum for :data:`MEASURED_ANGLE`: its three Box-Behnken factors (:data:`BBD_COEFFICIENTS`).
+STUDY_OPTIMUM = MappingProxyType(dict(zip(BBD_COEFFICIENTS, (0.27, 0.07, 0.26))))
 
 STEM_DENSITY = 758.0
 STEEL = Material(poisson=0.30, shear_modulus=7.9e10, density=7800.0)

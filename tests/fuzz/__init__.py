@@ -28,11 +28,13 @@ Modules: :mod:`fuzz.outcomes` (the classes, the records, running and classifying
 calls need), :mod:`fuzz.catalogue_engine` (materials, shapes, walls, factories, the scene),
 :mod:`fuzz.catalogue_simulation` (the simulation, its methods, the measurement) and
 :mod:`fuzz.catalogue_runs` (the scenario functions, the envs and the CLI, cut short by stubs where a
-run would start).
+run would start) and :mod:`fuzz.catalogue_commands` (preset variants and the command lines' outputs,
+limits and overrides).
 """
 
 from __future__ import annotations
 
+from .catalogue_commands import command_entries
 from .catalogue_engine import model_entries
 from .catalogue_runs import fake_results, run_entries
 from .catalogue_simulation import simulation_entries
@@ -45,4 +47,4 @@ __all__ = ["BAD", "CLASSES", "GOOD", "Arg", "Case", "Entry", "Outcome", "catalog
 
 def catalogue() -> list[Entry]:
     """Every entry point with its arguments' specifications, in the table's order."""
-    return model_entries() + simulation_entries() + run_entries()
+    return model_entries() + simulation_entries() + run_entries() + command_entries()

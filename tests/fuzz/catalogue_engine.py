@@ -14,7 +14,7 @@ import warpdem as wd
 
 from .fixtures import fixtures
 from .outcomes import Arg, Entry, kwargs_call
-from .strategies import (COORD, INT32, LENGTH, as_array, as_float, as_int, flags, int_ok, ints, is_bool, junk,
+from .strategies import (ANGULAR_SPEED, COORD, INT32, LENGTH, SPEED, as_array, as_float, as_int, flags, int_ok, ints, is_bool, junk,
                          real_ok, reals, row_arrays, rows_ok, vec_ok, vectors)
 
 __all__ = ["model_entries"]
@@ -193,7 +193,7 @@ def _factory_entries() -> list[Entry]:
         "rate": Arg(lambda: reals(0, math.inf, lo_open=True), lambda v: real_ok(v, 0, math.inf, lo_open=True)),
         "count": Arg(lambda: ints(1, INT32, sample_hi=1000), lambda v: int_ok(v, 1, INT32)),
         "start_time": Arg(lambda: reals(0, math.inf), lambda v: real_ok(v, 0)),
-        "velocity": Arg(vectors, lambda v: vec_ok(v, 3)),
+        "velocity": Arg(vectors, lambda v: vec_ok(v, 3, SPEED)),
         "seed": Arg(lambda: ints(0, None), lambda v: int_ok(v, 0)),
         "max_attempts": Arg(lambda: ints(1, 10**6, sample_hi=1000), lambda v: int_ok(v, 1, 10**6)),
     })]
@@ -217,11 +217,13 @@ def _scene_entries() -> list[Entry]:
         a = rows_ok(v, 4, rows=2)
         return a is not None and bool(np.all(np.abs(np.linalg.norm(a, axis=1) - 1.0) <= 1e-3))
 
-    def vel_ok(v):
-        if v is None:
-            return True
-        a = rows_ok(v, 3)
-        return a is not None and len(a) in (1, 2)
+    def vel_ok(limit):
+        def ok(v):
+            if v is None:
+                return True
+            a = rows_ok(v, 3, limit)
+            return a is not None and len(a) in (1, 2)
+        return ok
 
     unit_q = st.lists(st.lists(st.floats(-1, 1), min_size=4, max_size=4), min_size=1, max_size=3).map(
         lambda r: np.array(r) / np.maximum(np.linalg.norm(np.array(r), axis=1, keepdims=True), 1e-3))
@@ -253,7 +255,7 @@ def _scene_entries() -> list[Entry]:
             "geometry": Arg(lambda: st.one_of(st.just(wd.Cylinder()), st.just(wd.Plate()), st.just(fixtures().box), junk),
                             lambda v: isinstance(v, (wd.Plane, wd.Cylinder, wd.Plate)), ("wall geometry",)),
             "material": Arg(lambda: names, known),
-            "velocity": Arg(vectors, vec_ok),
+            "velocity": Arg(vectors, lambda v: vec_ok(v, 3, SPEED)),
             "start_time": Arg(times, wall_time_ok("start_time")),
             "stop_time": Arg(times, wall_time_ok("stop_time"), ("start_time",)),
         }),
@@ -263,8 +265,8 @@ def _scene_entries() -> list[Entry]:
             "material": Arg(lambda: names, known),
             "positions": Arg(lambda: row_arrays(3, 0.1), lambda v: rows_ok(v, 3, COORD) is not None),
             "orientations": Arg(lambda: st.one_of(st.none(), unit_q, row_arrays(4)), quats_ok),
-            "velocities": Arg(lambda: st.one_of(st.none(), row_arrays(3)), vel_ok),
-            "angular_velocities": Arg(lambda: st.one_of(st.none(), row_arrays(3)), vel_ok),
+            "velocities": Arg(lambda: st.one_of(st.none(), row_arrays(3)), vel_ok(SPEED)),
+            "angular_velocities": Arg(lambda: st.one_of(st.none(), row_arrays(3)), vel_ok(ANGULAR_SPEED)),
         }),
         Entry("Scene.add_factory", scene_call("add_factory", lambda: dict(factory=fixtures().factory())), {
             "factory": Arg(lambda: st.one_of(st.just(fixtures().factory()),

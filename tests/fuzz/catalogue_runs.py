@@ -8,6 +8,7 @@ from __future__ import annotations
 import importlib
 import math
 import os
+from pathlib import Path
 from types import SimpleNamespace
 from unittest import mock
 
@@ -107,6 +108,17 @@ def _scenario_entries() -> list[Entry]:
     ]
 
 
+def _folder_ok(v) -> bool:
+    """None, or a folder path (str or path-like) that exists or can be made, relative to the current folder."""
+    if v is None:
+        return True
+    if isinstance(v, bytes) or not isinstance(v, (str, os.PathLike)) or not os.fspath(v):
+        return False
+    path = Path(os.path.abspath(os.fspath(v)))
+    existing = next(p for p in (path, *path.parents) if p.exists())
+    return existing.is_dir() and not str(existing).startswith(("/proc", "/sys")) and os.access(existing, os.W_OK)
+
+
 def fake_results(params, seeds):
     """The envs' ``_run`` stub: one pile result of 30 deg per parameter set, without simulating."""
     return [SimpleNamespace(angle=30.0, spread=1.0, sector_angles=[30.0, 30.0], pile_height=0.01, pile_radius=0.02,
@@ -189,6 +201,13 @@ def _env_entries() -> list[Entry]:
             "render_mode": Arg(lambda: st.one_of(st.sampled_from([None, "human", ""]), junk), lambda v: v is None),
             "num_envs": Arg(lambda: ints(1, 1 << 20, sample_hi=64), lambda v: int_ok(v, 1, 1 << 20)),
             "target_angle": Arg(lambda: reals(0, 90), lambda v: real_ok(v, 0, 90)),
+            "replicates": Arg(lambda: ints(1, 1 << 19, sample_hi=8), lambda v: int_ok(v, 1, 1 << 19)),  # 2 envs
+            "rolling_arm": Arg(lambda: st.one_of(st.none(), choices(["body", "sphere"])),
+                               lambda v: v is None or (isinstance(v, str) and v in ("body", "sphere"))),
+            "wall_limit": Arg(lambda: st.one_of(st.none(), reals(0, math.inf, lo_open=True), st.just(math.inf)),
+                              lambda v: v is None or real_ok(v, 0, MAX_TIME, lo_open=True, inf_ok=True)),
+            "checkpoint_dir": Arg(lambda: st.one_of(st.none(), st.sampled_from(
+                ["ck", "a/b/c", "", "/proc/ck", "/etc/passwd/ck", str(fixtures().tmp)]), junk), _folder_ok),
         }),
         Entry("env.step (single)", step_single, {"action": Arg(lambda: actions(1), action_ok(1))}),
         Entry("env.step (vector, 2 envs)", step_vec, {"actions": Arg(lambda: actions(2), action_ok(2), ("action",))}),

@@ -17,6 +17,8 @@ from .fixtures import fixtures
 
 LENGTH = (1e-9, 1e6)  # the engine's range of lengths, m
 COORD = 1e6  # the largest coordinate, m
+SPEED = 1e6  # the largest velocity component, m/s
+ANGULAR_SPEED = 1e9  # the largest angular velocity component, rad/s
 INT32 = 2**31 - 1
 
 

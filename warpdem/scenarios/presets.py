@@ -3,16 +3,22 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 from typing import ClassVar
 
-from .._checks import real_in
-from ..materials import ROLLING_ARMS
+from .._checks import LENGTH_RANGE, SPEED_LIMIT, boolean, integer, real_in, sequence
+from ..materials import MODULUS_RANGE, ROLLING_ARMS
 from ..measure import METHODS
 
-__all__ = ["CATCH_DEPTH", "PLATE_THICKNESS", "PRESETS", "REPEATABILITY", "Preset", "preset_variant"]
+__all__ = ["CATCH_DEPTH", "PLATE_THICKNESS", "PRESETS", "REPEATABILITY", "Preset", "preset_variant", "resolve_preset"]
 
+#: the fields that are lengths (m, in :data:`~warpdem._checks.LENGTH_RANGE`) and speeds (m/s, at most
+#: :data:`~warpdem._checks.SPEED_LIMIT`; ``fill_velocity`` may be 0)
+_LENGTHS = ("stem_outer_diameter", "stem_wall_thickness", "stem_length", "tube_radius", "tube_height", "tube_thickness",
+            "fill_height", "fill_radius", "fill_slab")
+_SPEEDS = ("lift_speed", "rest_speed", "fill_velocity")
 #: s: the latest ``Preset.settle_until`` accepted
 MAX_SETTLE_UNTIL = 1e4
 #: m: the largest ``Preset.floor_radius`` accepted
@@ -93,19 +99,62 @@ class Preset:
             if kind.startswith("int"):
                 if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                     raise ValueError(f"{f.name} must be an integer >= 1, got {v!r}")
-            elif f.name == "fill_velocity":
-                real_in(f.name, v, 0.0, 1e6, low_open=False, high_open=False, unit="m/s")
+            elif f.name in _LENGTHS:  # the walls' and the factory's sizes
+                real_in(f.name, v, *LENGTH_RANGE, low_open=False, high_open=False, unit="m")
+            elif f.name in _SPEEDS:
+                real_in(f.name, v, 0.0, SPEED_LIMIT, low_open=f.name != "fill_velocity", high_open=False, unit="m/s")
             else:
                 real_in(f.name, v, 0.0, 1e12, low_open=True, high_open=False)
-        if self.measure_method not in METHODS:
+        if not isinstance(self.measure_method, str) or self.measure_method not in METHODS:
             raise ValueError(f"measure_method must be one of {', '.join(METHODS)}, got {self.measure_method!r}")
-        if self.rolling_arm not in ROLLING_ARMS:
+        if not isinstance(self.rolling_arm, str) or self.rolling_arm not in ROLLING_ARMS:
             raise ValueError(f"rolling_arm must be one of {', '.join(ROLLING_ARMS)}, got {self.rolling_arm!r}")
         if self.settle_until is not None:
             real_in("settle_until", self.settle_until, 0.0, MAX_SETTLE_UNTIL, low_open=True, high_open=False, unit="s")
         if self.floor_radius is not None:  # the tube stands on the plate
             real_in("floor_radius", self.floor_radius, self.tube_radius + self.tube_thickness, MAX_FLOOR_RADIUS,
                     low_open=False, high_open=False, unit="m")
+        self._check_run()
+
+    def _check_run(self) -> None:
+        """What a run of this preset would refuse later, refused now and named by the preset's field: the
+        stem template, the stems it makes, the time step and the steps it gives, the measurement."""
+        from ..factory import _MAX_SPHERES
+        from ..measure import MAX_SECTORS
+        from ..shapes import hollow_stem
+        from ..simulation import MAX_RAYLEIGH_FRACTION
+        from ..state import MAX_STEPS
+        from ..study import STUDY_SPACE, stiffest_rayleigh_step
+
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"name must be a non-empty string, got {self.name!r}")
+        if self.demonstration is not None and not isinstance(self.demonstration, str):
+            raise ValueError(f"demonstration must be a string or None, got {self.demonstration!r}")
+        boolean("stem_stagger", self.stem_stagger)
+        try:
+            stem = hollow_stem(self.stem_outer_diameter, self.stem_wall_thickness, self.stem_length,
+                               rings=self.stem_rings, spheres_per_ring=self.stem_spheres_per_ring, stagger=self.stem_stagger)
+        except ValueError as e:  # named by hollow_stem's arguments, which are these fields less their stem_
+            fields = r"\b(outer_diameter|wall_thickness|length|rings|spheres_per_ring|stagger)\b"
+            raise ValueError("stem template: " + re.sub(fields, r"stem_\1", str(e))) from None
+        integer("stems", self.stems, 1, _MAX_SPHERES // stem.sphere_count)
+        shear = STUDY_SPACE.ranges["stem_shear_modulus"]
+        real_in("stiffness_scale", self.stiffness_scale, MODULUS_RANGE[0] / shear[0], MODULUS_RANGE[1] / shear[1],
+                low_open=False, high_open=False)
+        real_in("rayleigh_fraction", self.rayleigh_fraction, 0.0, MAX_RAYLEIGH_FRACTION, low_open=True, high_open=False)
+        dt = self.rayleigh_fraction * stiffest_rayleigh_step(float(stem.radii.min()), self.stiffness_scale)
+        total = self.fill_time_limit + self.lift_time_limit + self.settle_time_limit
+        if self.settle_until is not None:
+            total = max(self.fill_time_limit + self.lift_time_limit, self.settle_until)
+        if total / dt > MAX_STEPS:
+            raise ValueError(f"the time limits (fill_time_limit + lift_time_limit + settle_time_limit, or settle_until: "
+                             f"{total:g} s) at the preset's step of {dt:.3g} s (rayleigh_fraction {self.rayleigh_fraction:g} "
+                             f"of the stem's Rayleigh step at stiffness_scale {self.stiffness_scale:g}) would take "
+                             f"{total / dt:.3g} steps, more than {MAX_STEPS}")
+        real_in("check_period", self.check_period, 0.0, total, low_open=True, high_open=False, unit="s")
+        integer("measure_sectors", self.measure_sectors, 1, MAX_SECTORS)
+        integer("measure_min_points", self.measure_min_points, 2)  # a line needs two points
+        real_in("measure_bin_width", self.measure_bin_width, *LENGTH_RANGE, low_open=False, high_open=False, unit="m")
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -138,20 +187,29 @@ def _parse_field(field: dataclasses.Field, text: str):
                          f"{' or none' if optional else ''}, got {text!r}") from None
 
 
+def resolve_preset(preset: str | Preset) -> Preset:
+    """``preset`` itself if it is a :class:`Preset`, else the preset of :data:`PRESETS` it names;
+    ValueError naming the presets otherwise."""
+    if isinstance(preset, Preset):
+        return preset
+    if not isinstance(preset, str) or preset not in PRESETS:
+        raise ValueError(f"preset must be one of {', '.join(PRESETS)} or a Preset, got {preset!r}")
+    return PRESETS[preset]
+
+
 def preset_variant(preset: str | Preset, overrides: Iterable[str]) -> Preset:
     """The preset (a name of :data:`PRESETS` or a :class:`Preset`) with ``overrides`` ("FIELD=VALUE",
     each value read by the field's type: ``stems=250``, ``stem_stagger=false``, ``stem_rings=none``)
-    applied and named after them, e.g. ``paper[stiffness_scale=0.1]``. The stem template is built
-    once, so a template the overrides make impossible is refused here."""
-    if isinstance(preset, str) and preset not in PRESETS:
-        raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {preset!r}")
-    if not isinstance(preset, (str, Preset)):
-        raise ValueError(f"preset must be a preset name or a Preset, got {preset!r}")
-    pr = PRESETS[preset] if isinstance(preset, str) else preset
+    applied and named after them, e.g. ``paper[stiffness_scale=0.1]``. Every check a run of the
+    variant would make is made here (:class:`Preset`), each naming its field."""
+    overrides = sequence("overrides", overrides, "a list of FIELD=VALUE strings")
+    pr = resolve_preset(preset)
     fields = {f.name: f for f in dataclasses.fields(pr) if f.name != "name"}
     changes = {}
     for item in overrides:
-        key, sep, value = str(item).partition("=")
+        if not isinstance(item, str):
+            raise ValueError(f"an override is a FIELD=VALUE string, got {item!r}")
+        key, sep, value = item.partition("=")
         key = key.strip()
         if not sep or key not in fields:
             raise ValueError(f"an override is FIELD=VALUE with FIELD a preset field ({', '.join(fields)}), "
@@ -165,13 +223,10 @@ def preset_variant(preset: str | Preset, overrides: Iterable[str]) -> Preset:
     # a variant of a variant joins its bracket: tiny[stems=10] + rolling_arm=sphere is tiny[stems=10,rolling_arm=sphere],
     # the name (and so the run key) that both overrides at once give
     name = f"{pr.name[:-1]},{label}]" if pr.name.endswith("]") and "[" in pr.name else f"{pr.name}[{label}]"
-    variant = dataclasses.replace(pr, name=name, **changes)
-    from .cylinder_lift import stem_template
     try:
-        stem_template(variant)
+        return dataclasses.replace(pr, name=name, **changes)
     except ValueError as e:
-        raise ValueError(f"preset {variant.name}: its stem template cannot be built: {e}") from None
-    return variant
+        raise ValueError(f"preset {name}: {e}") from None
 
 
 PRESETS = {
