@@ -57,7 +57,7 @@ def test_bad_actions_and_arguments_are_refused():
         vec.step(vec.action_space.sample())
     with pytest.raises(ValueError, match=r"preset must be one of paper, quick, tiny or a Preset, got 'huge'"):
         CylinderLiftVectorEnv(1, preset="huge", device=DEVICE)
-    with pytest.raises(ValueError, match=r"wall_limit must lie in \(0, 1e\+200\] s, got -1"):
+    with pytest.raises(ValueError, match=r"wall_limit must lie in \(0, 1e\+200\] s \(or math.inf: never\), got -1"):
         _make(wall_limit=-1)
     with pytest.raises(ValueError, match="checkpoint_dir must be a folder path, got 3"):
         _make(checkpoint_dir=3)

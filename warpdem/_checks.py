@@ -112,7 +112,10 @@ def time_or_never(name: str, value, low: float = 0.0, *, low_open: bool = False)
     x = _scalar(name, value, "a time in s (a real number, or math.inf for never)")
     if x == math.inf:
         return math.inf
-    return real_in(name, x, low, MAX_TIME, low_open=low_open, high_open=False, unit="s")
+    try:
+        return real_in(name, x, low, MAX_TIME, low_open=low_open, high_open=False, unit="s")
+    except ValueError as e:  # the range's message, with "never" beside it
+        raise ValueError(str(e).replace(" s, got ", " s (or math.inf: never), got ", 1)) from None
 
 
 def integer(name: str, value, low: int | None = None, high: int | None = None) -> int:
