@@ -217,21 +217,27 @@ def name_string(name: str, value) -> str:
 
 
 def output_path(name: str, value, *, allow_spawn: bool = False):
-    """A path to write (str or os.PathLike) whose directory exists and is writable; with ``allow_spawn``
-    the string "spawn" is accepted as it is. Returns ``value`` unchanged."""
+    """A path to write (str or os.PathLike): not empty, not a folder, in a folder that exists and takes a
+    new file (tried); with ``allow_spawn`` the string "spawn" is accepted as it is. Returns ``value``
+    unchanged."""
     if allow_spawn and isinstance(value, str) and value == "spawn":
         return value
     if isinstance(value, bytes) or not isinstance(value, (str, os.PathLike)):
         alternative = ' or "spawn"' if allow_spawn else ""
         raise ValueError(f"{name} must be a file path{alternative}, got {_show(value)}")
     path = os.fspath(value)
-    if not path or os.path.isdir(path):
-        raise ValueError(f"{name} must be a file path, got {_show(value)}")
-    folder = os.path.dirname(os.path.abspath(path))
+    if not path.strip():
+        raise ValueError(f"{name} needs a file path, got {path!r}")
+    path = os.path.expanduser(path)
+    if os.path.isdir(path):
+        raise ValueError(f"{name} {value} is a folder, not a file")
+    folder = os.path.dirname(os.path.realpath(path))
     if not os.path.isdir(folder):
-        raise ValueError(f"{name}: the directory {folder!r} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise ValueError(f"{name}: the directory {folder!r} is not writable")
+        raise ValueError(f"{name} {value}: the folder {folder} does not exist")
+    try:  # tried, not asked (os.access says yes to root, and to /proc)
+        tempfile.NamedTemporaryFile(dir=folder, prefix=".warpdem-check-").close()
+    except OSError as e:
+        raise ValueError(f"{name} {value}: cannot write in {folder} ({e.strerror})") from None
     return value
 
 

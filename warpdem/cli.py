@@ -19,7 +19,6 @@ import argparse
 import json
 import math
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -139,20 +138,13 @@ def device_arg(text: str) -> str:
 
 def writable(option: str, path, prog: str = "warpdem pile") -> None:
     """SystemExit naming ``option`` (of the command ``prog``) unless ``path`` names a file that can be
-    written: not empty, not a folder, in a folder that exists and takes a new file (checked before any work)."""
-    if path is None or str(path).strip() == "":
-        raise SystemExit(f"{prog}: {option} needs a file path, got {str(path)!r}")
-    target = Path(path).expanduser()
-    if target.is_dir():
-        raise SystemExit(f"{prog}: {option} {path} is a folder, not a file")
-    folder = target.resolve().parent
-    if not folder.is_dir():
-        raise SystemExit(f"{prog}: {option} {path}: the folder {folder} does not exist")
+    written (:func:`warpdem._checks.output_path`; checked before any work)."""
+    from ._checks import output_path
+
     try:
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".warpdem-check-"):
-            pass
-    except OSError as e:
-        raise SystemExit(f"{prog}: {option} {path}: cannot write in {folder} ({e.strerror})") from None
+        output_path(option, "" if path is None else path)
+    except ValueError as e:
+        raise SystemExit(f"{prog}: {e}") from None
 
 
 def distinct_outputs(prog: str, **paths) -> None:

@@ -21,7 +21,8 @@ __all__ = ["Box", "Disc", "Factory", "FactoryReport", "MAX_ATTEMPTS", "random_qu
 
 #: most random poses tried per body at each try
 MAX_ATTEMPTS = 1_000_000
-_MAX_SPHERES = 2**31 - 1  # sphere indices are int32 on the device
+#: the most spheres a batch can hold: sphere indices are int32 on the device
+MAX_SPHERES = 2**31 - 1
 
 
 @dataclass(frozen=True)
@@ -108,7 +109,7 @@ class Factory:
         if not isinstance(self.region, (Box, Disc)):
             raise ValueError(f"region must be a warpdem.Box or warpdem.Disc, got {type(self.region).__name__}")
         object.__setattr__(self, "rate", real_in("rate", self.rate, 0.0, math.inf, low_open=True, high_open=True))
-        most = _MAX_SPHERES // self.shape.sphere_count
+        most = MAX_SPHERES // self.shape.sphere_count
         object.__setattr__(self, "count", integer("count", self.count, 1, most))
         object.__setattr__(self, "start_time", real_in("start_time", self.start_time, 0.0, math.inf, low_open=False,
                                                        high_open=True))

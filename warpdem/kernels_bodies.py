@@ -364,14 +364,15 @@ def activate_bodies(
 
 
 def launch_spheres_from_bodies(model: Model, state: State, dt: float, soon: float, late: float,
-                               segment_step: int = 0, in_step: bool = False) -> None:
+                               segment_step: int = 0, in_step: bool = False, walls_only: bool = False) -> None:
     """Wall poses at the state's step plus ``segment_step`` (time step ``dt``, s), then sphere poses and
     velocities from the bodies; a sphere beyond ``soon`` (m) from the list's build asks for a rebuild,
     beyond ``late`` (m) it stops the step (see :func:`spheres_from_bodies`). ``in_step``: launched as a
-    step's first kernel (nothing done once the status is raised), else by the host, whatever the status."""
+    step's first kernel (nothing done once the status is raised), else by the host, whatever the status.
+    ``walls_only``: one thread a wall (the first spheres, as many, are placed too: the same values)."""
     m, s = model, state
     nl = s.neighbors
-    dim = max(m.num_spheres, m.num_walls)
+    dim = m.num_walls if walls_only else max(m.num_spheres, m.num_walls)
     if dim == 0:
         return
     wp.launch(spheres_from_bodies, dim=dim, device=m.device,

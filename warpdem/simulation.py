@@ -270,7 +270,9 @@ class Simulation:
         """Every wall's reference point now (m), (all walls, 3), world by world in one copy
         (``model.world_wall_start_host`` says where each world's start). The walls are first brought to
         now (a segment's last step leaves them at its own pose, as it places no next step)."""
-        self._update_spheres()
+        with wp.ScopedDevice(self.device):  # the walls only: one thread a wall, not a launch over every sphere
+            launch_spheres_from_bodies(self.model, self.state_arrays, self.dt, REBUILD_AT * self.skin, math.inf,
+                                       walls_only=True)
         return self.state_arrays.wall_origin.numpy().copy()
 
     def state_dict(self) -> dict:

@@ -27,7 +27,7 @@ from ..progress import Progress
 from ..scene import Scene
 from ..shapes import hollow_stem
 from ..simulation import Simulation
-from ..study import STUDY_SPACE, stiffest_rayleigh_step, study_scene
+from ..study import STUDY_SPACE, study_scene
 from ..walls import Cylinder, Plane, Plate
 from .outcomes import DRIFT_WINDOW, PileResult, WorldOutcomes, pile_of
 from .phases import MEASURE, START_LIFT, STOP_LIFT, Observation, WorldPhases
@@ -246,15 +246,13 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
     wall0 = time.perf_counter()
     # one step for the preset, whatever the coefficients: a world's run does not depend on its batch
     stem = stem_template(pr)  # once: its mass properties are the costly part of a scene
-    dt = pr.rayleigh_fraction * stiffest_rayleigh_step(float(stem.radii.min()), pr.stiffness_scale)
-    sim = Simulation([build_scene(pr, p, s, stem) for p, s in zip(full, seed_list)], device=device, dt=dt)
+    sim = Simulation([build_scene(pr, p, s, stem) for p, s in zip(full, seed_list)], device=device,
+                     dt=pr.time_step(stem))
     device_name = str(sim.device.alias)
     rest_energy = 0.5 * float(sim.state(0).masses[0]) * pr.rest_speed ** 2  # a stem at the rest speed, J
     worlds = [WorldPhases(i, pr, rest_energy, clearance=pr.stem_outer_diameter) for i in range(len(full))]
     outcomes = WorldOutcomes(pr)
-    limit = pr.fill_time_limit + pr.lift_time_limit + pr.settle_time_limit
-    if pr.settle_until is not None:
-        limit = max(pr.fill_time_limit + pr.lift_time_limit, pr.settle_until)
+    limit = pr.time_limit
     bar = Progress(limit, enabled=progress)
     recorder = None if log is None else _Recorder(log, log_world, pr, full[log_world], seed_list[log_world],
                                                   device_name)

@@ -10,7 +10,12 @@ from typing import ClassVar
 
 from .._checks import LENGTH_RANGE, SPEED_LIMIT, boolean, integer, real_in, sequence
 from ..materials import MODULUS_RANGE, ROLLING_ARMS
-from ..measure import METHODS
+from ..factory import MAX_SPHERES
+from ..measure import MAX_SECTORS, METHODS
+from ..shapes import hollow_stem
+from ..simulation import MAX_RAYLEIGH_FRACTION
+from ..state import MAX_STEPS
+from ..study import STUDY_SPACE, stiffest_rayleigh_step
 
 __all__ = ["CATCH_DEPTH", "PLATE_THICKNESS", "PRESETS", "REPEATABILITY", "Preset", "preset_variant", "resolve_preset"]
 
@@ -119,13 +124,6 @@ class Preset:
     def _check_run(self) -> None:
         """What a run of this preset would refuse later, refused now and named by the preset's field: the
         stem template, the stems it makes, the time step and the steps it gives, the measurement."""
-        from ..factory import _MAX_SPHERES
-        from ..measure import MAX_SECTORS
-        from ..shapes import hollow_stem
-        from ..simulation import MAX_RAYLEIGH_FRACTION
-        from ..state import MAX_STEPS
-        from ..study import STUDY_SPACE, stiffest_rayleigh_step
-
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"name must be a non-empty string, got {self.name!r}")
         if self.demonstration is not None and not isinstance(self.demonstration, str):
@@ -137,15 +135,12 @@ class Preset:
         except ValueError as e:  # named by hollow_stem's arguments, which are these fields less their stem_
             fields = r"\b(outer_diameter|wall_thickness|length|rings|spheres_per_ring|stagger)\b"
             raise ValueError("stem template: " + re.sub(fields, r"stem_\1", str(e))) from None
-        integer("stems", self.stems, 1, _MAX_SPHERES // stem.sphere_count)
+        integer("stems", self.stems, 1, MAX_SPHERES // stem.sphere_count)
         shear = STUDY_SPACE.ranges["stem_shear_modulus"]
         real_in("stiffness_scale", self.stiffness_scale, MODULUS_RANGE[0] / shear[0], MODULUS_RANGE[1] / shear[1],
                 low_open=False, high_open=False)
         real_in("rayleigh_fraction", self.rayleigh_fraction, 0.0, MAX_RAYLEIGH_FRACTION, low_open=True, high_open=False)
-        dt = self.rayleigh_fraction * stiffest_rayleigh_step(float(stem.radii.min()), self.stiffness_scale)
-        total = self.fill_time_limit + self.lift_time_limit + self.settle_time_limit
-        if self.settle_until is not None:
-            total = max(self.fill_time_limit + self.lift_time_limit, self.settle_until)
+        dt, total = self.time_step(stem), self.time_limit
         if total / dt > MAX_STEPS:
             raise ValueError(f"the time limits (fill_time_limit + lift_time_limit + settle_time_limit, or settle_until: "
                              f"{total:g} s) at the preset's step of {dt:.3g} s (rayleigh_fraction {self.rayleigh_fraction:g} "
@@ -155,6 +150,18 @@ class Preset:
         integer("measure_sectors", self.measure_sectors, 1, MAX_SECTORS)
         integer("measure_min_points", self.measure_min_points, 2)  # a line needs two points
         real_in("measure_bin_width", self.measure_bin_width, *LENGTH_RANGE, low_open=False, high_open=False, unit="m")
+
+    def time_step(self, stem) -> float:
+        """The run's time step (s) with the preset's template ``stem``: ``rayleigh_fraction`` of the Rayleigh
+        step of the stiffest stem the study's ranges allow, so a world's run never depends on its batch."""
+        return self.rayleigh_fraction * stiffest_rayleigh_step(float(stem.radii.min()), self.stiffness_scale)
+
+    @property
+    def time_limit(self) -> float:
+        """The longest a run may last (s of simulated time): the phases' limits, or ``settle_until``."""
+        if self.settle_until is not None:
+            return max(self.fill_time_limit + self.lift_time_limit, self.settle_until)
+        return self.fill_time_limit + self.lift_time_limit + self.settle_time_limit
 
     def to_dict(self) -> dict:
         d = asdict(self)
