@@ -234,11 +234,18 @@ def output_path(name: str, value, *, allow_spawn: bool = False):
     folder = os.path.dirname(os.path.realpath(path))
     if not os.path.isdir(folder):
         raise ValueError(f"{name} {value}: the folder {folder} does not exist")
-    try:  # tried, not asked (os.access says yes to root, and to /proc)
-        tempfile.NamedTemporaryFile(dir=folder, prefix=".warpdem-check-").close()
-    except OSError as e:
-        raise ValueError(f"{name} {value}: cannot write in {folder} ({e.strerror})") from None
+    _try(lambda: tempfile.NamedTemporaryFile(dir=folder, prefix=".warpdem-check-").close(),
+         f"{name} {value}: cannot write in {folder}")
     return value
+
+
+def _try(make, refusal: str) -> None:
+    """Make (and drop) a file or folder with ``make``; ValueError ``refusal`` with the reason if the system
+    refuses: tried, not asked (os.access says yes to root, and to /proc)."""
+    try:
+        make()
+    except OSError as e:
+        raise ValueError(f"{refusal} ({e.strerror})") from None
 
 
 def output_folder(name: str, value):
@@ -252,10 +259,8 @@ def output_folder(name: str, value):
         existing = os.path.dirname(existing)
     if not os.path.isdir(existing):
         raise ValueError(f"{name}: {existing!r} is a file, not a folder")
-    try:  # tried, not asked (os.access says yes to root, and to /proc)
-        tempfile.TemporaryDirectory(dir=existing, prefix=".warpdem-check-").cleanup()
-    except OSError as e:
-        raise ValueError(f"{name}: cannot create a folder in {existing!r} ({e.strerror})") from None
+    _try(lambda: tempfile.TemporaryDirectory(dir=existing, prefix=".warpdem-check-").cleanup(),
+         f"{name}: cannot create a folder in {existing!r}")
     return value
 
 
