@@ -187,7 +187,8 @@ def main(argv=None) -> int:
     touching = int(np.count_nonzero(np.linalg.norm(x[i] - x[j], axis=1) < r[i] + r[j]))
     fullest = int(np.bincount(i, minlength=spheres).max()) if len(i) else 0
     print(f"contacts: {len(i) / spheres:.2f} listed neighbours and {touching / spheres:.3f} touching per sphere "
-          f"at the end; fullest row {fullest} of {sim.contact_capacity} slots")
+          f"at the end; fullest row {fullest} of {sim.contact_capacity} slots; "
+          f"{sim.active_spheres / spheres:.1%} of the spheres active (computed by the contact kernel)")
     bed = bed_contacts(sim)
     free = bed["touching_nothing"] / bed["stems"]
     print(f"bed: {bed['touching_a_stem']}/{bed['stems']} stems touch another stem, {bed['touching_a_wall']} a wall, "

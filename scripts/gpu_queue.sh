@@ -7,13 +7,15 @@
 #   bash scripts/gpu_queue.sh BUDGET TASK...                      # only these tasks, in this order
 #
 # The default order puts first what the session can least do without: the GPU tests, then the paper
-# optimum's two pieces (issue 12), then issue 13's one-world figures, the 16-world grid check and the
-# middle's pieces. The bb256 lines time blocks of 256 threads a body in integrate_bodies, the skin50 lines
-# this tree at the skin of 0.5 smallest radii it had before 0.25 became the default (as the baseline tree runs). The benches
-# lay their bed once (g1lay, g16lay) and time a fresh copy of it for each
-# line: this tree and the baseline tree (g1base, g16base), with the grid every segment (on demand it fails on CUDA),
-# where one came in .base (`git archive COMMIT warpdem scripts | tar -x -C .base`,
-# carried; docs/gpu_plan.md names the commit). Name tasks after BUDGET to run only those, in that order.
+# optimum's first piece (issue 12), issue 13's one-world lines, the optimum's second piece, one paper world
+# alone, the 16-world lines and the middle's pieces; last the bb256 lines (blocks of 256 threads a body in
+# integrate_bodies) and the skin50 lines (this tree at the skin of 0.5 smallest radii it had before 0.25
+# became the default, as the baseline tree runs). The benches lay their bed once (g1lay, g16lay) and time a
+# fresh copy of it for each line: this tree (g1off, g16off), the tree before the latest kernel change
+# (g1prev, g16prev, where one came in .prev) and the baseline tree (g1base, g16base, where one came in
+# .base), with the grid every segment (on demand it fails on CUDA). Each of .base and .prev is
+# `git archive COMMIT warpdem scripts | tar -x -C DIR`, carried; docs/gpu_plan.md names the commits. Name
+# tasks after BUDGET to run only those, in that order.
 #
 # A task that is done leaves a mark in $HOME/done; a noise budget that pauses at its wall-time limit
 # continues from its checkpoint in $HOME at the next call on the same machine, and its checkpoint and
@@ -24,19 +26,24 @@
 # come back a call).
 set -u
 export PYTHONUNBUFFERED=1 PYTHONPATH=$HOME/.warp-site:$PWD
-T0=$(date +%s); BUDGET=${1:-540}; D=$HOME/done; RES=$HOME/res; BASE=${BASE:-$PWD/.base}
+T0=$(date +%s); BUDGET=${1:-540}; D=$HOME/done; RES=$HOME/res; BASE=${BASE:-$PWD/.base}; PREV=${PREV:-$PWD/.prev}
 RESUME=${RESUME:-$PWD/.resume}; mkdir -p $D $RES
 # the baseline tree is carried in the first call only: keep a copy in $HOME for the later calls
 if [ -d $BASE/warpdem ]; then rm -rf $HOME/base && cp -r $BASE $HOME/base; fi; BASE=$HOME/base
+# the tree before the latest kernel change (.prev, carried like .base) for the g1prev and g16prev lines
+if [ -d $PREV/warpdem ]; then rm -rf $HOME/prev && cp -r $PREV $HOME/prev; fi; PREV=$HOME/prev
 # the tree's sources by content (the device's copy of .git may be older than its files: 838152b was shown
 # for 4cc8d68 on 2026-12-19); here `cat warpdem/*.py warpdem/scenarios/*.py | sha256sum` at a commit matches it
 { nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader; date -u
   echo "warpdem sources sha256 $(cat warpdem/*.py warpdem/scenarios/*.py | sha256sum | cut -c1-16)"; } >> $OUT/times.txt
 left() { echo $(( BUDGET - ($(date +%s) - T0) )); }
 log() { echo "$(date -u +%FT%TZ) $*" >> $OUT/times.txt; }
-timed() { # timed NAME SECONDS cmd...: the command's output to $OUT/log.txt, its rc and duration to times.txt
-  local n=$1 s=$2 t=$(date +%s); shift 2; echo "=== $n: $*" >> $OUT/log.txt
-  timeout $s "$@" >> $OUT/log.txt 2>&1; log "$n rc=$? $(( $(date +%s) - t )) s: $*"; }
+timed() { # timed NAME SECONDS cmd...: the command's output to $OUT/log.txt, its rc and duration to times.txt;
+  # returns the command's rc
+  local n=$1 s=$2 t=$(date +%s) rc; shift 2; echo "=== $n: $*" >> $OUT/log.txt
+  timeout $s "$@" >> $OUT/log.txt 2>&1; rc=$?; log "$n rc=$rc $(( $(date +%s) - t )) s: $*"; return $rc; }
+failed() { # failed NAME: a test task failed; the queue stops, since the rest would run code that fails its tests
+  log "$1 failed: the queue stops here (the next call runs it again)"; return 1; }
 unpack() { # unpack NAME: a paused piece's checkpoint and profiles carried from an earlier machine, if any
   local n=$1; [ -e $HOME/$n.npz ] && return 0
   if ls $RESUME/$n.paused.tar.part-* > /dev/null 2>&1; then cat $RESUME/$n.paused.tar.part-* > $RES/$n.paused.tar
@@ -59,30 +66,35 @@ nb() { # nb NAME POINT SEED REPLICATES: a paper noise budget piece, profiled, ch
     --wall-limit $(( l - 40 )) --out $RES/$n.json --piles $RES/${n}_piles.npz
   [ -e $RES/$n.json ] || { pack_paused $n; return 1; }
   touch $D/$n; tar -C $RES -cf $OUT/$n.tar $(cd $RES && ls $n.json ${n}_piles.npz prof_$n.*); }
-use_base() { # use_base: point py (the tree's root) and pp (its PYTHONPATH) of the caller at $BASE (1 if none came)
-  [ -d $BASE/warpdem ] || return 1; py=$BASE; pp=$HOME/.warp-site:$BASE; }
+use_base() { # use_base [TREE]: point py (the tree's root) and pp (its PYTHONPATH) of the caller at TREE
+  # (default $BASE; 1 if none came)
+  local t=${1:-$BASE}; [ -d $t/warpdem ] || return 1; py=$t; pp=$HOME/.warp-site:$t; }
 lay() { # lay NAME SECONDS BED args...: the benches' bed, laid once (20,000 steps) into $HOME/BED.npz, by the
   # baseline tree where one came (its checkpoint format is one both trees read)
   local n=$1 s=$2 bed=$3 py=$PWD pp=$PYTHONPATH; shift 3; [ -e $D/$n ] && return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
   use_base || true
   PYTHONPATH=$pp timed $n $s python $py/scripts/bench.py --device cuda --stems 500 --steps 10 --checkpoint $HOME/$bed.npz "$@"
   [ -e $HOME/$bed.npz ] || log "$n: no bed was laid"; touch $D/$n; }
-bench() { # bench NAME SECONDS BED this|base args...: one bench line of this tree or the baseline tree in $BASE,
-  # from a fresh copy of the laid bed, so that every line times the same bed
+bench() { # bench NAME SECONDS BED this|base|prev args...: one bench line of this tree, the baseline tree in
+  # $BASE or the previous tree in $PREV, from a fresh copy of the laid bed, so that every line times the same bed
   local n=$1 s=$2 bed=$3 tree=$4 py=$PWD pp=$PYTHONPATH; shift 4; [ -e $D/$n ] && return 0
   if [ $tree = base ] && ! use_base; then log "$n: no baseline tree in $BASE"; touch $D/$n; return 0; fi
+  if [ $tree = prev ] && ! use_base $PREV; then log "$n: no previous tree in $PREV"; touch $D/$n; return 0; fi
   [ -e $HOME/$bed.npz ] || { log "$n: no bed $bed to time"; touch $D/$n; return 0; }
   [ $(left) -lt $(( s + 5 )) ] && return 1
   cp $HOME/$bed.npz $HOME/run_$bed.npz
   PYTHONPATH=$pp timed $n $s python $py/scripts/bench.py --device cuda --stems 500 --checkpoint $HOME/run_$bed.npz "$@"
   touch $D/$n; }
 gputests() {
-  [ -e $D/gputests ] && return 0; [ $(left) -lt 160 ] && return 1
-  WARPDEM_TEST_DEVICE=cuda timed gputests 150 python -m pytest -q -x tests/test_normal_contact.py tests/test_friction.py \
-    tests/test_bodies_and_batches.py tests/test_wall_prefilter.py tests/test_checkpoint.py; touch $D/gputests; }
+  [ -e $D/gputests ] && return 0; [ $(left) -lt 190 ] && return 1
+  WARPDEM_TEST_DEVICE=cuda timed gputests 180 python -m pytest -q -x tests/test_normal_contact.py tests/test_friction.py \
+    tests/test_bodies_and_batches.py tests/test_wall_prefilter.py tests/test_active_spheres.py tests/test_checkpoint.py \
+    || { failed gputests; return 1; }
+  touch $D/gputests; }
 gpuquick() { # the step's own tests only (fused placement, failures), for a short lease
   [ -e $D/gpuquick ] && return 0; [ $(left) -lt 100 ] && return 1
-  WARPDEM_TEST_DEVICE=cuda timed gpuquick 90 python -m pytest -q -x tests/test_bodies_and_batches.py tests/test_bad_input.py
+  WARPDEM_TEST_DEVICE=cuda timed gpuquick 90 python -m pytest -q -x tests/test_bodies_and_batches.py tests/test_active_spheres.py \
+    tests/test_bad_input.py || { failed gpuquick; return 1; }
   touch $D/gpuquick; }
 task() { # task NAME: one task of the queue (1 when it did not finish)
   case $1 in
@@ -90,11 +102,13 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     g1lay) lay g1lay 150 bed1 ;;
     g1off) bench g1off 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off ;;
     g1base) bench g1base 60 bed1 base --steps 4000 --warmup 1000 --grid-on-demand off ;;
+    g1prev) bench g1prev 60 bed1 prev --steps 4000 --warmup 1000 --grid-on-demand off ;;
     g1bb256) bench g1bb256 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --body-block 256 ;;
     g1skin50) bench g1skin50 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --skin 0.5 ;;
     g16lay) lay g16lay 150 bed16 --worlds 16 ;;
     g16off) bench g16off 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off ;;
     g16base) bench g16base 90 bed16 base --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off ;;
+    g16prev) bench g16prev 90 bed16 prev --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off ;;
     g16bb256) bench g16bb256 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --body-block 256 ;;
     g16skin50) bench g16skin50 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --skin 0.5 ;;
     gputests) gputests ;;
@@ -106,7 +120,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests opt_s0 opt_s4 g1lay g1off g1base g1bb256 g1skin50 one_s0 g16lay g16off g16base g16bb256 g16skin50 mid_s0 mid_s4}
+ORDER=${*:-gputests opt_s0 g1lay g1off g1prev g1base opt_s4 one_s0 g16lay g16off g16prev g16base mid_s0 mid_s4 g1bb256 g1skin50 g16bb256 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

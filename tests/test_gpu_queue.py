@@ -26,12 +26,13 @@ for ((i = 0; i < ${#args[@]}; i++)); do
   esac
 done
 echo "$* [PYTHONPATH=$PYTHONPATH] [checkpoint=$ck]" >> "$CALLS"
+[[ "$*" == *pytest* ]] && [ -n "${FAIL_TESTS:-}" ] && exit 1
 [ -n "${PAUSE:-}" ] && echo "paused: stand-in"
 exit 0
 """
 
-TASKS = ["gputests", "opt_s0", "opt_s4", "g1lay", "g1off", "g1base", "g1bb256", "g1skin50", "one_s0", "g16lay", "g16off",
-         "g16base", "g16bb256", "g16skin50", "mid_s0", "mid_s4"]
+TASKS = ["gputests", "opt_s0", "g1lay", "g1off", "g1prev", "g1base", "opt_s4", "one_s0", "g16lay", "g16off", "g16prev",
+         "g16base", "mid_s0", "mid_s4", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
 PIECES = ["opt_s0", "opt_s4", "one_s0", "mid_s0", "mid_s4"]
 
 
@@ -44,21 +45,25 @@ def queue(tmp_path):
         (bin_dir / name).write_text(text)
         (bin_dir / name).chmod(stat.S_IRWXU)
 
-    base = tmp_path / "base"
+    base, prev = tmp_path / "base", tmp_path / "prev"
     (base / "warpdem").mkdir(parents=True)
+    (prev / "warpdem").mkdir(parents=True)
 
-    def run(budget, *tasks, pause=False, with_base=True, home_dir=None, resume=None, big=False):
+    def run(budget, *tasks, pause=False, with_base=True, home_dir=None, resume=None, big=False, fail_tests=False):
         out = tmp_path / f"out{len(list(tmp_path.glob('out*')))}"
         out.mkdir()
         calls = out / "calls.txt"
         h = home if home_dir is None else home_dir
         h.mkdir(exist_ok=True)
         env = dict(os.environ, HOME=str(h), OUT=str(out), CALLS=str(calls), PATH=f"{bin_dir}:{os.environ['PATH']}",
-                   BASE=str(base if with_base else tmp_path / "none"), RESUME=str(resume or tmp_path / "no_resume"))
+                   BASE=str(base if with_base else tmp_path / "none"), PREV=str(prev if with_base else tmp_path / "none"),
+                   RESUME=str(resume or tmp_path / "no_resume"))
         if big:
             env["BIG"] = "1"
         if pause:
             env["PAUSE"] = "1"
+        if fail_tests:
+            env["FAIL_TESTS"] = "1"
         subprocess.run(["bash", str(QUEUE), str(budget), *tasks], cwd=ROOT, env=env, check=True, capture_output=True, timeout=60)
         lines = calls.read_text().splitlines() if calls.exists() else []
         return out, lines, sorted(p.name for p in (h / "done").iterdir())
@@ -79,27 +84,30 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     out, calls, done = queue(600)
     assert done == sorted(TASKS)
     benches = [c for c in calls if "bench.py" in c]
-    assert len(benches) == 10 and all("--device cuda" in c for c in benches)
+    assert len(benches) == 12 and all("--device cuda" in c for c in benches)
 
     def tree(c):  # which tree's bench.py ran, and which package was first on its path
         script, path = c.split()[0], c.split("PYTHONPATH=")[1].split("]")[0]
-        base = script.endswith("/base/scripts/bench.py")
-        assert base == path.endswith("/base"), c  # the script's own package
-        return "base" if base else "this"
+        for name in ("base", "prev"):
+            if script.endswith(f"/{name}/scripts/bench.py"):
+                assert path.endswith(f"/{name}"), c  # the script's own package
+                return name
+        return "this"
 
-    lay1, off1, base1, bb1, skin1, lay16, off16, base16, bb16, skin16 = benches
-    # each bed is laid once, by the baseline tree (whose checkpoint format both trees read) ...
+    lay1, off1, prev1, base1, lay16, off16, prev16, base16, bb1, skin1, bb16, skin16 = benches
+    # each bed is laid once, by the baseline tree (whose checkpoint format every tree reads) ...
     assert [tree(c) for c in (lay1, lay16)] == ["base", "base"] and "--steps 10 " in lay1
     assert "/home/bed1.npz " in lay1 and "--worlds 16" in lay16 and "/home/bed16.npz " in lay16
-    # ... and every line times a fresh copy of it: the same bed for this tree and the baseline
-    assert [tree(c) for c in (off1, base1, bb1, skin1, off16, base16, bb16, skin16)] == ["this", "base", "this", "this"] * 2
-    for c in (off1, base1, bb1, skin1):
+    # ... and every line times a fresh copy of it: the same bed for this tree, the previous one and the baseline
+    assert [tree(c) for c in (off1, prev1, base1, bb1, skin1, off16, prev16, base16, bb16, skin16)] \
+        == ["this", "prev", "base", "this", "this"] * 2
+    for c in (off1, prev1, base1, bb1, skin1):
         assert "/home/run_bed1.npz " in c and "--steps 4000 --warmup 1000" in c and "[checkpoint=bed by " in c
         assert c.split("[checkpoint=")[1].startswith("bed by " + lay1.split(" [")[0])  # the laid bed, not an earlier line's
-    for c in (off16, base16, bb16, skin16):
+    for c in (off16, prev16, base16, bb16, skin16):
         assert "--worlds 16" in c and "/home/run_bed16.npz " in c
         assert c.split("[checkpoint=")[1].startswith("bed by " + lay16.split(" [")[0])
-    assert all("--grid-on-demand off" in c for c in (off1, base1, bb1, skin1, off16, base16, bb16, skin16))
+    assert all("--grid-on-demand off" in c for c in (off1, prev1, base1, bb1, skin1, off16, prev16, base16, bb16, skin16))
     assert "--body-block 256" in bb1 and "--body-block 256" in bb16 and "--body-block" not in off1 + off16
     assert "--skin 0.5" in skin1 and "--skin 0.5" in skin16 and "--skin" not in off1 + off16
     order = [t for t in (_task(c) for c in calls) if t]
@@ -124,6 +132,16 @@ def test_a_paused_piece_stops_the_queue_and_runs_again_next_call(queue):
     assert [_task(c) for c in calls][0] == "opt_s0" and "opt_s0" in done
     with tarfile.open(out / "opt_s0.tar") as tar:  # the profiles of both legs
         assert sum(n.startswith("prof_opt_s0.") for n in tar.getnames()) == 2
+
+
+def test_failing_gpu_tests_stop_the_queue_before_any_run(queue):
+    out, calls, done = queue(600, fail_tests=True)
+    assert done == [] and len(calls) == 1 and _task(calls[0]) == "gputests"
+    assert "gputests failed: the queue stops" in (out / "times.txt").read_text()
+    out, calls, done = queue(600, "gpuquick", "g1lay", fail_tests=True)
+    assert done == [] and len(calls) == 1
+    _, calls, done = queue(600, "gputests", "one_s0")  # passing now, the queue goes on
+    assert done == ["gputests", "one_s0"]
 
 
 def test_a_piece_starts_only_with_time_for_it(queue):

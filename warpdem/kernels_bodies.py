@@ -58,6 +58,12 @@ def moved_since_build(xs: wp.vec3d, x_ref: wp.vec3d, q_ref: wp.quatd, local: wp.
     return wp.length(xs - (x_ref + wp.quat_rotate(q_ref, local)))
 
 
+@wp.func
+def wall_moved(w: wp.int32, origin: wp.array(dtype=wp.vec3d), origin_ref: wp.array(dtype=wp.vec3d)):
+    """How far (m) wall ``w``'s stored pose has moved from where the list's last build saw it."""
+    return wp.length(origin[w] - origin_ref[w])
+
+
 @wp.kernel
 def spheres_from_bodies(
     status: wp.array(dtype=wp.int32),
@@ -77,6 +83,7 @@ def spheres_from_bodies(
     in_step: wp.int32,
     dt: wp.float64,
     motion: WallMotion,
+    wall_origin_ref: wp.array(dtype=wp.vec3d),
     sphere_x: wp.array(dtype=wp.vec3d),
     sphere_v: wp.array(dtype=wp.vec3f),
     rebuild: wp.array(dtype=wp.int32),
@@ -98,13 +105,20 @@ def spheres_from_bodies(
     step stops with STALE_NEIGHBORS and the host rebuilds the list and redoes it. A sphere is measured
     only where its body's ``body_moved`` bound (m, :func:`moved_bound`) exceeds ``soon``: elsewhere no
     sphere of the body can have moved that far, so the test would find nothing, and a settled bed's
-    step skips it for nearly every sphere."""
+    step skips it for nearly every sphere. A wall that has moved farther than ``soon`` or ``late`` from
+    its pose at the build does the same (the list's active spheres are those near the walls as they were,
+    :func:`kernels_neighbors.list_active`)."""
     s = wp.tid()
     if in_step != 0 and status[0] != OK:  # after a failed step the walls stay at its pose, the clock at its step
         return
     now = step[0] + segment_step
     if s < wall_origin.shape[0]:
         move_wall(s, now, dt, motion, wall_origin, wall_velocity)
+        travel = wall_moved(s, wall_origin, wall_origin_ref)
+        if travel > soon:
+            rebuild[0] = 1
+            if travel > late:
+                raise_status(status, STALE_NEIGHBORS, 0, now, s)
     if s >= sphere_body.shape[0]:
         return
     b = sphere_body[s]
@@ -176,6 +190,7 @@ def integrate_bodies(
     wall_margin: wp.float64,
     body_x_ref: wp.array(dtype=wp.vec3d),
     body_q_ref: wp.array(dtype=wp.quatd),
+    wall_origin_ref: wp.array(dtype=wp.vec3d),
     next_spheres: wp.int32,
     sphere_local: wp.array(dtype=wp.vec3d),
     soon: wp.float64,
@@ -209,7 +224,8 @@ def integrate_bodies(
     With ``next_spheres`` set, the kernel also does the next step's first work, which
     :func:`spheres_from_bodies` does at a segment's start: block 0 moves the walls to the next step,
     and each block's threads place the body's spheres at the new pose (the same arithmetic, so the same
-    bits) with the rebuild test against ``soon`` and ``late`` (m); a sphere beyond ``late`` sets
+    bits) with the rebuild test against ``soon`` and ``late`` (m), block 0 that of the walls; a sphere or
+    wall beyond ``late`` sets
     ``stale``, and the next step's contacts then stop with STALE_NEIGHBORS (raised here, the status
     would keep other blocks of this step from committing their bodies). The wall test reads the walls'
     poses at this step from their motion (:func:`kernels_walls.wall_origin_at`), since block 0 is moving
@@ -230,6 +246,11 @@ def integrate_bodies(
         k = lane
         while k < wall_origin.shape[0]:
             move_wall(k, now + 1, dt, motion, wall_origin, wall_velocity)
+            travel = wall_moved(k, wall_origin, wall_origin_ref)
+            if travel > soon:
+                rebuild[0] = 1
+                if travel > late:
+                    stale[0] = 1
             k += wp.block_dim()
     if body_active[b] == 0:  # the same for the whole block, and fixed during the launch
         return
@@ -378,7 +399,8 @@ def launch_spheres_from_bodies(model: Model, state: State, dt: float, soon: floa
     wp.launch(spheres_from_bodies, dim=dim, device=m.device,
               inputs=[s.status, s.body_x, s.body_q, s.body_v, s.body_w, m.sphere_body, m.sphere_local,
                       nl.body_x_ref, nl.body_q_ref, nl.body_moved, wp.float64(soon), wp.float64(late), s.step,
-                      wp.int32(segment_step), wp.int32(1 if in_step else 0), wp.float64(dt), wall_motion(m, s)],
+                      wp.int32(segment_step), wp.int32(1 if in_step else 0), wp.float64(dt), wall_motion(m, s),
+                      s.wall_origin_ref],
               outputs=[s.sphere_x, s.sphere_v, nl.rebuild, s.wall_origin, s.wall_velocity])
 
 
@@ -395,7 +417,7 @@ def launch_integrate_bodies(model: Model, state: State, dt: float, max_speed: fl
         s.status, s.step, wp.int32(segment_step), wp.float64(dt), wp.float64(max_speed), m.body_sphere_start,
         m.body_world, m.body_local, s.body_active, m.body_mass, m.body_inertia, m.body_extent, m.world_gravity,
         s.sphere_force, s.sphere_torque, s.sphere_rolling, m.world_wall_start, m.wall_shape, wall_motion(m, s),
-        wp.float64(wall_margin), nl.body_x_ref, nl.body_q_ref,
+        wp.float64(wall_margin), nl.body_x_ref, nl.body_q_ref, s.wall_origin_ref,
         wp.int32(1 if next_spheres else 0), m.sphere_local, wp.float64(soon), wp.float64(late),
     ], outputs=[s.body_x, s.body_q, s.body_v, s.body_w, s.body_wall_mask, nl.body_moved, s.sphere_x, s.sphere_v,
                 nl.rebuild, s.stale, s.wall_origin, s.wall_velocity])
@@ -423,3 +445,4 @@ def launch_activate_bodies(model: Model, state: State, ids, coms, quats, velocit
         model.body_sphere_start, model.body_world,
     ], outputs=[state.body_x, state.body_q, state.body_v, state.body_w, state.body_active, state.sphere_group,
                 state.body_wall_mask, state.neighbors.body_moved])
+    state.neighbors.rebuild.fill_(1)  # the list and its active spheres include them before their first step

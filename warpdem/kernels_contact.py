@@ -1,6 +1,8 @@
-"""Contact forces: one thread per sphere, in sphere order (a body's spheres are consecutive, so a
-warp's threads mostly share one body: its pose, its wall mask and its partners' neighbourhood),
-gathering the forces of its sphere and wall contacts.
+"""Contact forces: one thread per active sphere of the neighbour list (``kernels_neighbors.list_active``:
+the spheres with a listed neighbour or near a wall at the list's build, in sphere order on the CPU, in
+runs of a body's spheres on CUDA, so a warp's threads mostly share one body: its pose, its wall mask and
+its partners' neighbourhood), gathering the forces of its sphere and wall contacts. The other spheres
+touch nothing until the next build; their zeros were written by the build.
 
 A sphere's candidate partners and their tangential displacements are its row of the neighbour
 list (``kernels_neighbors``), updated in place: no thread writes another's data and no atomics
@@ -93,28 +95,35 @@ def sphere_contacts(
     nbr: wp.array3d(dtype=wp.int32),
     spring: wp.array3d(dtype=wp.vec3f),
     wall_spring: wp.array2d(dtype=wp.vec3f),
+    active: wp.array2d(dtype=wp.int32),
+    active_count: wp.array(dtype=wp.int32),
     # outputs
     sphere_force: wp.array(dtype=wp.vec3f),
     sphere_torque: wp.array(dtype=wp.vec3f),
     sphere_rolling: wp.array(dtype=wp.float32),
     wall_work: wp.array(dtype=wp.float64),
 ):
-    i = wp.tid()
-    # every load that depends only on i first, so that they are in flight together (a chain of loads
-    # behind early returns waits on each in turn)
+    t = wp.tid()
     running = status[0]
     outran = stale[0]
-    b_i = sphere_body[i]
     p = current[0]
+    if outran != 0:  # the step before placed a sphere beyond 0.45 skin: this step stops, to be redone
+        if t == 0 and running == OK:
+            raise_status(status, STALE_NEIGHBORS, 0, step[0] + segment_step, 0)
+        return
+    # thread t computes the live copy's t-th active sphere (list_active: the others touch nothing and hold
+    # zeros until the next build)
+    if running != OK or t >= active_count[p]:
+        return
+    i = active[p, t]
+    # every load that depends only on i first, so that they are in flight together (a chain of loads
+    # behind early returns waits on each in turn)
+    b_i = sphere_body[i]
     world = sphere_world[i]
     x_i = sphere_x[i]
     r_i = sphere_radius[i]
     listed = count[p, i]
-    if outran != 0:  # the step before placed a sphere beyond 0.45 skin: this step stops, to be redone
-        if i == 0 and running == OK:
-            raise_status(status, STALE_NEIGHBORS, 0, step[0] + segment_step, 0)
-        return
-    if running != OK or body_active[b_i] == 0:
+    if body_active[b_i] == 0:
         return
     wall_first = world_wall_start[world]
     wall_end = world_wall_start[world + 1]
@@ -215,7 +224,8 @@ def placement_overlaps(
 
 def launch_sphere_contacts(model: Model, state: State, dt: float, overlap_limit: float, segment_step: int = 0) -> None:
     """Every sphere's contact force, torque and rolling moment of the step (the state's step plus
-    ``segment_step``)."""
+    ``segment_step``): one thread per sphere, of which the first ``active_count`` compute the list's
+    active spheres (the others hold zeros since the build)."""
     m, s = model, state
     nl = s.neighbors
     wp.launch(sphere_contacts, dim=m.num_spheres, device=m.device, inputs=[
@@ -224,7 +234,7 @@ def launch_sphere_contacts(model: Model, state: State, dt: float, overlap_limit:
         s.body_x, s.body_w, m.body_mass, m.body_local, s.body_active, s.body_wall_mask,
         m.pair_e_star, m.pair_g_star, m.pair_beta, m.pair_mu_s, m.pair_mu_r, m.pair_rolling_arm,
         m.world_wall_start, m.wall_shape, s.wall_origin, s.wall_velocity, m.wall_material,
-        nl.current, nl.count, nl.nbr, nl.spring, nl.wall_spring,
+        nl.current, nl.count, nl.nbr, nl.spring, nl.wall_spring, nl.active, nl.active_count,
     ], outputs=[s.sphere_force, s.sphere_torque, s.sphere_rolling, s.wall_work])
 
 

@@ -31,12 +31,13 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 from .kernels_status import CONTACT_OVERFLOW, OK, raise_status
+from .kernels_walls import WallShape, wall_distance
 
 if TYPE_CHECKING:
     from .model import Model
     from .state import State
 
-__all__ = ["build_neighbors", "finish_build", "grid_points", "launch_build_grid", "launch_rebuild"]
+__all__ = ["ACTIVE_BLOCK", "build_neighbors", "finish_build", "grid_points", "launch_build_grid", "launch_rebuild", "list_active"]
 
 
 @wp.func
@@ -127,15 +128,97 @@ def build_neighbors(
         raise_status(status, CONTACT_OVERFLOW, sphere_world[i], step[0], body_local[b_i])
 
 
+#: threads of a block of :func:`list_active` on CUDA (one on the CPU): a block appends its active spheres
+#: with one atomic, in sphere order
+ACTIVE_BLOCK = 256
+
+
+@wp.kernel
+def list_active(
+    status: wp.array(dtype=wp.int32),
+    current: wp.array(dtype=wp.int32),
+    rebuild: wp.array(dtype=wp.int32),
+    skin: float,
+    count: wp.array2d(dtype=wp.int32),
+    sphere_x: wp.array(dtype=wp.vec3d),
+    sphere_radius: wp.array(dtype=wp.float32),
+    sphere_world: wp.array(dtype=wp.int32),
+    world_wall_start: wp.array(dtype=wp.int32),
+    wall_shape: wp.array(dtype=WallShape),
+    wall_origin: wp.array(dtype=wp.vec3d),
+    active: wp.array2d(dtype=wp.int32),
+    active_count: wp.array(dtype=wp.int32),
+    wall_origin_ref: wp.array(dtype=wp.vec3d),
+    wall_spring: wp.array2d(dtype=wp.vec3f),
+    sphere_force: wp.array(dtype=wp.vec3f),
+    sphere_torque: wp.array(dtype=wp.vec3f),
+    sphere_rolling: wp.array(dtype=wp.float32),
+):
+    """After a successful build (``rebuild[0]`` raised, the status clear): the spheres of the new copy
+    1 - current[0] that the contact kernel must compute until the next build, appended to its ``active``
+    row, and each wall's pose at the build into ``wall_origin_ref``. Thread t of the launch (block-major)
+    looks at sphere t and wall t; a block's active spheres go in in sphere order at an offset that one
+    atomic per block reserves (blocks of one thread on the CPU, where blocks run in turn: the whole row is
+    then in sphere order).
+
+    A sphere is active if its row lists a neighbour or if it lies within ``skin`` (m) of a wall of its
+    world: r + skin - gap > 0, the contact kernel's test r - gap > 0 for touching with the skin added
+    (with skin 0 the same test). Until the next build no sphere moves 0.45 skin and no wall 0.45 skin
+    from where the build saw them (a farther one stops the step, which the host redoes after a rebuild),
+    so an inactive sphere touches nothing: the contact kernel would write it a zero force, torque and
+    rolling moment and zero wall displacements, and this kernel writes them once instead. So the results
+    are those of computing every sphere, to the bit (each sphere's sums are its own thread's, in its own
+    order)."""
+    block, lane = wp.tid()
+    if status[0] != OK or rebuild[0] == 0:  # the same for the whole launch
+        return
+    t = block * wp.block_dim() + lane
+    if t < wall_origin.shape[0]:
+        wall_origin_ref[t] = wall_origin[t]
+    new = 1 - current[0]
+    on = wp.int32(0)
+    if t < sphere_x.shape[0]:
+        world = sphere_world[t]
+        first = world_wall_start[world]
+        end = world_wall_start[world + 1]
+        if count[new, t] > 0:
+            on = 1
+        else:
+            x = sphere_x[t]
+            reach = sphere_radius[t] + skin
+            for wall in range(first, end):
+                _n, gap = wall_distance(wall_shape[wall], x, wall_origin[wall])
+                if reach - gap > 0.0:
+                    on = 1
+        if on == 0:
+            sphere_force[t] = wp.vec3f(0.0, 0.0, 0.0)
+            sphere_torque[t] = wp.vec3f(0.0, 0.0, 0.0)
+            sphere_rolling[t] = 0.0
+            for wall in range(first, end):
+                wall_spring[t, wall - first] = wp.vec3f(0.0, 0.0, 0.0)
+    flags = wp.tile(on)
+    offset = wp.untile(wp.tile_scan_exclusive(flags))
+    total = wp.tile_sum(flags)[0]
+    reserved = wp.int32(0)
+    if lane == 0 and total > 0:
+        reserved = wp.atomic_add(active_count, new, total)
+    start = wp.tile_sum(wp.tile(reserved))[0]  # thread 0's offset, to every thread of the block
+    if on != 0:
+        active[new, start + offset] = t
+
+
 @wp.kernel
 def finish_build(status: wp.array(dtype=wp.int32), current: wp.array(dtype=wp.int32),
-                 rebuild: wp.array(dtype=wp.int32), builds: wp.array(dtype=wp.int32)):
+                 rebuild: wp.array(dtype=wp.int32), builds: wp.array(dtype=wp.int32),
+                 active_count: wp.array(dtype=wp.int32)):
     """Make the new copy live and clear the rebuild flag, unless the build failed (then the old copy
-    stays live and the flag stays up, so the redone step builds again)."""
+    stays live and the flag stays up, so the redone step builds again); empty the copy that is not live,
+    for the next build's active spheres."""
     if status[0] == OK and rebuild[0] != 0:
         current[0] = 1 - current[0]
         rebuild[0] = 0
         builds[0] = builds[0] + 1
+    active_count[1 - current[0]] = 0
 
 
 @wp.kernel
@@ -156,7 +239,7 @@ def launch_build_grid(model: Model, state: State, grid: wp.HashGrid, cell_size: 
 
 def launch_rebuild(model: Model, state: State, grid: wp.HashGrid, cell_size: float, skin: float) -> None:
     """The grid on the current spheres, then, if the device asks for it, the other copy of the
-    neighbour list from it (pairs closer than ``skin``, m)."""
+    neighbour list from it (pairs closer than ``skin``, m) with its active spheres."""
     m, s = model, state
     nl = s.neighbors
     launch_build_grid(m, s, grid, cell_size)
@@ -165,4 +248,12 @@ def launch_rebuild(model: Model, state: State, grid: wp.HashGrid, cell_size: flo
         s.sphere_x, s.sphere_x32, m.sphere_radius, m.sphere_body, m.sphere_world, m.body_local, s.body_active,
         s.body_x, s.body_q,
     ], outputs=[nl.count, nl.nbr, nl.spring, nl.body_x_ref, nl.body_q_ref, nl.body_moved, s.needed])
-    wp.launch(finish_build, dim=1, device=m.device, inputs=[s.status, nl.current], outputs=[nl.rebuild, nl.builds])
+    block = ACTIVE_BLOCK if wp.get_device(m.device).is_cuda else 1
+    wp.launch_tiled(list_active, dim=[-(-max(m.num_spheres, m.num_walls) // block)], block_dim=block,
+                    device=m.device, inputs=[
+        s.status, nl.current, nl.rebuild, float(skin), nl.count, s.sphere_x, m.sphere_radius, m.sphere_world,
+        m.world_wall_start, m.wall_shape, s.wall_origin,
+    ], outputs=[nl.active, nl.active_count, s.wall_origin_ref, nl.wall_spring, s.sphere_force, s.sphere_torque,
+                s.sphere_rolling])
+    wp.launch(finish_build, dim=1, device=m.device, inputs=[s.status, nl.current],
+              outputs=[nl.rebuild, nl.builds, nl.active_count])

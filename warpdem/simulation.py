@@ -217,6 +217,13 @@ class Simulation:
         """Neighbour-list builds so far (a diagnostic of the skin: fewer builds, longer rows)."""
         return int(self.state_arrays.neighbors.builds.numpy()[0])
 
+    @property
+    def active_spheres(self) -> int:
+        """Spheres the contact kernel computes until the next list build (those with a listed neighbour or
+        near a wall at the last build; all of them before the first): a diagnostic of the list's reach."""
+        nl = self.state_arrays.neighbors
+        return int(nl.active_count.numpy()[int(nl.current.numpy()[0])])
+
     def step(self, n: int = 1) -> None:
         """Advance every world by ``n`` steps of ``dt`` (an integer >= 0: 2.5 is refused, not truncated;
         at most 2^31 - 1 steps in all)."""

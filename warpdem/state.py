@@ -37,7 +37,12 @@ class NeighborList:
     56 B a body instead of 24 B a sphere; ``body_moved`` (f64, B): a bound on how far the body's spheres
     are from there (m; infinite where not known), below which the test skips them (kernels_bodies);
     ``builds`` (i32, 1): builds so far; ``wall_spring``
-    (vec3f, S x walls): tangential displacement of each (sphere, wall of its world) contact, m.
+    (vec3f, S x walls): tangential displacement of each (sphere, wall of its world) contact, m;
+    ``active`` (i32, 2 x S) and ``active_count`` (i32, 2): for each copy, the spheres the contact kernel
+    computes (those with a listed neighbour or within the skin of a wall of their world at the build,
+    in sphere order on the CPU; every other sphere's force, torque, rolling moment and wall displacements
+    are zero until the next build, :func:`kernels_neighbors.list_active`). Where no build has listed them
+    (a new or restored list) every sphere is active.
     """
 
     def __init__(self, num_spheres: int, num_bodies: int, capacity: int, num_walls: int, device):
@@ -51,6 +56,18 @@ class NeighborList:
         self.body_q_ref = wp.zeros(num_bodies, dtype=wp.quatd, device=device)
         self.body_moved = wp.full(num_bodies, np.inf, dtype=wp.float64, device=device)
         self.wall_spring = wp.zeros((num_spheres, num_walls), dtype=wp.vec3f, device=device)
+        self.active = wp.zeros((2, num_spheres), dtype=wp.int32, device=device)
+        self.active_count = wp.zeros(2, dtype=wp.int32, device=device)
+        self.activate_all()
+
+    def activate_all(self) -> None:
+        """Every sphere active in copy 0 (the contact kernel computes them all), none listed in copy 1: what
+        a list that no build has written must hold, since it cannot say which spheres are free."""
+        s = self.nbr.shape[2]
+        active = np.zeros((2, s), dtype=np.int32)
+        active[0] = np.arange(s, dtype=np.int32)
+        self.active.assign(active)
+        self.active_count.assign(np.array([s, 0], dtype=np.int32))
 
     @property
     def capacity(self) -> int:
@@ -87,6 +104,7 @@ class NeighborList:
         self.current.zero_()
         self.rebuild.fill_(1)
         self.body_moved.fill_(np.inf)  # the poses may be others than the last build's
+        self.activate_all()
 
     def resized(self, capacity: int) -> "NeighborList":
         """A copy with ``capacity`` slots per row holding the same live entries, a rebuild pending."""
@@ -123,6 +141,9 @@ class State:
         self.neighbors = NeighborList(n, model.num_bodies, capacity, model.max_walls_per_world, d)
         self.wall_origin = wp.array(model.wall_origin0.numpy(), dtype=wp.vec3d, device=d)
         self.wall_velocity = wp.zeros(model.num_walls, dtype=wp.vec3f, device=d)
+        # each wall's pose at the last list build (m): a wall that has moved a quarter of the skin since asks for
+        # a rebuild, as a sphere does (kernels_bodies.wall_moved), so that the list's active spheres stay valid
+        self.wall_origin_ref = wp.array(model.wall_origin0.numpy(), dtype=wp.vec3d, device=d)
         self.wall_start = wp.array(model.wall_start.numpy(), dtype=wp.float64, device=d)
         self.wall_stop = wp.array(model.wall_stop.numpy(), dtype=wp.float64, device=d)
         self.step = wp.zeros(1, dtype=wp.int32, device=d)
