@@ -25,7 +25,9 @@
 # (every task's output) and a tar of each finished piece's budget, piles and profiles (at most 8 files
 # come back a call).
 set -u
-export PYTHONUNBUFFERED=1 PYTHONPATH=$HOME/.warp-site:$PWD
+# THIS: the tree the tests, pieces and "this" lines run (default this one; THIS=$HOME/prev runs the pieces
+# and lines on the tree before the latest kernel change, should its GPU tests fail)
+THIS=${THIS:-$PWD}; export PYTHONUNBUFFERED=1 PYTHONPATH=$HOME/.warp-site:$THIS
 T0=$(date +%s); BUDGET=${1:-540}; D=$HOME/done; RES=$HOME/res; BASE=${BASE:-$PWD/.base}; PREV=${PREV:-$PWD/.prev}
 RESUME=${RESUME:-$PWD/.resume}; mkdir -p $D $RES
 # the baseline tree is carried in the first call only: keep a copy in $HOME for the later calls
@@ -61,7 +63,7 @@ pack_paused() { # pack_paused NAME: a paused piece's checkpoint and profiles int
 nb() { # nb NAME POINT SEED REPLICATES: a paper noise budget piece, profiled, checkpointed
   local n=$1 p=$2 sd=$3 k=$4 l; [ -e $D/$n ] && return 0; l=$(left); [ $l -lt 240 ] && return 1
   unpack $n
-  timed $n $(( l - 10 )) python -m cProfile -o $RES/prof_$n.$(date +%s%N).pstats scripts/noise_budget.py \
+  timed $n $(( l - 10 )) python -m cProfile -o $RES/prof_$n.$(date +%s%N).pstats $THIS/scripts/noise_budget.py \
     --preset paper --replicates $k --seed $sd --point $p --device cuda --checkpoint $HOME/$n.npz \
     --wall-limit $(( l - 40 )) --out $RES/$n.json --piles $RES/${n}_piles.npz
   [ -e $RES/$n.json ] || { pack_paused $n; return 1; }
@@ -71,13 +73,13 @@ use_base() { # use_base [TREE]: point py (the tree's root) and pp (its PYTHONPAT
   local t=${1:-$BASE}; [ -d $t/warpdem ] || return 1; py=$t; pp=$HOME/.warp-site:$t; }
 lay() { # lay NAME SECONDS BED args...: the benches' bed, laid once (20,000 steps) into $HOME/BED.npz, by the
   # baseline tree where one came (its checkpoint format is one both trees read)
-  local n=$1 s=$2 bed=$3 py=$PWD pp=$PYTHONPATH; shift 3; [ -e $D/$n ] && return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
+  local n=$1 s=$2 bed=$3 py=$THIS pp=$PYTHONPATH; shift 3; [ -e $D/$n ] && return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
   use_base || true
   PYTHONPATH=$pp timed $n $s python $py/scripts/bench.py --device cuda --stems 500 --steps 10 --checkpoint $HOME/$bed.npz "$@"
   [ -e $HOME/$bed.npz ] || log "$n: no bed was laid"; touch $D/$n; }
 bench() { # bench NAME SECONDS BED this|base|prev args...: one bench line of this tree, the baseline tree in
   # $BASE or the previous tree in $PREV, from a fresh copy of the laid bed, so that every line times the same bed
-  local n=$1 s=$2 bed=$3 tree=$4 py=$PWD pp=$PYTHONPATH; shift 4; [ -e $D/$n ] && return 0
+  local n=$1 s=$2 bed=$3 tree=$4 py=$THIS pp=$PYTHONPATH; shift 4; [ -e $D/$n ] && return 0
   if [ $tree = base ] && ! use_base; then log "$n: no baseline tree in $BASE"; touch $D/$n; return 0; fi
   if [ $tree = prev ] && ! use_base $PREV; then log "$n: no previous tree in $PREV"; touch $D/$n; return 0; fi
   [ -e $HOME/$bed.npz ] || { log "$n: no bed $bed to time"; touch $D/$n; return 0; }
