@@ -26,8 +26,9 @@ def _live_active(sim) -> np.ndarray:
 
 
 def _check(sim) -> tuple[int, int]:
-    """Assert the invariant on the state the last step computed its forces from (the spheres and walls as
-    stored: a segment's last step leaves them at its start); returns (active, touching) sphere counts."""
+    """Assert the invariant on the spheres and walls as stored: the active spheres where the last step
+    computed their forces (a segment's last step leaves them at its start), the others where the segment's
+    first step placed them (nothing moves them within a segment); returns (active, touching) sphere counts."""
     m, s = sim.model, sim.state_arrays
     x = s.sphere_x.numpy()
     r = m.sphere_radius.numpy().astype(np.float64)

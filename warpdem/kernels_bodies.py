@@ -184,6 +184,7 @@ def integrate_bodies(
     sphere_force: wp.array(dtype=wp.vec3f),
     sphere_torque: wp.array(dtype=wp.vec3f),
     sphere_rolling: wp.array(dtype=wp.float32),
+    sphere_on: wp.array(dtype=wp.int32),
     world_wall_start: wp.array(dtype=wp.int32),
     wall_shape: wp.array(dtype=WallShape),
     motion: WallMotion,
@@ -223,9 +224,13 @@ def integrate_bodies(
 
     With ``next_spheres`` set, the kernel also does the next step's first work, which
     :func:`spheres_from_bodies` does at a segment's start: block 0 moves the walls to the next step,
-    and each block's threads place the body's spheres at the new pose (the same arithmetic, so the same
-    bits) with the rebuild test against ``soon`` and ``late`` (m), block 0 that of the walls; a sphere or
-    wall beyond ``late`` sets
+    and each block's threads place the body's active spheres (``sphere_on``) at the new pose (the same
+    arithmetic, so the same bits) with the rebuild test against ``soon`` and ``late`` (m), block 0 that of
+    the walls. The other spheres are placed again at the next segment's start: until then nothing reads
+    them (the contact kernel reads active spheres, whose listed partners are active too, and the host places
+    every sphere before it reads any), and the rebuild test measures them where their body may have moved
+    ``soon``. The body's force sums read only its active spheres: the others hold zeros (adding a zero to a
+    sum changes no bit). A sphere or wall beyond ``late`` sets
     ``stale``, and the next step's contacts then stop with STALE_NEIGHBORS (raised here, the status
     would keep other blocks of this step from committing their bodies). The wall test reads the walls'
     poses at this step from their motion (:func:`kernels_walls.wall_origin_at`), since block 0 is moving
@@ -259,10 +264,11 @@ def integrate_bodies(
     end = body_sphere_start[b + 1]
     s = first_sphere + lane
     while s < end:
-        f = sphere_force[s]
-        t = sphere_torque[s]
-        part += vec7d(wp.float64(f[0]), wp.float64(f[1]), wp.float64(f[2]), wp.float64(t[0]), wp.float64(t[1]),
-                      wp.float64(t[2]), wp.float64(sphere_rolling[s]))
+        if sphere_on[s] != 0:  # the others' forces are zeros until the next build: adding them changes no bit
+            f = sphere_force[s]
+            t = sphere_torque[s]
+            part += vec7d(wp.float64(f[0]), wp.float64(f[1]), wp.float64(f[2]), wp.float64(t[0]), wp.float64(t[1]),
+                          wp.float64(t[2]), wp.float64(sphere_rolling[s]))
         s += wp.block_dim()
     total = wp.tile_sum(wp.tile(part, preserve_type=True))[0]
     force = wp.vec3d(total[0], total[1], total[2])
@@ -321,10 +327,15 @@ def integrate_bodies(
     bound = body_moved[b]
     s = first_sphere + lane
     while s < end:
+        on = sphere_on[s]
+        if on == 0 and bound <= soon:  # nothing reads it before the segment's end, and it has not moved far
+            s += wp.block_dim()
+            continue
         local = sphere_local[s]
         xs, vs = place_sphere(x, q, v, w, local)
-        sphere_x[s] = xs
-        sphere_v[s] = vs
+        if on != 0:
+            sphere_x[s] = xs
+            sphere_v[s] = vs
         if bound > soon:
             moved = moved_since_build(xs, body_x_ref[b], body_q_ref[b], local)
             if moved > soon:
@@ -416,7 +427,8 @@ def launch_integrate_bodies(model: Model, state: State, dt: float, max_speed: fl
     wp.launch_tiled(integrate_bodies, dim=[m.num_bodies], block_dim=block, device=m.device, inputs=[
         s.status, s.step, wp.int32(segment_step), wp.float64(dt), wp.float64(max_speed), m.body_sphere_start,
         m.body_world, m.body_local, s.body_active, m.body_mass, m.body_inertia, m.body_extent, m.world_gravity,
-        s.sphere_force, s.sphere_torque, s.sphere_rolling, m.world_wall_start, m.wall_shape, wall_motion(m, s),
+        s.sphere_force, s.sphere_torque, s.sphere_rolling, nl.sphere_on, m.world_wall_start, m.wall_shape,
+        wall_motion(m, s),
         wp.float64(wall_margin), nl.body_x_ref, nl.body_q_ref, s.wall_origin_ref,
         wp.int32(1 if next_spheres else 0), m.sphere_local, wp.float64(soon), wp.float64(late),
     ], outputs=[s.body_x, s.body_q, s.body_v, s.body_w, s.body_wall_mask, nl.body_moved, s.sphere_x, s.sphere_v,

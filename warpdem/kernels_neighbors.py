@@ -148,6 +148,7 @@ def list_active(
     wall_origin: wp.array(dtype=wp.vec3d),
     active: wp.array2d(dtype=wp.int32),
     active_count: wp.array(dtype=wp.int32),
+    sphere_on: wp.array(dtype=wp.int32),
     wall_origin_ref: wp.array(dtype=wp.vec3d),
     wall_spring: wp.array2d(dtype=wp.vec3f),
     sphere_force: wp.array(dtype=wp.vec3f),
@@ -156,7 +157,7 @@ def list_active(
 ):
     """After a successful build (``rebuild[0]`` raised, the status clear): the spheres of the new copy
     1 - current[0] that the contact kernel must compute until the next build, appended to its ``active``
-    row, and each wall's pose at the build into ``wall_origin_ref``. Thread t of the launch (block-major)
+    row (and 1 in ``sphere_on``, 0 for the others), and each wall's pose at the build into ``wall_origin_ref``. Thread t of the launch (block-major)
     looks at sphere t and wall t; a block's active spheres go in in sphere order at an offset that one
     atomic per block reserves (blocks of one thread on the CPU, where blocks run in turn: the whole row is
     then in sphere order).
@@ -190,6 +191,7 @@ def list_active(
                 _n, gap = wall_distance(wall_shape[wall], x, wall_origin[wall])
                 if reach - gap > 0.0:
                     on = 1
+        sphere_on[t] = on
         if on == 0:
             sphere_force[t] = wp.vec3f(0.0, 0.0, 0.0)
             sphere_torque[t] = wp.vec3f(0.0, 0.0, 0.0)
@@ -253,7 +255,8 @@ def launch_rebuild(model: Model, state: State, grid: wp.HashGrid, cell_size: flo
                     device=m.device, inputs=[
         s.status, nl.current, nl.rebuild, float(skin), nl.count, s.sphere_x, m.sphere_radius, m.sphere_world,
         m.world_wall_start, m.wall_shape, s.wall_origin,
-    ], outputs=[nl.active, nl.active_count, s.wall_origin_ref, nl.wall_spring, s.sphere_force, s.sphere_torque,
+    ], outputs=[nl.active, nl.active_count, nl.sphere_on, s.wall_origin_ref, nl.wall_spring, s.sphere_force,
+                s.sphere_torque,
                 s.sphere_rolling])
     wp.launch(finish_build, dim=1, device=m.device, inputs=[s.status, nl.current],
               outputs=[nl.rebuild, nl.builds, nl.active_count])

@@ -41,8 +41,9 @@ class NeighborList:
     ``active`` (i32, 2 x S) and ``active_count`` (i32, 2): for each copy, the spheres the contact kernel
     computes (those with a listed neighbour or within the skin of a wall of their world at the build,
     in sphere order on the CPU; every other sphere's force, torque, rolling moment and wall displacements
-    are zero until the next build, :func:`kernels_neighbors.list_active`). Where no build has listed them
-    (a new or restored list) every sphere is active.
+    are zero until the next build, :func:`kernels_neighbors.list_active`); ``sphere_on`` (i32, S): 1 for
+    the live copy's active spheres (the integration sums and places only these within a segment). Where
+    no build has listed them (a new or restored list) every sphere is active.
     """
 
     def __init__(self, num_spheres: int, num_bodies: int, capacity: int, num_walls: int, device):
@@ -58,6 +59,7 @@ class NeighborList:
         self.wall_spring = wp.zeros((num_spheres, num_walls), dtype=wp.vec3f, device=device)
         self.active = wp.zeros((2, num_spheres), dtype=wp.int32, device=device)
         self.active_count = wp.zeros(2, dtype=wp.int32, device=device)
+        self.sphere_on = wp.ones(num_spheres, dtype=wp.int32, device=device)
         self.activate_all()
 
     def activate_all(self) -> None:
@@ -68,6 +70,7 @@ class NeighborList:
         active[0] = np.arange(s, dtype=np.int32)
         self.active.assign(active)
         self.active_count.assign(np.array([s, 0], dtype=np.int32))
+        self.sphere_on.fill_(1)
 
     @property
     def capacity(self) -> int:
