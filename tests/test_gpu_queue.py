@@ -32,7 +32,7 @@ exit 0
 """
 
 TASKS = ["gputests", "opt_s0", "g1lay", "g1off", "g1prev", "g1base", "opt_s4", "one_s0", "g16lay", "g16off", "g16prev",
-         "g16base", "mid_s0", "mid_s4", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
+         "g16base", "ncu16", "ncu16prev", "mid_s0", "mid_s4", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
 PIECES = ["opt_s0", "opt_s4", "one_s0", "mid_s0", "mid_s4"]
 
 
@@ -132,6 +132,22 @@ def test_a_paused_piece_stops_the_queue_and_runs_again_next_call(queue):
     assert [_task(c) for c in calls][0] == "opt_s0" and "opt_s0" in done
     with tarfile.open(out / "opt_s0.tar") as tar:  # the profiles of both legs
         assert sum(n.startswith("prof_opt_s0.") for n in tar.getnames()) == 2
+
+
+def test_the_profiles_wait_for_ncu_and_name_their_tree(queue, tmp_path):
+    _, calls, done = queue(600, "g16lay", "ncu16", "ncu16prev")  # no ncu here: marked done, nothing run
+    assert done == ["g16lay", "ncu16", "ncu16prev"] and len(calls) == 1
+    ncu = tmp_path / "bin" / "ncu"
+    ncu.write_text('#!/usr/bin/env bash\nwhile [ "$1" != python ]; do shift; done; shift; exec python "$@"\n')
+    ncu.chmod(0o700)
+    for mark in ("ncu16", "ncu16prev"):
+        (tmp_path / "home" / "done" / mark).unlink()
+    out, calls, done = queue(600, "ncu16", "ncu16prev")
+    assert len(calls) == 2 and calls[0].split()[0].endswith("/scripts/bench.py")
+    assert "/prev/scripts/bench.py" not in calls[0] and calls[1].split()[0].endswith("/prev/scripts/bench.py")
+    assert all("--worlds 16" in c and "/home/run_bed16.npz" in c for c in calls)
+    log = (out / "times.txt").read_text()
+    assert "ncu16 rc=0" in log and "ncu16prev rc=0" in log
 
 
 def test_failing_gpu_tests_stop_the_queue_before_any_run(queue):
