@@ -7,16 +7,18 @@
 #   bash scripts/gpu_queue.sh BUDGET TASK...                      # only these tasks, in this order
 #
 # The default order puts first what the session can least do without: the GPU tests, then the paper
-# optimum's first piece (issue 12), issue 13's one-world lines, the optimum's second piece, one paper world
-# alone, the 16-world lines and the middle's pieces; last the bb256 lines (blocks of 256 threads a body in
-# integrate_bodies) and the skin50 lines (this tree at the skin of 0.5 smallest radii it had before 0.25
-# became the default, as the baseline tree runs). The benches lay their bed once (g1lay, g16lay) and time a
+# middle's first piece (issue 12), issue 13's one-world lines, the middle's second piece, one paper world
+# alone, the 16-world lines, the same paper world on the tree before the latest kernel change (one_s0prev:
+# the same pile?), the Nsight Compute profiles and last the bb256 lines (blocks of 256 threads a body in integrate_bodies) and the skin50 lines
+# (this tree at the skin of 0.5 smallest radii it had before 0.25 became the default, as the baseline tree
+# runs). The benches lay their bed once (g1lay, g16lay) and time a
 # fresh copy of it for each line: this tree (g1off, g16off), the tree before the latest kernel change
 # (g1prev, g16prev, where one came in .prev) and the baseline tree (g1base, g16base, where one came in
 # .base), with the grid every segment (on demand it fails on CUDA); ncu16 and ncu16prev profile the 16-world
 # bed's kernels with Nsight Compute for this tree and the previous one. Each of .base and .prev is
 # `git archive COMMIT warpdem scripts | tar -x -C DIR`, carried; docs/gpu_plan.md names the commits. Name
-# tasks after BUDGET to run only those, in that order.
+# tasks after BUDGET to run only those, in that order (the optimum's pieces, opt_s0 and opt_s4, ran on
+# 2026-12-20 and run only by name).
 #
 # A task that is done leaves a mark in $HOME/done; a noise budget that pauses at its wall-time limit
 # continues from its checkpoint in $HOME at the next call on the same machine, and its checkpoint and
@@ -36,9 +38,11 @@ if [ -d $BASE/warpdem ]; then rm -rf $HOME/base && cp -r $BASE $HOME/base; fi; B
 # the tree before the latest kernel change (.prev, carried like .base) for the g1prev and g16prev lines
 if [ -d $PREV/warpdem ]; then rm -rf $HOME/prev && cp -r $PREV $HOME/prev; fi; PREV=$HOME/prev
 # the tree's sources by content (the device's copy of .git may be older than its files: 838152b was shown
-# for 4cc8d68 on 2026-12-19); here `cat warpdem/*.py warpdem/scenarios/*.py | sha256sum` at a commit matches it
+# for 4cc8d68 on 2026-12-19); here `LC_ALL=C bash -c 'cat warpdem/*.py warpdem/scenarios/*.py' | sha256sum` at a
+# commit matches it (in the C locale's file order: the device's own collation sorted them otherwise on 2026-12-20)
 { nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader; date -u
-  echo "warpdem sources sha256 $(cat warpdem/*.py warpdem/scenarios/*.py | sha256sum | cut -c1-16)"; } >> $OUT/times.txt
+  echo "warpdem sources sha256 $(cd $THIS && LC_ALL=C bash -c 'cat warpdem/*.py warpdem/scenarios/*.py' | sha256sum | cut -c1-16)"
+} >> $OUT/times.txt
 left() { echo $(( BUDGET - ($(date +%s) - T0) )); }
 log() { echo "$(date -u +%FT%TZ) $*" >> $OUT/times.txt; }
 timed() { # timed NAME SECONDS cmd...: the command's output to $OUT/log.txt, its rc and duration to times.txt;
@@ -135,12 +139,15 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     opt_s0) nb opt_s0 optimum 0 4 ;;
     opt_s4) nb opt_s4 optimum 4 4 ;;
     one_s0) nb one_s0 optimum 0 1 ;;  # issue 13: one paper world's wall time (fill, lift, settle) and its host work
+    # the same world on the tree before the latest kernel change: the same pile to the bit, if the change keeps
+    # the GPU's arithmetic as it keeps the CPU's
+    one_s0prev) THIS=$PREV PYTHONPATH=$HOME/.warp-site:$PREV nb one_s0prev optimum 0 1 ;;
     mid_s0) nb mid_s0 middle 0 4 ;;
     mid_s4) nb mid_s4 middle 4 4 ;;
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests opt_s0 g1lay g1off g1prev g1base opt_s4 one_s0 g16lay g16off g16prev g16base ncu16 ncu16prev mid_s0 mid_s4 g1bb256 g1skin50 g16bb256 g16skin50}
+ORDER=${*:-gputests mid_s0 g1lay g1off g1prev g1base mid_s4 one_s0 g16lay g16off g16prev g16base one_s0prev ncu16 ncu16prev g1bb256 g1skin50 g16bb256 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

@@ -31,9 +31,9 @@ echo "$* [PYTHONPATH=$PYTHONPATH] [checkpoint=$ck]" >> "$CALLS"
 exit 0
 """
 
-TASKS = ["gputests", "opt_s0", "g1lay", "g1off", "g1prev", "g1base", "opt_s4", "one_s0", "g16lay", "g16off", "g16prev",
-         "g16base", "ncu16", "ncu16prev", "mid_s0", "mid_s4", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
-PIECES = ["opt_s0", "opt_s4", "one_s0", "mid_s0", "mid_s4"]
+TASKS = ["gputests", "mid_s0", "g1lay", "g1off", "g1prev", "g1base", "mid_s4", "one_s0", "g16lay", "g16off", "g16prev",
+         "g16base", "one_s0prev", "ncu16", "ncu16prev", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
+PIECES = ["mid_s0", "mid_s4", "one_s0", "one_s0prev"]
 
 
 @pytest.fixture
@@ -111,27 +111,31 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert "--body-block 256" in bb1 and "--body-block 256" in bb16 and "--body-block" not in off1 + off16
     assert "--skin 0.5" in skin1 and "--skin 0.5" in skin16 and "--skin" not in off1 + off16
     order = [t for t in (_task(c) for c in calls) if t]
-    assert order == ["gputests", "opt_s0", "opt_s4", "one_s0", "mid_s0", "mid_s4"]
+    assert order == ["gputests", "mid_s0", "mid_s4", "one_s0", "one_s0prev"]
+    prev_piece = next(c for c in calls if _task(c) == "one_s0prev")
+    assert prev_piece.split()[4].endswith("/prev/scripts/noise_budget.py"), prev_piece  # the previous tree's script
+    assert prev_piece.split("PYTHONPATH=")[1].split("]")[0].endswith("/prev")  # and its package
+    assert next(c for c in calls if _task(c) == "one_s0").split()[4].startswith(str(ROOT))
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted(["calls.txt", "log.txt", "times.txt"] + [f"{t}.tar" for t in PIECES])
     assert len(names) - 1 <= 8  # at most 8 files come back from a call (calls.txt is the test's)
-    with tarfile.open(out / "opt_s4.tar") as tar:
+    with tarfile.open(out / "mid_s4.tar") as tar:
         members = sorted(tar.getnames())
-    assert members[:2] == ["opt_s4.json", "opt_s4_piles.npz"] and members[2].startswith("prof_opt_s4.")
-    assert "--replicates 4 --seed 4 --point optimum" in next(c for c in calls if _task(c) == "opt_s4")
+    assert members[:2] == ["mid_s4.json", "mid_s4_piles.npz"] and members[2].startswith("prof_mid_s4.")
+    assert "--replicates 4 --seed 4 --point middle" in next(c for c in calls if _task(c) == "mid_s4")
     _, again, _ = queue(600)
     assert again == []  # nothing is left to run
 
 
 def test_a_paused_piece_stops_the_queue_and_runs_again_next_call(queue):
     out, calls, done = queue(600, pause=True)
-    assert "opt_s0" not in done and _task(calls[-1]) == "opt_s0"
-    assert [p.name for p in out.glob("*.tar")] == ["opt_s0.paused.tar"]  # its checkpoint, not a result
+    assert "mid_s0" not in done and _task(calls[-1]) == "mid_s0"
+    assert [p.name for p in out.glob("*.tar")] == ["mid_s0.paused.tar"]  # its checkpoint, not a result
     assert "paused: stand-in" in (out / "log.txt").read_text()
     out, calls, done = queue(600)
-    assert [_task(c) for c in calls][0] == "opt_s0" and "opt_s0" in done
-    with tarfile.open(out / "opt_s0.tar") as tar:  # the profiles of both legs
-        assert sum(n.startswith("prof_opt_s0.") for n in tar.getnames()) == 2
+    assert [_task(c) for c in calls][0] == "mid_s0" and "mid_s0" in done
+    with tarfile.open(out / "mid_s0.tar") as tar:  # the profiles of both legs
+        assert sum(n.startswith("prof_mid_s0.") for n in tar.getnames()) == 2
 
 
 def test_the_profiles_wait_for_ncu_and_name_their_tree(queue, tmp_path):

@@ -271,10 +271,10 @@ PRESETS = {
 #: each preset's measured repeatability (cone fit) and distance from the paper preset, from the tables of
 #: docs/precision.md (what ``warpdem pile`` prints); not part of what determines a run
 REPEATABILITY = {
-    "paper": ("replicate SD 1.4 deg at the study's optimum by the cone fit (3 seeds, H100; 8 seeds still to "
-              "run), 40.0 deg there"),
+    "paper": ("replicate SD 3.7 deg at the study's optimum by the cone fit (8 seeds, H200, 2026-12-20), "
+              "36.4 deg there (95 % CI 33.3-39.5)"),
     "quick": ("replicate SD 6.8 deg at the study's middle and 8.4 deg at its optimum by the flank fit (16 seeds "
-              "each); at the optimum 13 deg below the paper preset"),
+              "each); at the optimum 9 deg below the paper preset by the same fit"),
     "tiny": ("replicate SD 6.7 deg at the study's middle and 5.6 deg at its optimum by the flank fit (16 seeds "
-             "each); at the optimum 23 deg below the paper preset"),
+             "each); at the optimum 19 deg below the paper preset by the same fit"),
 }
