@@ -14,8 +14,8 @@
 # runs). The benches lay their bed once (g1lay, g16lay) and time a
 # fresh copy of it for each line: this tree (g1off, g16off), the tree before the latest kernel change
 # (g1prev, g16prev, where one came in .prev) and the baseline tree (g1base, g16base, where one came in
-# .base), with the grid every segment (on demand it fails on CUDA); ncu16 and ncu16prev profile the 16-world
-# bed's kernels with Nsight Compute for this tree and the previous one. Each of .base and .prev is
+# .base), with the grid every segment (on demand it fails on CUDA); ncu16 and ncu16prev (ncu1, ncu1prev) profile
+# the 16-world (1-world) bed's kernels with Nsight Compute for this tree and the previous one. Each of .base and .prev is
 # `git archive COMMIT warpdem scripts | tar -x -C DIR`, carried; docs/gpu_plan.md names the commits. Name
 # tasks after BUDGET to run only those, in that order (the optimum's pieces, opt_s0 and opt_s4, ran on
 # 2026-12-20 and run only by name).
@@ -92,9 +92,9 @@ bench() { # bench NAME SECONDS BED this|base|prev args...: one bench line of thi
   cp $HOME/$bed.npz $HOME/run_$bed.npz
   PYTHONPATH=$pp timed $n $s python $py/scripts/bench.py --device cuda --stems 500 --checkpoint $HOME/run_$bed.npz "$@"
   touch $D/$n; }
-ncu_lines() { # ncu_lines NAME SECONDS BED this|prev: Nsight Compute's per-kernel figures (bandwidth, occupancy) of
-  # 12 launches of the step's kernels on a fresh copy of the laid 16-world bed, into $OUT/NAME.csv
-  local n=$1 s=$2 bed=$3 tree=$4 py=$THIS pp=$PYTHONPATH; [ -e $D/$n ] && return 0
+ncu_lines() { # ncu_lines NAME SECONDS BED this|prev WORLDS: Nsight Compute's per-kernel figures (bandwidth,
+  # occupancy) of 12 launches of the step's kernels on a fresh copy of the laid bed of WORLDS worlds, into $OUT/NAME.csv
+  local n=$1 s=$2 bed=$3 tree=$4 worlds=$5 py=$THIS pp=$PYTHONPATH; [ -e $D/$n ] && return 0
   if [ $tree = prev ] && ! use_base $PREV; then log "$n: no previous tree in $PREV"; touch $D/$n; return 0; fi
   command -v ncu > /dev/null || { log "$n: no ncu on this machine"; touch $D/$n; return 0; }
   [ -e $HOME/$bed.npz ] || { log "$n: no bed $bed to profile"; touch $D/$n; return 0; }
@@ -104,7 +104,7 @@ ncu_lines() { # ncu_lines NAME SECONDS BED this|prev: Nsight Compute's per-kerne
     -k regex:"sphere_contacts|integrate_bodies|build_neighbors|list_active|spheres_from_bodies|advance_clock" \
     --launch-skip 30 --launch-count 12 --section SpeedOfLight --section Occupancy --section LaunchStats \
     --section MemoryWorkloadAnalysis --csv --page details --log-file $OUT/$n.csv python $py/scripts/bench.py \
-    --device cuda --worlds 16 --stems 500 --steps 20 --warmup 20 --baseline-frames 1 --checkpoint $HOME/run_$bed.npz \
+    --device cuda --worlds $worlds --stems 500 --steps 20 --warmup 20 --baseline-frames 1 --checkpoint $HOME/run_$bed.npz \
     --grid-on-demand off
   touch $D/$n; }
 gputests() {
@@ -133,8 +133,10 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     g16prev) bench g16prev 90 bed16 prev --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off ;;
     g16bb256) bench g16bb256 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --body-block 256 ;;
     g16skin50) bench g16skin50 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --skin 0.5 ;;
-    ncu16) ncu_lines ncu16 150 bed16 this ;;
-    ncu16prev) ncu_lines ncu16prev 150 bed16 prev ;;
+    ncu16) ncu_lines ncu16 150 bed16 this 16 ;;
+    ncu16prev) ncu_lines ncu16prev 150 bed16 prev 16 ;;
+    ncu1) ncu_lines ncu1 120 bed1 this 1 ;;
+    ncu1prev) ncu_lines ncu1prev 120 bed1 prev 1 ;;
     gputests) gputests ;;
     opt_s0) nb opt_s0 optimum 0 4 ;;
     opt_s4) nb opt_s4 optimum 4 4 ;;
@@ -147,7 +149,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests mid_s0 g1lay g1off g1prev g1base mid_s4 one_s0 g16lay g16off g16prev g16base one_s0prev ncu16 ncu16prev g1bb256 g1skin50 g16bb256 g16skin50}
+ORDER=${*:-gputests mid_s0 g1lay g1off g1prev g1base mid_s4 one_s0 g16lay g16off g16prev g16base one_s0prev ncu16 ncu16prev ncu1 ncu1prev g1bb256 g1skin50 g16bb256 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

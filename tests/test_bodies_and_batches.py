@@ -336,6 +336,24 @@ def test_contact_buffer_grows_without_changing_the_result():
     np.testing.assert_array_equal(small.state().centers_of_mass, big.state().centers_of_mass)
 
 
+def test_the_host_rotation_is_np_cross_s_arithmetic_and_a_rotation():
+    """_quat.quat_rotate's own cross product gives np.cross's bits (the factories place stems by it) for
+    broadcast shapes, and the rotation keeps lengths and matches the rotation matrix of the quaternion."""
+    from warpdem._quat import _cross, quat_rotate
+    rng = np.random.default_rng(3)
+    for sa, sb in (((7, 3), (7, 3)), ((3,), (11, 3)), ((5, 1, 3), (1, 4, 3))):
+        a, b = rng.normal(size=sa) * 10.0 ** rng.integers(-6, 3), rng.normal(size=sb)
+        np.testing.assert_array_equal(_cross(a, b), np.cross(a, b))
+    q = rng.normal(size=(50, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    v = rng.normal(size=(50, 3))
+    x, y, z, w = q.T
+    matrix = np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+                       np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+                       np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], 1)
+    np.testing.assert_allclose(quat_rotate(q, v), np.einsum("kij,kj->ki", matrix, v), atol=1e-12)
+
+
 def test_state_round_trips_template_frame_poses():
     scene = ball_scene(gravity=(0, 0, 0))
     body = wd.MultiSphere([[0.0, 0, 0], [4e-3, 0, 0], [0, 6e-3, 1e-3]], [2e-3, 1.5e-3, 1e-3])

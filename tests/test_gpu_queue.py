@@ -32,7 +32,7 @@ exit 0
 """
 
 TASKS = ["gputests", "mid_s0", "g1lay", "g1off", "g1prev", "g1base", "mid_s4", "one_s0", "g16lay", "g16off", "g16prev",
-         "g16base", "one_s0prev", "ncu16", "ncu16prev", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
+         "g16base", "one_s0prev", "ncu16", "ncu16prev", "ncu1", "ncu1prev", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
 PIECES = ["mid_s0", "mid_s4", "one_s0", "one_s0prev"]
 
 
@@ -141,6 +141,8 @@ def test_a_paused_piece_stops_the_queue_and_runs_again_next_call(queue):
 def test_the_profiles_wait_for_ncu_and_name_their_tree(queue, tmp_path):
     _, calls, done = queue(600, "g16lay", "ncu16", "ncu16prev")  # no ncu here: marked done, nothing run
     assert done == ["g16lay", "ncu16", "ncu16prev"] and len(calls) == 1
+    _, calls, done = queue(600, "g1lay", "ncu1")
+    assert "ncu1" in done and len(calls) == 1
     ncu = tmp_path / "bin" / "ncu"
     ncu.write_text('#!/usr/bin/env bash\nwhile [ "$1" != python ]; do shift; done; shift; exec python "$@"\n')
     ncu.chmod(0o700)

@@ -101,3 +101,38 @@ def test_a_wall_cannot_be_stopped_before_it_starts():
     sim.set_wall_motion(0, 0, start_time=0.1, stop_time=0.2)
     with pytest.raises(ValueError, match="stop_time must be >= start_time"):
         sim.set_wall_motion(0, 0, stop_time=0.05)  # before the start already set
+
+
+def test_the_device_energy_sums_are_the_formula_of_each_world():
+    """Each world's kinetic + potential energy, summed on the device, against the formula on the host: a batch
+    of two worlds of spinning, falling stems (their principal frames rotated), and the lift allowance."""
+    from warpdem.packing import layered_rods
+    from warpdem.shapes import hollow_stem
+    from warpdem.state import body_kinetic_energies
+    from warpdem.study import TUBE_INNER_RADIUS, study_scene
+
+    rng = np.random.default_rng(0)
+    scenes = []
+    for n, seed in ((5, 1), (3, 2)):
+        scene = study_scene()
+        scene.add_wall(wd.Plane(point=(0, 0, 0), normal=(0, 0, 1)), material="steel")
+        pos, q = layered_rods(n, TUBE_INNER_RADIUS, 25e-3, 5.2e-3, gap=2e-3, z0=2e-3, seed=seed)
+        # spins and speeds, so that both terms of the kinetic energy count
+        scene.add_particles(hollow_stem(), "stem", positions=pos, orientations=q, velocities=rng.normal(size=(n, 3)) * 0.3,
+                            angular_velocities=rng.normal(size=(n, 3)) * 30.0)
+        scenes.append(scene)
+    sim = wd.Simulation(scenes, device=DEVICE)
+    s, m = sim.state_arrays, sim.model
+    sim.step(300)
+    energy = sim.energy
+    mech, budget = energy.energies(s)
+    x, q, v, w = (getattr(s, k).numpy() for k in ("body_x", "body_q", "body_v", "body_w"))
+    g = m.world_gravity.numpy()[m.body_world.numpy()]
+    per_body = body_kinetic_energies(m.body_mass_host, m.body_inertia_host, q, v, w) \
+        - m.body_mass_host * np.sum(g * (x - energy.x_ref), axis=1)
+    want = np.add.reduceat(per_body, m.world_body_start[:-1])
+    np.testing.assert_allclose(mech, want, rtol=1e-12, atol=1e-18)
+    np.testing.assert_allclose(budget, energy.given + s.wall_work.numpy(), rtol=0, atol=0)
+    lift = np.add.reduceat(energy._lift, m.world_body_start[:-1])
+    np.testing.assert_allclose(energy._sums(s)[:, 1], lift, rtol=1e-12)
+    assert np.all(np.abs(want) > 0)

@@ -18,15 +18,18 @@ potential energy of lifting each of its bodies by the largest sphere radius).
 from __future__ import annotations
 
 import numpy as np
+import warp as wp
 
 from .errors import SimulationError
+from .kernels_energy import launch_world_energies
 from .state import body_kinetic_energies
 
 __all__ = ["EnergyBudget"]
 
 
 class EnergyBudget:
-    """The per-world energy check of a batch (host side, float64, J)."""
+    """The per-world energy check of a batch (float64, J): the budgets on the host, each world's energy summed
+    on the device (:mod:`warpdem.kernels_energy`), one copy of worlds x 3 numbers a check."""
 
     def __init__(self, model, initial_elastic: np.ndarray, tolerance: float | None):
         self.model = model
@@ -44,6 +47,11 @@ class EnergyBudget:
         #: J: the energy put into each world so far (wall work excluded: that is on the device)
         self.given = self._per_world(np.where(active, ke, 0.0)) + np.asarray(initial_elastic, dtype=np.float64)
         self._lift = self._mass * np.linalg.norm(self._g, axis=1) * model.max_radius  # J per body
+        d = model.device
+        self._world_start_d = wp.array(np.asarray(model.world_body_start, dtype=np.int32), dtype=wp.int32, device=d)
+        self._x_ref_d = wp.array(self.x_ref, dtype=wp.vec3d, device=d)
+        self._lift_d = wp.array(self._lift, dtype=wp.float64, device=d)
+        self._out = wp.zeros((model.num_worlds, 3), dtype=wp.float64, device=d)
 
     def _kinetic(self, q, v, w) -> np.ndarray:
         return body_kinetic_energies(self._mass, self.model.body_inertia_host, np.asarray(q, dtype=np.float64),
@@ -59,22 +67,24 @@ class EnergyBudget:
             return
         v = np.asarray(velocities, dtype=np.float64)
         self.x_ref[ids] = coms
+        self._x_ref_d.assign(self.x_ref)
         np.add.at(self.given, self._world[ids], 0.5 * self._mass[ids] * np.sum(v * v, axis=1))
+
+    def _sums(self, state) -> np.ndarray:
+        """(worlds, 3): each world's kinetic + potential energy, lift allowance and wall work (J), from the device."""
+        launch_world_energies(self.model, state, self._world_start_d, self._x_ref_d, self._lift_d, self._out)
+        return self._out.numpy()
 
     def energies(self, state) -> tuple[np.ndarray, np.ndarray]:
         """Each world's mechanical energy (kinetic + potential, J) and budget (given + wall work, J)."""
-        active = state.body_active.numpy() == 1
-        x, v = state.body_x.numpy(), state.body_v.numpy()
-        ke = self._kinetic(state.body_q.numpy(), v, state.body_w.numpy())
-        pe = -self._mass * np.sum(self._g * (x - self.x_ref), axis=1)
-        mech = self._per_world(np.where(active, ke + pe, 0.0))
-        return mech, self.given + state.wall_work.numpy()
+        sums = self._sums(state)
+        return sums[:, 0], self.given + sums[:, 2]
 
     def check(self, state, step: int) -> None:
         """SimulationError for the first world holding more energy than it was given (beyond the tolerance)."""
-        mech, budget = self.energies(state)
-        active = state.body_active.numpy() == 1
-        scale = budget + self._per_world(np.where(active, self._lift, 0.0))
+        sums = self._sums(state)
+        mech, budget = sums[:, 0], self.given + sums[:, 2]
+        scale = budget + sums[:, 1]
         excess = mech - budget
         bad = np.nonzero(excess > self.tolerance * np.maximum(scale, 0.0))[0]
         if len(bad):
@@ -90,3 +100,4 @@ class EnergyBudget:
     def load_state_dict(self, d: dict) -> None:
         self.x_ref[:] = d["x_ref"]
         self.given[:] = d["given"]
+        self._x_ref_d.assign(self.x_ref)
