@@ -9,7 +9,7 @@
 # The default order puts first what the session can least do without: the GPU tests, then the paper
 # middle's first piece (issue 12), issue 13's one-world lines, the middle's second piece, one paper world
 # alone, the 16-world lines, the same paper world on the tree before the latest kernel change (one_s0prev:
-# the same pile?), the Nsight Compute profiles and last the bb256 lines (blocks of 256 threads a body in integrate_bodies) and the skin50 lines
+# the same pile?), the host's checks of a chunk (chk16, chk16prev), the Nsight Compute profiles and last the bb256 lines (blocks of 256 threads a body in integrate_bodies) and the skin50 lines
 # (this tree at the skin of 0.5 smallest radii it had before 0.25 became the default, as the baseline tree
 # runs). The benches lay their bed once (g1lay, g16lay) and time a
 # fresh copy of it for each line: this tree (g1off, g16off), the tree before the latest kernel change
@@ -107,6 +107,11 @@ ncu_lines() { # ncu_lines NAME SECONDS BED this|prev WORLDS: Nsight Compute's pe
     --device cuda --worlds $worlds --stems 500 --steps 20 --warmup 20 --baseline-frames 1 --checkpoint $HOME/run_$bed.npz \
     --grid-on-demand off
   touch $D/$n; }
+checks() { # checks NAME this|prev: scripts/bench_checks.py (this tree's script) on 16 paper worlds, with the
+  # package of this tree or of the previous one
+  local n=$1 tree=$2 pp=$PYTHONPATH; [ -e $D/$n ] && return 0; [ $(left) -lt 95 ] && return 1
+  if [ $tree = prev ]; then use_base $PREV || { log "$n: no previous tree in $PREV"; touch $D/$n; return 0; }; fi
+  PYTHONPATH=$pp timed $n 90 python $THIS/scripts/bench_checks.py --device cuda --worlds 16; touch $D/$n; }
 gputests() {
   [ -e $D/gputests ] && return 0; [ $(left) -lt 190 ] && return 1
   WARPDEM_TEST_DEVICE=cuda timed gputests 180 python -m pytest -q -x tests/test_normal_contact.py tests/test_friction.py \
@@ -133,6 +138,8 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     g16prev) bench g16prev 90 bed16 prev --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off ;;
     g16bb256) bench g16bb256 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --body-block 256 ;;
     g16skin50) bench g16skin50 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --skin 0.5 ;;
+    chk16) checks chk16 this ;;
+    chk16prev) checks chk16prev prev ;;
     ncu16) ncu_lines ncu16 150 bed16 this 16 ;;
     ncu16prev) ncu_lines ncu16prev 150 bed16 prev 16 ;;
     ncu1) ncu_lines ncu1 120 bed1 this 1 ;;
@@ -149,7 +156,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests mid_s0 g1lay g1off g1prev g1base mid_s4 one_s0 g16lay g16off g16prev g16base one_s0prev ncu16 ncu16prev ncu1 ncu1prev g1bb256 g1skin50 g16bb256 g16skin50}
+ORDER=${*:-gputests mid_s0 g1lay g1off g1prev g1base mid_s4 one_s0 g16lay g16off g16prev g16base one_s0prev chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev g1bb256 g1skin50 g16bb256 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

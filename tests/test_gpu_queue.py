@@ -32,7 +32,7 @@ exit 0
 """
 
 TASKS = ["gputests", "mid_s0", "g1lay", "g1off", "g1prev", "g1base", "mid_s4", "one_s0", "g16lay", "g16off", "g16prev",
-         "g16base", "one_s0prev", "ncu16", "ncu16prev", "ncu1", "ncu1prev", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
+         "g16base", "one_s0prev", "chk16", "chk16prev", "ncu16", "ncu16prev", "ncu1", "ncu1prev", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
 PIECES = ["mid_s0", "mid_s4", "one_s0", "one_s0prev"]
 
 
@@ -154,6 +154,14 @@ def test_the_profiles_wait_for_ncu_and_name_their_tree(queue, tmp_path):
     assert all("--worlds 16" in c and "/home/run_bed16.npz" in c for c in calls)
     log = (out / "times.txt").read_text()
     assert "ncu16 rc=0" in log and "ncu16prev rc=0" in log
+
+
+def test_the_checks_run_this_tree_s_script_on_each_package(queue):
+    _, calls, done = queue(600, "chk16", "chk16prev")
+    assert done == ["chk16", "chk16prev"] and len(calls) == 2
+    assert all(c.split()[0] == str(ROOT / "scripts" / "bench_checks.py") and "--worlds 16" in c for c in calls)
+    paths = [c.split("PYTHONPATH=")[1].split("]")[0] for c in calls]
+    assert paths[0].endswith(str(ROOT)) and paths[1].endswith("/prev")
 
 
 def test_failing_gpu_tests_stop_the_queue_before_any_run(queue):

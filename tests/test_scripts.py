@@ -29,7 +29,7 @@ from warpdem.shapes import hollow_stem
 from warpdem.study import MEASURED_ANGLE
 
 SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
-NAMES = ["bench", "compare_calibration", "fingerprint", "host_profile", "noise_budget", "optimize_angle", "profile_step", "reanalyse_study_tables", "reliability",
+NAMES = ["bench", "bench_checks", "compare_calibration", "fingerprint", "host_profile", "noise_budget", "optimize_angle", "profile_step", "reanalyse_study_tables", "reliability",
          "reproduce_study", "scaling", "study_path"]
 SPHERES_PER_STEM = hollow_stem().sphere_count  # the bench's bed: study stems of 308 spheres
 
@@ -165,6 +165,17 @@ def test_profile_step_tiny(script, capsys):
     per_step = float(re.match(r"device time per step ([\d.]+) us", lines[-1])[1])
     assert per_step > 0 and per_step == pytest.approx(sum(r[1] for r in rows.values()) / 3 * 1e3,
                                                       abs=0.5e-3 * len(rows) / 3 * 1e3 + 0.01)
+
+
+def test_bench_checks_tiny(script, capsys):
+    mod = script("bench_checks")
+    assert mod.main(["--device", DEVICE, "--stems", "3", "--repeats", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "1 world(s) x 3 stems, 3 bodies" in out
+    assert re.search(r"^energy check: \d+\.\d{3} ms$", out, re.M) and re.search(r"^status read .*: \d+\.\d{3} ms$", out, re.M)
+    with pytest.raises(SystemExit):
+        mod.main(["--device", DEVICE, "--repeats", "0"])
+    assert "--repeats must be >= 1, got 0" in capsys.readouterr().err
 
 
 def test_host_profile_tiny(script, tmp_path, capsys):
