@@ -9,7 +9,8 @@
 # The default order puts first what the session can least do without: the GPU tests, then the paper
 # middle's first piece (issue 12), issue 13's one-world lines, the middle's second piece, one paper world
 # alone, the 16-world lines, the same paper world on the tree before the latest kernel change (one_s0prev:
-# the same pile?), the host's checks of a chunk (chk16, chk16prev), the Nsight Compute profiles and last the bb256 lines (blocks of 256 threads a body in integrate_bodies) and the skin50 lines
+# the same pile?), the host's checks of a chunk (chk16, chk16prev), the Nsight Compute profiles, issue 14's study
+# path for both rolling arms (path_body, path_sphere: several calls each) and last the bb256 lines (blocks of 256 threads a body in integrate_bodies) and the skin50 lines
 # (this tree at the skin of 0.5 smallest radii it had before 0.25 became the default, as the baseline tree
 # runs). The benches lay their bed once (g1lay, g16lay) and time a
 # fresh copy of it for each line: this tree (g1off, g16off), the tree before the latest kernel change
@@ -73,6 +74,21 @@ nb() { # nb NAME POINT SEED REPLICATES: a paper noise budget piece, profiled, ch
     --wall-limit $(( l - 40 )) --out $RES/$n.json --piles $RES/${n}_piles.npz
   [ -e $RES/$n.json ] || { pack_paused $n; return 1; }
   touch $D/$n; tar -C $RES -cf $OUT/$n.tar $(cd $RES && ls $n.json ${n}_piles.npz prof_$n.*); }
+sp() { # sp NAME OVERRIDE...: issue 14's study path (scripts/study_path.py, the paper preset, 3 replicates, batches
+  # of 7 worlds) into $HOME/NAME. Its campaign store comes back every call ($OUT/NAME.store.tar, or NAME.tar with
+  # path.md and path.json once done); a batch cut off at the wall-time limit stays in $HOME/NAME/checkpoints for the
+  # next call on this machine. On a new machine it continues from the store carried in .resume
+  # ($RESUME/NAME.store.tar: finished runs are kept, the cut batch runs again).
+  local n=$1 l dir=$HOME/$1 ov=() o; shift; [ -e $D/$n ] && return 0; l=$(left); [ $l -lt 240 ] && return 1
+  if [ ! -d $dir ] && [ -e $RESUME/$n.store.tar ]; then
+    mkdir -p $dir && tar -C $dir -xf $RESUME/$n.store.tar && log "$n: continues the carried $n.store.tar"; fi
+  for o in "$@"; do ov+=(--override "$o"); done
+  timed $n $(( l - 10 )) python $THIS/scripts/study_path.py --preset paper --replicates 3 --device cuda --batch-size 7 \
+    --out $dir --wall-limit $(( l - 40 )) --quiet ${ov[@]+"${ov[@]}"}
+  if [ -e $dir/path.json ]; then touch $D/$n; tar -C $dir -cf $OUT/$n.tar path.md path.json campaign.sqlite
+  elif [ -e $dir/campaign.sqlite ]; then tar -C $dir -cf $OUT/$n.store.tar campaign.sqlite; log "$n: paused; its store is back"
+  fi
+  [ -e $D/$n ]; }
 use_base() { # use_base [TREE]: point py (the tree's root) and pp (its PYTHONPATH) of the caller at TREE
   # (default $BASE; 1 if none came)
   local t=${1:-$BASE}; [ -d $t/warpdem ] || return 1; py=$t; pp=$HOME/.warp-site:$t; }
@@ -138,6 +154,8 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     g16prev) bench g16prev 90 bed16 prev --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off ;;
     g16bb256) bench g16bb256 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --body-block 256 ;;
     g16skin50) bench g16skin50 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --skin 0.5 ;;
+    path_body) sp path_body ;;
+    path_sphere) sp path_sphere rolling_arm=sphere ;;
     chk16) checks chk16 this ;;
     chk16prev) checks chk16prev prev ;;
     ncu16) ncu_lines ncu16 150 bed16 this 16 ;;
@@ -156,7 +174,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests mid_s0 g1lay g1off g1prev g1base mid_s4 one_s0 g16lay g16off g16prev g16base one_s0prev chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev g1bb256 g1skin50 g16bb256 g16skin50}
+ORDER=${*:-gputests mid_s0 g1lay g1off g1prev g1base mid_s4 one_s0 g16lay g16off g16prev g16base one_s0prev chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev path_body path_sphere g1bb256 g1skin50 g16bb256 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

@@ -16,6 +16,12 @@ QUEUE = ROOT / "scripts" / "gpu_queue.sh"
 FAKE_PYTHON = """#!/usr/bin/env bash
 args=("$@")
 ck=no
+if [[ "$*" == *study_path.py* ]]; then  # a study path: its store, and its table unless PAUSE is set
+  for ((i = 0; i < ${#args[@]}; i++)); do [ "${args[$i]}" = --out ] && o="${args[$((i + 1))]}"; done
+  mkdir -p "$o"; echo "store of $$ after $(cat "$o/campaign.sqlite" 2>/dev/null)" > "$o/campaign.sqlite"
+  [ -z "${PAUSE:-}" ] && touch "$o/path.json" "$o/path.md"
+  echo "$* [PYTHONPATH=$PYTHONPATH]" >> "$CALLS"; exit 0
+fi
 for ((i = 0; i < ${#args[@]}; i++)); do
   case "${args[$i]}" in
     -o) touch "${args[$((i + 1))]}" ;;
@@ -32,7 +38,7 @@ exit 0
 """
 
 TASKS = ["gputests", "mid_s0", "g1lay", "g1off", "g1prev", "g1base", "mid_s4", "one_s0", "g16lay", "g16off", "g16prev",
-         "g16base", "one_s0prev", "chk16", "chk16prev", "ncu16", "ncu16prev", "ncu1", "ncu1prev", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
+         "g16base", "one_s0prev", "chk16", "chk16prev", "ncu16", "ncu16prev", "ncu1", "ncu1prev", "path_body", "path_sphere", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
 PIECES = ["mid_s0", "mid_s4", "one_s0", "one_s0prev"]
 
 
@@ -117,7 +123,7 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert prev_piece.split("PYTHONPATH=")[1].split("]")[0].endswith("/prev")  # and its package
     assert next(c for c in calls if _task(c) == "one_s0").split()[4].startswith(str(ROOT))
     names = sorted(p.name for p in out.iterdir())
-    assert names == sorted(["calls.txt", "log.txt", "times.txt"] + [f"{t}.tar" for t in PIECES])
+    assert names == sorted(["calls.txt", "log.txt", "times.txt"] + [f"{t}.tar" for t in PIECES + ["path_body", "path_sphere"]])
     assert len(names) - 1 <= 8  # at most 8 files come back from a call (calls.txt is the test's)
     with tarfile.open(out / "mid_s4.tar") as tar:
         members = sorted(tar.getnames())
@@ -162,6 +168,23 @@ def test_the_checks_run_this_tree_s_script_on_each_package(queue):
     assert all(c.split()[0] == str(ROOT / "scripts" / "bench_checks.py") and "--worlds 16" in c for c in calls)
     paths = [c.split("PYTHONPATH=")[1].split("]")[0] for c in calls]
     assert paths[0].endswith(str(ROOT)) and paths[1].endswith("/prev")
+
+
+def test_a_study_path_brings_its_store_back_every_call_and_continues_from_it(queue, tmp_path):
+    out, calls, done = queue(600, "path_sphere", pause=True)
+    assert done == [] and len(calls) == 1
+    assert "--override rolling_arm=sphere" in calls[0] and "--batch-size 7" in calls[0] and "--wall-limit" in calls[0]
+    assert [p.name for p in out.iterdir() if p.suffix == ".tar"] == ["path_sphere.store.tar"]
+    resume = tmp_path / "resume"
+    resume.mkdir()
+    (resume / "path_sphere.store.tar").write_bytes((out / "path_sphere.store.tar").read_bytes())
+    out, calls, done = queue(600, "path_sphere", home_dir=tmp_path / "fresh", resume=resume)  # another machine
+    assert done == ["path_sphere"] and "continues the carried path_sphere.store.tar" in (out / "times.txt").read_text()
+    with tarfile.open(out / "path_sphere.tar") as tar:
+        assert sorted(tar.getnames()) == ["campaign.sqlite", "path.json", "path.md"]
+        assert b"after store of" in tar.extractfile("campaign.sqlite").read()  # the carried store, continued
+    _, calls, done = queue(600, "path_body")
+    assert "--override" not in calls[0] and "path_body" in done
 
 
 def test_failing_gpu_tests_stop_the_queue_before_any_run(queue):
