@@ -136,3 +136,13 @@ def test_the_device_energy_sums_are_the_formula_of_each_world():
     lift = np.add.reduceat(energy._lift, m.world_body_start[:-1])
     np.testing.assert_allclose(energy._sums(s)[:, 1], lift, rtol=1e-12)
     assert np.all(np.abs(want) > 0)
+
+
+def test_the_energies_returned_are_the_caller_s_own():
+    sim = wd.Simulation(_dropped_ball(), device=DEVICE, check_interval=50)
+    first, _ = sim.energy.energies(sim.state_arrays)
+    kept = first.copy()
+    sim.step(200)  # the chunk checks rewrite the device sums
+    later, _ = sim.energy.energies(sim.state_arrays)
+    np.testing.assert_array_equal(first, kept)
+    assert not np.shares_memory(first, later) and later[0] != kept[0]

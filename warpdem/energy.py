@@ -73,7 +73,7 @@ class EnergyBudget:
     def _sums(self, state) -> np.ndarray:
         """(worlds, 3): each world's kinetic + potential energy, lift allowance and wall work (J), from the device."""
         launch_world_energies(self.model, state, self._world_start_d, self._x_ref_d, self._lift_d, self._out)
-        return self._out.numpy()
+        return self._out.numpy().copy()  # on the CPU numpy() is a view of the buffer the next call rewrites
 
     def energies(self, state) -> tuple[np.ndarray, np.ndarray]:
         """Each world's mechanical energy (kinetic + potential, J) and budget (given + wall work, J)."""
