@@ -7,7 +7,8 @@
 #   bash scripts/gpu_queue.sh BUDGET TASK...                      # only these tasks, in this order
 #
 # The default order puts first what the session can least do without: the GPU tests, then the paper
-# middle's first piece (issue 12), issue 13's one-world lines, the middle's second piece, one paper world
+# middle's first piece (issue 12), issue 13's one-world lines, the middle's second piece, the cheap scale's
+# two pieces at the optimum (stiffness_scale=0.1, g01_s0 and g01_s4), one paper world
 # alone, the 16-world lines, the same paper world on the tree before the latest kernel change (one_s0prev:
 # the same pile?), the host's checks of a chunk (chk16, chk16prev), the Nsight Compute profiles, issue 14's study
 # path for both rolling arms (path_body, path_sphere: several calls each) and last the bb256 lines (blocks of 256 threads a body in integrate_bodies) and the skin50 lines
@@ -66,12 +67,14 @@ pack_paused() { # pack_paused NAME: a paused piece's checkpoint and profiles int
   if [ $(stat -c %s $OUT/$n.paused.tar) -gt 15728640 ]; then
     split -b 15M -d $OUT/$n.paused.tar $OUT/$n.paused.tar.part- && rm $OUT/$n.paused.tar; fi
   log "$n: paused; back in $OUT: $(cd $OUT && ls $n.paused.tar* | tr '\n' ' ')"; }
-nb() { # nb NAME POINT SEED REPLICATES: a paper noise budget piece, profiled, checkpointed
-  local n=$1 p=$2 sd=$3 k=$4 l; [ -e $D/$n ] && return 0; l=$(left); [ $l -lt 240 ] && return 1
+nb() { # nb NAME POINT SEED REPLICATES [OVERRIDE...]: a paper noise budget piece (of the preset's variant with
+  # these FIELD=VALUE overrides), profiled, checkpointed
+  local n=$1 p=$2 sd=$3 k=$4 l ov=() o; shift 4; [ -e $D/$n ] && return 0; l=$(left); [ $l -lt 240 ] && return 1
+  for o in "$@"; do ov+=(--override "$o"); done
   unpack $n
   timed $n $(( l - 10 )) python -m cProfile -o $RES/prof_$n.$(date +%s%N).pstats $THIS/scripts/noise_budget.py \
     --preset paper --replicates $k --seed $sd --point $p --device cuda --checkpoint $HOME/$n.npz \
-    --wall-limit $(( l - 40 )) --out $RES/$n.json --piles $RES/${n}_piles.npz
+    --wall-limit $(( l - 40 )) --out $RES/$n.json --piles $RES/${n}_piles.npz ${ov[@]+"${ov[@]}"}
   [ -e $RES/$n.json ] || { pack_paused $n; return 1; }
   touch $D/$n; tar -C $RES -cf $OUT/$n.tar $(cd $RES && ls $n.json ${n}_piles.npz prof_$n.*); }
 sp() { # sp NAME OVERRIDE...: issue 14's study path (scripts/study_path.py, the paper preset, 3 replicates, batches
@@ -171,13 +174,21 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     one_s0prev) THIS=$PREV PYTHONPATH=$HOME/.warp-site:$PREV nb one_s0prev optimum 0 1 ;;
     mid_s0) nb mid_s0 middle 0 4 ;;
     mid_s4) nb mid_s4 middle 4 4 ;;
+    # issue 12's cheap scale at today's time step: the stem shear modulus x 0.1, at the optimum (8 seeds)
+    g01_s0) nb g01_s0 optimum 0 4 stiffness_scale=0.1 ;;
+    g01_s4) nb g01_s4 optimum 4 4 stiffness_scale=0.1 ;;
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests mid_s0 g1lay g1off g1prev g1base mid_s4 one_s0 g16lay g16off g16prev g16base one_s0prev chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev path_body path_sphere g1bb256 g1skin50 g16bb256 g16skin50}
+ORDER=${*:-gputests mid_s0 g1lay g1off g1prev g1base mid_s4 g01_s0 g01_s4 one_s0 g16lay g16off g16prev g16base one_s0prev chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev path_body path_sphere g1bb256 g1skin50 g16bb256 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"
+# at most 8 files come back from a call: beyond that, everything but times.txt and log.txt goes into bundle.tar
+extra=$(cd $OUT && ls | grep -v -x -e times.txt -e log.txt)
+if [ $(echo "$extra" | grep -c .) -gt 6 ]; then
+  (cd $OUT && tar -cf bundle.tar $extra && rm -f $extra) && log "more than 8 files: all but times.txt and log.txt in bundle.tar"
+fi
 ls $D | tr '\n' ' ' >> $OUT/times.txt; echo >> $OUT/times.txt; cat $OUT/times.txt
 [ -e $OUT/log.txt ] && grep -E "^===|sphere-steps|bed:|memory|ms/step|rror|^angle|^wall time|paused|passed|failed" $OUT/log.txt | tail -60
 true

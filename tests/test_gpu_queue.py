@@ -37,9 +37,9 @@ echo "$* [PYTHONPATH=$PYTHONPATH] [checkpoint=$ck]" >> "$CALLS"
 exit 0
 """
 
-TASKS = ["gputests", "mid_s0", "g1lay", "g1off", "g1prev", "g1base", "mid_s4", "one_s0", "g16lay", "g16off", "g16prev",
+TASKS = ["gputests", "mid_s0", "g1lay", "g1off", "g1prev", "g1base", "mid_s4", "g01_s0", "g01_s4", "one_s0", "g16lay", "g16off", "g16prev",
          "g16base", "one_s0prev", "chk16", "chk16prev", "ncu16", "ncu16prev", "ncu1", "ncu1prev", "path_body", "path_sphere", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
-PIECES = ["mid_s0", "mid_s4", "one_s0", "one_s0prev"]
+PIECES = ["mid_s0", "mid_s4", "g01_s0", "g01_s4", "one_s0", "one_s0prev"]
 
 
 @pytest.fixture
@@ -58,7 +58,7 @@ def queue(tmp_path):
     def run(budget, *tasks, pause=False, with_base=True, home_dir=None, resume=None, big=False, fail_tests=False):
         out = tmp_path / f"out{len(list(tmp_path.glob('out*')))}"
         out.mkdir()
-        calls = out / "calls.txt"
+        calls = tmp_path / f"{out.name}_calls.txt"  # beside $OUT: the queue bundles what is in it
         h = home if home_dir is None else home_dir
         h.mkdir(exist_ok=True)
         env = dict(os.environ, HOME=str(h), OUT=str(out), CALLS=str(calls), PATH=f"{bin_dir}:{os.environ['PATH']}",
@@ -117,14 +117,20 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert "--body-block 256" in bb1 and "--body-block 256" in bb16 and "--body-block" not in off1 + off16
     assert "--skin 0.5" in skin1 and "--skin 0.5" in skin16 and "--skin" not in off1 + off16
     order = [t for t in (_task(c) for c in calls) if t]
-    assert order == ["gputests", "mid_s0", "mid_s4", "one_s0", "one_s0prev"]
+    assert order == ["gputests", "mid_s0", "mid_s4", "g01_s0", "g01_s4", "one_s0", "one_s0prev"]
+    g01 = next(c for c in calls if _task(c) == "g01_s4")
+    assert "--seed 4 --point optimum" in g01 and "--override stiffness_scale=0.1" in g01
+    assert "--override" not in next(c for c in calls if _task(c) == "mid_s4")
     prev_piece = next(c for c in calls if _task(c) == "one_s0prev")
     assert prev_piece.split()[4].endswith("/prev/scripts/noise_budget.py"), prev_piece  # the previous tree's script
     assert prev_piece.split("PYTHONPATH=")[1].split("]")[0].endswith("/prev")  # and its package
     assert next(c for c in calls if _task(c) == "one_s0").split()[4].startswith(str(ROOT))
     names = sorted(p.name for p in out.iterdir())
-    assert names == sorted(["calls.txt", "log.txt", "times.txt"] + [f"{t}.tar" for t in PIECES + ["path_body", "path_sphere"]])
-    assert len(names) - 1 <= 8  # at most 8 files come back from a call (calls.txt is the test's)
+    # at most 8 files come back from a call: the 8 pieces' and 2 paths' tars went into one bundle
+    assert names == ["bundle.tar", "log.txt", "times.txt"] and "in bundle.tar" in (out / "times.txt").read_text()
+    with tarfile.open(out / "bundle.tar") as bundle:
+        assert sorted(bundle.getnames()) == sorted(f"{t}.tar" for t in PIECES + ["path_body", "path_sphere"])
+        bundle.extractall(out, filter="data")
     with tarfile.open(out / "mid_s4.tar") as tar:
         members = sorted(tar.getnames())
     assert members[:2] == ["mid_s4.json", "mid_s4_piles.npz"] and members[2].startswith("prof_mid_s4.")
@@ -140,6 +146,8 @@ def test_a_paused_piece_stops_the_queue_and_runs_again_next_call(queue):
     assert "paused: stand-in" in (out / "log.txt").read_text()
     out, calls, done = queue(600)
     assert [_task(c) for c in calls][0] == "mid_s0" and "mid_s0" in done
+    with tarfile.open(out / "bundle.tar") as bundle:  # (the rest of the queue ran too: its files are bundled)
+        bundle.extract("mid_s0.tar", out, filter="data")
     with tarfile.open(out / "mid_s0.tar") as tar:  # the profiles of both legs
         assert sum(n.startswith("prof_mid_s0.") for n in tar.getnames()) == 2
 
