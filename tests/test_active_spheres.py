@@ -113,3 +113,22 @@ def test_a_lifting_tube_keeps_the_invariant():
         _check(sim)
     assert sim.wall_origins(0)[1][2] > 1e-4  # the tube has risen past the spheres by the floor
     assert sim.neighbor_builds > builds
+
+
+def test_bodies_a_factory_creates_are_active_from_their_first_step():
+    """Rods poured by a factory (falling under gravity onto the floor and each other, inside a tube): each round's
+    new bodies raise a rebuild, so no step computes them before the list holds them."""
+    from helpers import ball_scene, rod
+
+    scene = ball_scene(gravity=(0, 0, -9.81))
+    scene.add_wall(wd.Cylinder(center=(0, 0, 0), radius=0.02, height=0.03, thickness=2e-3), material="steel")
+    scene.add_factory(wd.Factory(rod(), material="glass", region=wd.Box(lower=(-0.01, -0.01, 0.004),
+                                                                        upper=(0.01, 0.01, 0.012)),
+                                 rate=4000.0, count=16, seed=5))
+    sim = wd.Simulation([scene], device=DEVICE, dt=1e-5, check_interval=10)
+    created, touching = [], 0
+    for k in range(60):  # the first 10 chunks of 10 steps (creation), then 50 of 100 (the fall: 0.05 s)
+        sim.step(10 if k < 10 else 100)
+        created.append(int(sim.state_arrays.body_active.numpy().sum()))
+        touching = max(touching, _check(sim)[1])
+    assert created[0] < created[-1] == 16 and touching > 0  # made while the run went on, and they land
