@@ -64,7 +64,8 @@ class NeighborList:
 
     def activate_all(self) -> None:
         """Every sphere active in copy 0 (the contact kernel computes them all), none listed in copy 1: what
-        a list that no build has written must hold, since it cannot say which spheres are free."""
+        a list that no build has written must hold, since it cannot say which spheres are free. Called where
+        copy 0 is the live one (a new list, :meth:`assign_pairs`)."""
         s = self.nbr.shape[2]
         active = np.zeros((2, s), dtype=np.int32)
         active[0] = np.arange(s, dtype=np.int32)
