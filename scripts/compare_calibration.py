@@ -30,6 +30,7 @@ Tiny mode on a CPU (a few seconds):
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import math
 import sys
@@ -102,6 +103,8 @@ def _optuna(args, seed, out):
 
 
 METHODS = {"doe": _doe, "bayes": _bayes, "optuna": _optuna}
+#: each method's optional library (module, the extra that installs it)
+NEEDS = {"bayes": ("sklearn", "bayes"), "optuna": ("optuna", "compare")}
 #: the first seeds of consecutive trials lie this far apart, so that no two trials share a run seed
 #: (each method's runs of one trial use seeds below its first + 50,000)
 SEED_SPACING = 100_000
@@ -125,6 +128,11 @@ def main(argv=None) -> int:
     methods = [m.strip() for m in args.methods.split(",")]
     if not methods or any(m not in METHODS for m in methods):
         raise SystemExit(f"compare_calibration.py: --methods takes some of {', '.join(METHODS)}, got {args.methods!r}")
+    for m in methods:  # a missing optional library stops the run now, not after the other methods' trials
+        module, extra = NEEDS.get(m, (None, None))
+        if module is not None and importlib.util.find_spec(module) is None:
+            raise SystemExit(f"compare_calibration.py: --methods {m} needs {module}: pip install '.[{extra}]' "
+                             f"(or leave {m} out of --methods)")
     if args.tolerance is None:
         if not args.stand_in:
             raise SystemExit("compare_calibration.py: give --tolerance (the preset's replicate SD, docs/precision.md)")

@@ -491,3 +491,12 @@ def test_compare_calibration_tiny(script, tmp_path, capsys):
         script("compare_calibration").main(["--stand-in", "--methods", "grid"])
     with pytest.raises(SystemExit, match="give --tolerance"):
         script("compare_calibration").main(["--preset", "tiny"])
+
+
+def test_compare_calibration_names_a_missing_library_before_any_trial(script, tmp_path, monkeypatch):
+    import importlib.util
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "optuna" else real(name, *a))
+    with pytest.raises(SystemExit, match=r"--methods optuna needs optuna: pip install '\.\[compare\]'"):
+        script("compare_calibration").main(["--stand-in", "--seeds", "1", "--out", str(tmp_path / "c")])
+    assert not (tmp_path / "c").exists()  # nothing was run
