@@ -128,17 +128,17 @@ def main(argv=None) -> int:
     methods = [m.strip() for m in args.methods.split(",")]
     if not methods or any(m not in METHODS for m in methods):
         raise SystemExit(f"compare_calibration.py: --methods takes some of {', '.join(METHODS)}, got {args.methods!r}")
-    for m in methods:  # a missing optional library stops the run now, not after the other methods' trials
-        module, extra = NEEDS.get(m, (None, None))
-        if module is not None and importlib.util.find_spec(module) is None:
-            raise SystemExit(f"compare_calibration.py: --methods {m} needs {module}: pip install '.[{extra}]' "
-                             f"(or leave {m} out of --methods)")
     if args.tolerance is None:
         if not args.stand_in:
             raise SystemExit("compare_calibration.py: give --tolerance (the preset's replicate SD, docs/precision.md)")
         args.tolerance = args.noise_sd
     if not (args.tolerance > 0 and args.seeds >= 1):
         raise SystemExit("compare_calibration.py: --tolerance must be > 0 and --seeds >= 1")
+    for m in methods:  # a missing optional library stops the run now, not after the other methods' trials
+        module, extra = NEEDS.get(m, (None, None))
+        if module is not None and importlib.util.find_spec(module) is None:
+            raise SystemExit(f"compare_calibration.py: --methods {m} needs {module}: pip install '.[{extra}]' "
+                             f"(or leave {m} out of --methods)")
     import warp as wp
     wp.config.log_level = wp.LOG_WARNING
     out = Path(args.out)
