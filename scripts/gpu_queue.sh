@@ -95,6 +95,14 @@ sp() { # sp NAME OVERRIDE...: issue 14's study path (scripts/study_path.py, the 
 use_base() { # use_base [TREE]: point py (the tree's root) and pp (its PYTHONPATH) of the caller at TREE
   # (default $BASE; 1 if none came)
   local t=${1:-$BASE}; [ -d $t/warpdem ] || return 1; py=$t; pp=$HOME/.warp-site:$t; }
+pick_tree() { # pick_tree NAME this|base|prev: the caller's py and pp for that tree; 1 (NAME marked done, with
+  # the reason in times.txt) where the tree did not come
+  case $2 in
+    base) use_base || { log "$1: no baseline tree in $BASE"; touch $D/$1; return 1; } ;;
+    prev) use_base $PREV || { log "$1: no previous tree in $PREV"; touch $D/$1; return 1; } ;;
+  esac; }
+laid() { # laid NAME BED WHAT: whether the bed was laid; 1 (NAME marked done: no bed to WHAT) if not
+  [ -e $HOME/$2.npz ] || { log "$1: no bed $2 to $3"; touch $D/$1; return 1; }; }
 lay() { # lay NAME SECONDS BED args...: the benches' bed, laid once (20,000 steps) into $HOME/BED.npz, by the
   # baseline tree where one came (its checkpoint format is one both trees read)
   local n=$1 s=$2 bed=$3 py=$THIS pp=$PYTHONPATH; shift 3; [ -e $D/$n ] && return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
@@ -104,20 +112,16 @@ lay() { # lay NAME SECONDS BED args...: the benches' bed, laid once (20,000 step
 bench() { # bench NAME SECONDS BED this|base|prev args...: one bench line of this tree, the baseline tree in
   # $BASE or the previous tree in $PREV, from a fresh copy of the laid bed, so that every line times the same bed
   local n=$1 s=$2 bed=$3 tree=$4 py=$THIS pp=$PYTHONPATH; shift 4; [ -e $D/$n ] && return 0
-  if [ $tree = base ] && ! use_base; then log "$n: no baseline tree in $BASE"; touch $D/$n; return 0; fi
-  if [ $tree = prev ] && ! use_base $PREV; then log "$n: no previous tree in $PREV"; touch $D/$n; return 0; fi
-  [ -e $HOME/$bed.npz ] || { log "$n: no bed $bed to time"; touch $D/$n; return 0; }
-  [ $(left) -lt $(( s + 5 )) ] && return 1
+  pick_tree $n $tree || return 0; laid $n $bed time || return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
   cp $HOME/$bed.npz $HOME/run_$bed.npz
   PYTHONPATH=$pp timed $n $s python $py/scripts/bench.py --device cuda --stems 500 --checkpoint $HOME/run_$bed.npz "$@"
   touch $D/$n; }
 ncu_lines() { # ncu_lines NAME SECONDS BED this|prev WORLDS: Nsight Compute's per-kernel figures (bandwidth,
   # occupancy) of 12 launches of the step's kernels on a fresh copy of the laid bed of WORLDS worlds, into $OUT/NAME.csv
   local n=$1 s=$2 bed=$3 tree=$4 worlds=$5 py=$THIS pp=$PYTHONPATH; [ -e $D/$n ] && return 0
-  if [ $tree = prev ] && ! use_base $PREV; then log "$n: no previous tree in $PREV"; touch $D/$n; return 0; fi
+  pick_tree $n $tree || return 0
   command -v ncu > /dev/null || { log "$n: no ncu on this machine"; touch $D/$n; return 0; }
-  [ -e $HOME/$bed.npz ] || { log "$n: no bed $bed to profile"; touch $D/$n; return 0; }
-  [ $(left) -lt $(( s + 5 )) ] && return 1
+  laid $n $bed profile || return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
   cp $HOME/$bed.npz $HOME/run_$bed.npz
   PYTHONPATH=$pp timed $n $s ncu --clock-control none \
     -k regex:"sphere_contacts|integrate_bodies|build_neighbors|list_active|spheres_from_bodies|advance_clock" \
@@ -128,8 +132,8 @@ ncu_lines() { # ncu_lines NAME SECONDS BED this|prev WORLDS: Nsight Compute's pe
   touch $D/$n; }
 checks() { # checks NAME this|prev: scripts/bench_checks.py (this tree's script) on 16 paper worlds, with the
   # package of this tree or of the previous one
-  local n=$1 tree=$2 pp=$PYTHONPATH; [ -e $D/$n ] && return 0; [ $(left) -lt 95 ] && return 1
-  if [ $tree = prev ]; then use_base $PREV || { log "$n: no previous tree in $PREV"; touch $D/$n; return 0; }; fi
+  local n=$1 tree=$2 py pp=$PYTHONPATH; [ -e $D/$n ] && return 0; [ $(left) -lt 95 ] && return 1
+  pick_tree $n $tree || return 0
   PYTHONPATH=$pp timed $n 90 python $THIS/scripts/bench_checks.py --device cuda --worlds 16; touch $D/$n; }
 gputests() {
   [ -e $D/gputests ] && return 0; [ $(left) -lt 190 ] && return 1

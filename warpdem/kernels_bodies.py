@@ -64,6 +64,17 @@ def wall_moved(w: wp.int32, origin: wp.array(dtype=wp.vec3d), origin_ref: wp.arr
     return wp.length(origin[w] - origin_ref[w])
 
 
+@wp.func
+def past_skin(moved: wp.float64, soon: wp.float64, late: wp.float64, rebuild: wp.array(dtype=wp.int32)):
+    """The rebuild test of one sphere or wall that has ``moved`` (m) since the list's build: beyond ``soon``
+    it raises ``rebuild`` (the next segment rebuilds the list); returns whether it is beyond ``late`` too
+    (the list may miss a contact: the step must stop)."""
+    if moved > soon:
+        rebuild[0] = 1
+        return moved > late
+    return False
+
+
 @wp.kernel
 def spheres_from_bodies(
     status: wp.array(dtype=wp.int32),
@@ -114,11 +125,8 @@ def spheres_from_bodies(
     now = step[0] + segment_step
     if s < wall_origin.shape[0]:
         move_wall(s, now, dt, motion, wall_origin, wall_velocity)
-        travel = wall_moved(s, wall_origin, wall_origin_ref)
-        if travel > soon:
-            rebuild[0] = 1
-            if travel > late:
-                raise_status(status, STALE_NEIGHBORS, 0, now, s)
+        if past_skin(wall_moved(s, wall_origin, wall_origin_ref), soon, late, rebuild):
+            raise_status(status, STALE_NEIGHBORS, 0, now, s)
     if s >= sphere_body.shape[0]:
         return
     b = sphere_body[s]
@@ -127,11 +135,8 @@ def spheres_from_bodies(
     sphere_x[s] = x
     sphere_v[s] = v
     if body_moved[b] > soon:
-        moved = moved_since_build(x, body_x_ref[b], body_q_ref[b], local)
-        if moved > soon:
-            rebuild[0] = 1
-            if moved > late:
-                raise_status(status, STALE_NEIGHBORS, 0, now, s)
+        if past_skin(moved_since_build(x, body_x_ref[b], body_q_ref[b], local), soon, late, rebuild):
+            raise_status(status, STALE_NEIGHBORS, 0, now, s)
 
 
 @wp.func
@@ -251,11 +256,8 @@ def integrate_bodies(
         k = lane
         while k < wall_origin.shape[0]:
             move_wall(k, now + 1, dt, motion, wall_origin, wall_velocity)
-            travel = wall_moved(k, wall_origin, wall_origin_ref)
-            if travel > soon:
-                rebuild[0] = 1
-                if travel > late:
-                    stale[0] = 1
+            if past_skin(wall_moved(k, wall_origin, wall_origin_ref), soon, late, rebuild):
+                stale[0] = 1
             k += wp.block_dim()
     if body_active[b] == 0:  # the same for the whole block, and fixed during the launch
         return
@@ -337,11 +339,8 @@ def integrate_bodies(
             sphere_x[s] = xs
             sphere_v[s] = vs
         if bound > soon:
-            moved = moved_since_build(xs, body_x_ref[b], body_q_ref[b], local)
-            if moved > soon:
-                rebuild[0] = 1
-                if moved > late:
-                    stale[0] = 1
+            if past_skin(moved_since_build(xs, body_x_ref[b], body_q_ref[b], local), soon, late, rebuild):
+                stale[0] = 1
         s += wp.block_dim()
 
 

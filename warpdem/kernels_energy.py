@@ -8,14 +8,12 @@ import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
+from .kernels_status import tile_block
+
 __all__ = ["ENERGY_BLOCK", "launch_world_energies", "world_energies"]
 
 #: threads summing one world's bodies on CUDA (one on the CPU)
 ENERGY_BLOCK = 256
-
-
-class vec3d_sum(wp.types.vector(length=3, dtype=wp.float64)):
-    """A world's sums: kinetic + potential energy (J), the lift allowance (J), unused (0)."""
 
 
 @wp.kernel
@@ -38,7 +36,7 @@ def world_energies(
     (w_b: the spin in the principal frame) - m g . (x - x_ref) (J); the sum of their ``lift`` (J); and
     the world's ``wall_work`` (J), so that one copy brings everything the check reads."""
     world, lane = wp.tid()
-    part = vec3d_sum()
+    part = wp.vec2d()  # kinetic + potential energy (J), lift allowance (J)
     b = world_body_start[world] + lane
     end = world_body_start[world + 1]
     g = world_gravity[world]
@@ -49,7 +47,7 @@ def world_energies(
             w_b = wp.quat_rotate_inv(body_q[b], body_w[b])
             kinetic = wp.float64(0.5) * m * wp.dot(v, v) + wp.float64(0.5) * wp.dot(wp.cw_mul(body_inertia[b], w_b), w_b)
             potential = -m * wp.dot(g, body_x[b] - x_ref[b])
-            part += vec3d_sum(kinetic + potential, lift[b], wp.float64(0.0))
+            part += wp.vec2d(kinetic + potential, lift[b])
         b += wp.block_dim()
     total = wp.tile_sum(wp.tile(part, preserve_type=True))[0]
     if lane == 0:
@@ -62,7 +60,7 @@ def launch_world_energies(model, state, world_body_start: wp.array, x_ref: wp.ar
                           out: wp.array) -> None:
     """Fill ``out`` (float64, worlds x 3) with each world's mechanical energy, lift allowance and wall work
     (J) from the state's bodies, the reference positions ``x_ref`` (m) and the per-body ``lift`` (J)."""
-    block = ENERGY_BLOCK if wp.get_device(model.device).is_cuda else 1
+    block = tile_block(model.device, ENERGY_BLOCK)
     wp.launch_tiled(world_energies, dim=[model.num_worlds], block_dim=block, device=model.device, inputs=[
         world_body_start, state.body_active, model.body_mass, model.body_inertia,
         model.world_gravity, state.body_x, state.body_q, state.body_v, state.body_w, x_ref, lift, state.wall_work,

@@ -30,7 +30,7 @@ import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
-from .kernels_status import CONTACT_OVERFLOW, OK, raise_status
+from .kernels_status import CONTACT_OVERFLOW, OK, raise_status, tile_block
 from .kernels_walls import WallShape, wall_distance
 
 if TYPE_CHECKING:
@@ -250,7 +250,7 @@ def launch_rebuild(model: Model, state: State, grid: wp.HashGrid, cell_size: flo
         s.sphere_x, s.sphere_x32, m.sphere_radius, m.sphere_body, m.sphere_world, m.body_local, s.body_active,
         s.body_x, s.body_q,
     ], outputs=[nl.count, nl.nbr, nl.spring, nl.body_x_ref, nl.body_q_ref, nl.body_moved, s.needed])
-    block = ACTIVE_BLOCK if wp.get_device(m.device).is_cuda else 1
+    block = tile_block(m.device, ACTIVE_BLOCK)
     wp.launch_tiled(list_active, dim=[-(-max(m.num_spheres, m.num_walls) // block)], block_dim=block,
                     device=m.device, inputs=[
         s.status, nl.current, nl.rebuild, float(skin), nl.count, s.sphere_x, m.sphere_radius, m.sphere_world,

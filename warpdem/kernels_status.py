@@ -4,7 +4,7 @@
 failed step leaves the bodies as they were after the last good step and the host can grow a buffer
 and redo it, or report the failure with its world and step. The step counter ``step`` advances once a
 segment of steps (:func:`advance_clock`); a kernel of the segment's k-th step reads its step as
-``step[0] + k``.
+``step[0] + k``. Also here, for every tiled launch: :func:`tile_block`, a block's threads on a device.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 wp.set_module_options({"enable_backward": False})
 
 __all__ = ["CONTACT_OVERFLOW", "DEEP_OVERLAP", "NON_FINITE", "OK", "RUNAWAY_SPEED", "STALE_NEIGHBORS", "advance_clock",
-           "launch_advance_clock", "raise_status"]
+           "launch_advance_clock", "raise_status", "tile_block"]
 
 OK = wp.constant(0)
 CONTACT_OVERFLOW = wp.constant(1)
@@ -52,3 +52,9 @@ def advance_clock(status: wp.array(dtype=wp.int32), step: wp.array(dtype=wp.int3
 def launch_advance_clock(state: State, steps: int = 1) -> None:
     """Count the segment of ``steps`` steps just launched, up to its failed step if one failed."""
     wp.launch(advance_clock, dim=1, device=state.step.device, inputs=[state.status, state.step, int(steps)])
+
+
+def tile_block(device, cuda_block: int) -> int:
+    """Threads of a tiled launch's block on ``device``: ``cuda_block`` on CUDA, one on the CPU (where Warp runs
+    a block as one thread: ``wp.block_dim()`` is 1 there, so a launch over N items needs N blocks)."""
+    return cuda_block if wp.get_device(device).is_cuda else 1
