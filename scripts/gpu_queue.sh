@@ -6,12 +6,14 @@
 #   bash scripts/gpu_queue.sh BUDGET                              # the next calls on the same warm machine
 #   bash scripts/gpu_queue.sh BUDGET TASK...                      # only these tasks, in this order
 #
-# The default order puts first what the session can least do without: the GPU tests, then the paper
-# middle's first piece (issue 12), issue 13's one-world lines, the middle's second piece, the cheap scale's
-# two pieces at the optimum (stiffness_scale=0.1, g01_s0 and g01_s4), one paper world
-# alone, the 16-world lines, the same paper world on the tree before the latest kernel change (one_s0prev:
-# the same pile?), the host's checks of a chunk (chk16, chk16prev), the Nsight Compute profiles, issue 14's study
-# path for both rolling arms (path_body, path_sphere: several calls each) and last the bb256 lines (blocks of 256 threads a body in integrate_bodies) and the skin50 lines
+# The default order (rewritten 2026-12-20, tenth session) puts first what is still to run: the GPU tests, the
+# batch-identity checks of a world on the GPU (bid_tiny, bid_quick: alone, in a batch of 4, other segments,
+# another skin; bid_paper by name), the 16-world bed and profile of the tree before the active spheres (g16lay, ncu16prev), one
+# paper world on that tree (one_s0prev: the same pile?), and issue 14's study path for both rolling arms
+# (path_body, path_sphere: several calls each). Then, done on an H200 by 2026-12-20 but still wanted on an
+# H100 (issue 13 names one): the paper middle's pieces (mid_s0, mid_s4), the one-world lines, the cheap
+# scale's pieces (stiffness_scale=0.1, g01_s0 and g01_s4), one paper world alone, the 16-world lines, the host's
+# checks of a chunk (chk16, chk16prev), the other profiles, and last the bb256 lines (blocks of 256 threads a body in integrate_bodies) and the skin50 lines
 # (this tree at the skin of 0.5 smallest radii it had before 0.25 became the default, as the baseline tree
 # runs). The benches lay their bed once (g1lay, g16lay) and time a
 # fresh copy of it for each line: this tree (g1off, g16off), the tree before the latest kernel change
@@ -135,6 +137,11 @@ checks() { # checks NAME this|prev: scripts/bench_checks.py (this tree's script)
   local n=$1 tree=$2 py pp=$PYTHONPATH; [ -e $D/$n ] && return 0; [ $(left) -lt 95 ] && return 1
   pick_tree $n $tree || return 0
   PYTHONPATH=$pp timed $n 90 python $THIS/scripts/bench_checks.py --device cuda --worlds 16; touch $D/$n; }
+bid() { # bid NAME SECONDS PRESET args...: scripts/batch_identity.py (seed 0 alone, in a batch, with other
+  # segments and skin) into $OUT/NAME.json: does a world's pile on the GPU depend on its batch or schedule?
+  local n=$1 s=$2 pr=$3; shift 3; [ -e $D/$n ] && return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
+  timed $n $s python $THIS/scripts/batch_identity.py --preset $pr --seed 0 --device cuda --out $OUT/$n.json "$@"
+  touch $D/$n; }
 gputests() {
   [ -e $D/gputests ] && return 0; [ $(left) -lt 190 ] && return 1
   WARPDEM_TEST_DEVICE=cuda timed gputests 180 python -m pytest -q -x tests/test_normal_contact.py tests/test_friction.py \
@@ -170,6 +177,9 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     ncu1) ncu_lines ncu1 120 bed1 this 1 ;;
     ncu1prev) ncu_lines ncu1prev 120 bed1 prev 1 ;;
     gputests) gputests ;;
+    bid_tiny) bid bid_tiny 150 tiny --batch 4 --segment-steps 17 --skin 0.5 ;;
+    bid_quick) bid bid_quick 300 quick --batch 4 --segment-steps 17 --skin 0.5 ;;
+    bid_paper) bid bid_paper 560 paper --batch 2 --segment-steps 17 ;;  # about 8 minutes on an H200: by name only
     opt_s0) nb opt_s0 optimum 0 4 ;;
     opt_s4) nb opt_s4 optimum 4 4 ;;
     one_s0) nb one_s0 optimum 0 1 ;;  # issue 13: one paper world's wall time (fill, lift, settle) and its host work
@@ -184,7 +194,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests mid_s0 g1lay g1off g1prev g1base mid_s4 g01_s0 g01_s4 one_s0 g16lay g16off g16prev g16base one_s0prev chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev path_body path_sphere g1bb256 g1skin50 g16bb256 g16skin50}
+ORDER=${*:-gputests bid_tiny bid_quick g16lay ncu16prev one_s0prev path_body path_sphere mid_s0 g1lay g1off g1prev g1base mid_s4 g01_s0 g01_s4 one_s0 g16off g16prev g16base chk16 chk16prev ncu16 ncu1 ncu1prev g1bb256 g1skin50 g16bb256 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"
@@ -194,5 +204,5 @@ if [ $(echo "$extra" | grep -c .) -gt 6 ]; then
   (cd $OUT && tar -cf bundle.tar $extra && rm -f $extra) && log "more than 8 files: all but times.txt and log.txt in bundle.tar"
 fi
 ls $D | tr '\n' ' ' >> $OUT/times.txt; echo >> $OUT/times.txt; cat $OUT/times.txt
-[ -e $OUT/log.txt ] && grep -E "^===|sphere-steps|bed:|memory|ms/step|rror|^angle|^wall time|paused|passed|failed" $OUT/log.txt | tail -60
+[ -e $OUT/log.txt ] && grep -E "^===|sphere-steps|bed:|memory|ms/step|rror|^angle|^wall time|paused|passed|failed|same bits|parts at" $OUT/log.txt | tail -60
 true

@@ -129,6 +129,45 @@ def test_scenario_refuses_bad_parameters():
         wd.scenarios.cylinder_lift(preset="huge")
 
 
+def test_the_batch_refuses_bad_observers_and_simulation_options_before_building():
+    run = wd.scenarios.cylinder_lift_batch
+    with pytest.raises(ValueError, match="observer must be None or a callable"):
+        run([{}], preset="tiny", device=DEVICE, observer=3)
+    with pytest.raises(ValueError, match="simulation_options must be a dict"):
+        run([{}], preset="tiny", device=DEVICE, simulation_options=[("skin", 0.5)])
+    with pytest.raises(ValueError, match=r"simulation_options: 'dt' is not one of the options that leave the "
+                                         r"results as they are \(segment_steps, skin"):
+        run([{}], preset="tiny", device=DEVICE, simulation_options={"dt": 1e-6})
+    with pytest.raises(ValueError, match=r"segment_steps must lie in \[1, 1000\]"):
+        run([{}], preset=wd.scenarios.preset_variant("tiny", ["stems=2"]), device=DEVICE,
+            simulation_options={"segment_steps": 0})
+
+
+def test_the_observer_sees_every_check_and_a_checkpoint_belongs_to_its_options(tmp_path):
+    """The observer is called once a check with each world's phase; a checkpoint of one segment length is
+    refused by a run of another (it is another run), and resumes under its own."""
+    pr = wd.scenarios.preset_variant("tiny", ["stems=6"])
+    seen = []
+    res = wd.scenarios.cylinder_lift_batch([{}, {}], preset=pr, seeds=[1, 2], device=DEVICE, progress=False,
+                                           observer=lambda sim, phases: seen.append((sim.time, tuple(phases))),
+                                           simulation_options={"segment_steps": 9})
+    end = max(r.phases[-1]["end"] for r in res)
+    assert len(seen) == round(end / pr.check_period) and seen[-1][1] == ("done", "done")
+    assert seen[0][1] == ("fill", "fill")
+    assert all(b > a for (a, _), (b, _) in zip(seen, seen[1:]))
+    path = tmp_path / "run.npz"
+    with pytest.raises(wd.scenarios.RunPaused):
+        wd.scenarios.cylinder_lift_batch([{}], preset=pr, seeds=[1], device=DEVICE, progress=False, checkpoint=path,
+                                         wall_limit=1e-9, simulation_options={"segment_steps": 9})
+    with pytest.raises(wd.CheckpointError, match="simulation_options"):
+        wd.scenarios.cylinder_lift_batch([{}], preset=pr, seeds=[1], device=DEVICE, progress=False, checkpoint=path,
+                                         simulation_options={"segment_steps": 11})
+    resumed = wd.scenarios.cylinder_lift_batch([{}], preset=pr, seeds=[1], device=DEVICE, progress=False,
+                                               checkpoint=path, simulation_options={"segment_steps": 9})[0]
+    if DEVICE == "cpu":
+        assert resumed.angle == res[0].angle and resumed.phases == res[0].phases
+
+
 def test_a_paused_run_resumes_from_its_checkpoint_to_the_same_pile(tiny_run, tmp_path):
     ref, _ = tiny_run
     path = tmp_path / "tiny.npz"

@@ -37,8 +37,9 @@ echo "$* [PYTHONPATH=$PYTHONPATH] [checkpoint=$ck]" >> "$CALLS"
 exit 0
 """
 
-TASKS = ["gputests", "mid_s0", "g1lay", "g1off", "g1prev", "g1base", "mid_s4", "g01_s0", "g01_s4", "one_s0", "g16lay", "g16off", "g16prev",
-         "g16base", "one_s0prev", "chk16", "chk16prev", "ncu16", "ncu16prev", "ncu1", "ncu1prev", "path_body", "path_sphere", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
+TASKS = ["gputests", "bid_tiny", "bid_quick", "g16lay", "ncu16prev", "one_s0prev", "path_body", "path_sphere", "mid_s0", "g1lay",
+         "g1off", "g1prev", "g1base", "mid_s4", "g01_s0", "g01_s4", "one_s0", "g16off", "g16prev", "g16base", "chk16", "chk16prev",
+         "ncu16", "ncu1", "ncu1prev", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
 PIECES = ["mid_s0", "mid_s4", "g01_s0", "g01_s4", "one_s0", "one_s0prev"]
 
 
@@ -100,7 +101,7 @@ def test_the_queue_runs_every_task_once_in_order(queue):
                 return name
         return "this"
 
-    lay1, off1, prev1, base1, lay16, off16, prev16, base16, bb1, skin1, bb16, skin16 = benches
+    lay16, lay1, off1, prev1, base1, off16, prev16, base16, bb1, skin1, bb16, skin16 = benches
     # each bed is laid once, by the baseline tree (whose checkpoint format every tree reads) ...
     assert [tree(c) for c in (lay1, lay16)] == ["base", "base"] and "--steps 10 " in lay1
     assert "/home/bed1.npz " in lay1 and "--worlds 16" in lay16 and "/home/bed16.npz " in lay16
@@ -117,7 +118,11 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert "--body-block 256" in bb1 and "--body-block 256" in bb16 and "--body-block" not in off1 + off16
     assert "--skin 0.5" in skin1 and "--skin 0.5" in skin16 and "--skin" not in off1 + off16
     order = [t for t in (_task(c) for c in calls) if t]
-    assert order == ["gputests", "mid_s0", "mid_s4", "g01_s0", "g01_s4", "one_s0", "one_s0prev"]
+    assert order == ["gputests", "one_s0prev", "mid_s0", "mid_s4", "g01_s0", "g01_s4", "one_s0"]
+    bids = [c for c in calls if "batch_identity.py" in c]
+    assert [c.split("--preset ")[1].split()[0] for c in bids] == ["tiny", "quick"]
+    assert all("--seed 0 --device cuda --out " in c and "--batch 4 --segment-steps 17 --skin 0.5" in c for c in bids)
+    assert calls.index(bids[1]) < calls.index(next(c for c in calls if _task(c) == "one_s0prev"))
     g01 = next(c for c in calls if _task(c) == "g01_s4")
     assert "--seed 4 --point optimum" in g01 and "--override stiffness_scale=0.1" in g01
     assert "--override" not in next(c for c in calls if _task(c) == "mid_s4")
@@ -129,7 +134,8 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     # at most 8 files come back from a call: the 8 pieces' and 2 paths' tars went into one bundle
     assert names == ["bundle.tar", "log.txt", "times.txt"] and "in bundle.tar" in (out / "times.txt").read_text()
     with tarfile.open(out / "bundle.tar") as bundle:
-        assert sorted(bundle.getnames()) == sorted(f"{t}.tar" for t in PIECES + ["path_body", "path_sphere"])
+        assert sorted(bundle.getnames()) == sorted([f"{t}.tar" for t in PIECES + ["path_body", "path_sphere"]]
+                                                   + ["bid_tiny.json", "bid_quick.json"])
         bundle.extractall(out, filter="data")
     with tarfile.open(out / "mid_s4.tar") as tar:
         members = sorted(tar.getnames())
@@ -141,15 +147,15 @@ def test_the_queue_runs_every_task_once_in_order(queue):
 
 def test_a_paused_piece_stops_the_queue_and_runs_again_next_call(queue):
     out, calls, done = queue(600, pause=True)
-    assert "mid_s0" not in done and _task(calls[-1]) == "mid_s0"
-    assert [p.name for p in out.glob("*.tar")] == ["mid_s0.paused.tar"]  # its checkpoint, not a result
+    assert "one_s0prev" not in done and _task(calls[-1]) == "one_s0prev"
+    assert [p.name for p in out.glob("*.tar")] == ["one_s0prev.paused.tar"]  # its checkpoint, not a result
     assert "paused: stand-in" in (out / "log.txt").read_text()
     out, calls, done = queue(600)
-    assert [_task(c) for c in calls][0] == "mid_s0" and "mid_s0" in done
+    assert [_task(c) for c in calls][0] == "one_s0prev" and "one_s0prev" in done
     with tarfile.open(out / "bundle.tar") as bundle:  # (the rest of the queue ran too: its files are bundled)
-        bundle.extract("mid_s0.tar", out, filter="data")
-    with tarfile.open(out / "mid_s0.tar") as tar:  # the profiles of both legs
-        assert sum(n.startswith("prof_mid_s0.") for n in tar.getnames()) == 2
+        bundle.extract("one_s0prev.tar", out, filter="data")
+    with tarfile.open(out / "one_s0prev.tar") as tar:  # the profiles of both legs
+        assert sum(n.startswith("prof_one_s0prev.") for n in tar.getnames()) == 2
 
 
 def test_the_profiles_wait_for_ncu_and_name_their_tree(queue, tmp_path):
@@ -207,8 +213,9 @@ def test_failing_gpu_tests_stop_the_queue_before_any_run(queue):
 
 def test_a_piece_starts_only_with_time_for_it(queue):
     out, calls, done = queue(200)
-    assert done == ["gputests"]  # the tests fit, the first piece does not, and the queue stops there
-    assert not any("noise_budget" in c or "bench.py" in c for c in calls)
+    # the tests and the tiny identity check fit, the quick one (300 s) does not, and the queue stops there
+    assert done == ["bid_tiny", "gputests"]
+    assert not any("noise_budget" in c or "bench.py" in c or "--preset quick" in c for c in calls)
     assert "stopped with" in (out / "times.txt").read_text()
 
 

@@ -29,7 +29,7 @@ from warpdem.shapes import hollow_stem
 from warpdem.study import MEASURED_ANGLE
 
 SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
-NAMES = ["bench", "bench_checks", "compare_calibration", "fingerprint", "host_profile", "noise_budget", "optimize_angle", "profile_step", "reanalyse_study_tables", "reliability",
+NAMES = ["batch_identity", "bench", "bench_checks", "compare_calibration", "fingerprint", "host_profile", "noise_budget", "optimize_angle", "profile_step", "reanalyse_study_tables", "reliability",
          "reproduce_study", "scaling", "study_path"]
 SPHERES_PER_STEM = hollow_stem().sphere_count  # the bench's bed: study stems of 308 spheres
 
@@ -338,6 +338,39 @@ def test_fingerprint_repeats_to_the_bit_and_changes_with_the_physics(script, cap
     assert fp.fingerprint("ball") != lines[0]  # a coefficient 2 % off: another fingerprint
     with pytest.raises(SystemExit, match="--only takes scenes of ball, rodstem, batch, tiny, tiny2"):
         fp.main(["--only", "ball,pile"])
+
+
+def test_batch_identity_tiny(script, tmp_path, capsys):
+    """A world's run equals itself in a batch, with other segments and another skin (the CPU's bits), and the
+    comparison sees a run that differs."""
+    mod = script("batch_identity")
+    out = tmp_path / "identity.json"
+    code = mod.main(["--preset", "tiny", "--seed", "3", "--batch", "2", "--segment-steps", "13", "--skin", "0.5",
+                     "--override", "stems=12", "--device", DEVICE, "--out", str(out)])
+    text = capsys.readouterr().out
+    report = json.loads(out.read_text())
+    assert set(report["ways"]) == {"alone", "batch", "segment", "skin"}
+    assert report["ways"]["batch"]["seeds"] == [3, 4] and report["ways"]["segment"]["options"] == {"segment_steps": 13}
+    if DEVICE == "cpu":
+        assert code == 0 and text.count("same bits at every check") == 3
+        angles = {w["angle"] for w in report["ways"].values()}
+        assert len(angles) == 1
+    checks = report["ways"]["alone"]["checks"]
+    assert checks > 10 and report["ways"]["alone"]["phases"][-1]["name"] == "settle"
+
+    ref, other = mod._Trace(), mod._Trace()
+    for trace, shift in ((ref, 0.0), (other, 1e-12)):
+        for k in range(3):
+            trace.times.append(0.002 * (k + 1))
+            trace.phases.append("fill")
+            trace.bodies.append(np.full((2, 13), 1.0) + (shift if k == 2 else 0.0))
+    assert mod.compare(ref, ref) is None
+    diff = mod.compare(ref, other)
+    assert diff["check"] == 2 and diff["time"] == pytest.approx(0.006) and diff["max_centre_difference_m"] > 0
+    for bad, message in ((["--batch", "1"], "--batch"), (["--seed", "-1"], "--seed"), (["--skin", "-1"], "--skin"),
+                         (["--segment-steps", "2000"], "--segment-steps")):
+        with pytest.raises(SystemExit, match=message):
+            mod.main(["--preset", "tiny", *bad])
 
 
 def test_noise_budget_tiny(script, tmp_path, capsys):

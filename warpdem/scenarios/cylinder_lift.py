@@ -33,7 +33,7 @@ from .outcomes import DRIFT_WINDOW, PileResult, WorldOutcomes, pile_of
 from .phases import MEASURE, START_LIFT, STOP_LIFT, Observation, WorldPhases
 from .presets import CATCH_DEPTH, PLATE_THICKNESS, Preset, resolve_preset
 
-__all__ = ["DRIFT_WINDOW", "PileResult", "RunPaused", "cylinder_lift", "cylinder_lift_batch", "resolve_parameters", "stem_template"]
+__all__ = ["DRIFT_WINDOW", "NEUTRAL_OPTIONS", "PileResult", "RunPaused", "cylinder_lift", "cylinder_lift_batch", "resolve_parameters", "stem_template"]
 
 TUBE = 1  # the tube's index among a scene's walls (the floor is 0)
 
@@ -193,8 +193,14 @@ def _observe(sim: Simulation, w: WorldPhases, t: float, energy: np.ndarray, lift
                        tube_bottom=float(tube_bottoms[w.index]))
 
 
+#: the :class:`~warpdem.Simulation` options a cylinder-lifting run accepts (``simulation_options``): by
+#: design they change its speed, never its results, so a world's pile must not depend on them
+NEUTRAL_OPTIONS = ("segment_steps", "skin", "use_graphs", "body_block", "contact_capacity", "cell_size_factor",
+                   "check_interval")
+
+
 def _check_arguments(params_list, preset, seeds, device, log, progress, log_world, checkpoint_interval, wall_limit,
-                     checkpoint) -> None:
+                     checkpoint, observer=None, simulation_options=None) -> None:
     """ValueError naming the argument of :func:`cylinder_lift_batch` that is wrong, before anything is built."""
     if isinstance(params_list, (str, bytes, dict)) or not isinstance(params_list, (list, tuple)):
         raise ValueError(f"params_list must be a list of parameter dicts (or None), got {params_list!r}")
@@ -222,11 +228,21 @@ def _check_arguments(params_list, preset, seeds, device, log, progress, log_worl
         time_or_never("wall_limit", wall_limit, low_open=True)
         if checkpoint is None:
             raise ValueError("wall_limit needs a checkpoint path to save the run to (checkpoint=...)")
+    if observer is not None and not callable(observer):
+        raise ValueError(f"observer must be None or a callable observer(sim, phases), got {observer!r}")
+    if simulation_options is not None:
+        if not isinstance(simulation_options, Mapping):
+            raise ValueError(f"simulation_options must be a dict of Simulation options, got {simulation_options!r}")
+        for name in simulation_options:
+            if name not in NEUTRAL_OPTIONS:
+                raise ValueError(f"simulation_options: {name!r} is not one of the options that leave the results "
+                                 f"as they are ({', '.join(NEUTRAL_OPTIONS)})")
 
 
 def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0, device=None, log=None,
                         progress=True, log_world: int = 0, checkpoint=None, checkpoint_interval: float = 60.0,
-                        wall_limit: float | None = None) -> list[PileResult]:
+                        wall_limit: float | None = None, observer=None,
+                        simulation_options: Mapping | None = None) -> list[PileResult]:
     """Run one cylinder-lifting test per parameter set, all as worlds of one simulation.
 
     ``seeds`` is an int (world i gets seed + i) or a list, one per world. ``log`` (an .rrd path or
@@ -235,9 +251,15 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
     ``checkpoint_interval`` s of wall time. With ``wall_limit`` (s) the run saves and raises
     :class:`RunPaused` when that much wall time has passed, so a long run can finish across calls.
     Seeds are integers >= 0; ``checkpoint_interval`` and ``wall_limit`` are > 0 s (``math.inf``: never).
+    ``observer(sim, phases)``, if given, is called after every check (every ``preset.check_period`` of
+    simulated time) with the simulation and each world's phase; it must not change the simulation.
+    ``simulation_options``: :class:`~warpdem.Simulation` options among :data:`NEUTRAL_OPTIONS` (the
+    segment length, the skin, ...), which by design change the speed and not the piles (what
+    ``scripts/batch_identity.py`` checks); they are part of the run a checkpoint belongs to.
     """
     _check_arguments(params_list, preset, seeds, device, log, progress, log_world, checkpoint_interval, wall_limit,
-                     checkpoint)
+                     checkpoint, observer, simulation_options)
+    options = dict(simulation_options or {})
     pr = resolve_preset(preset)
     full = [resolve_parameters(p) for p in params_list]
     if not full:
@@ -247,7 +269,7 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
     # one step for the preset, whatever the coefficients: a world's run does not depend on its batch
     stem = stem_template(pr)  # once: its mass properties are the costly part of a scene
     sim = Simulation([build_scene(pr, p, s, stem) for p, s in zip(full, seed_list)], device=device,
-                     dt=pr.time_step(stem))
+                     dt=pr.time_step(stem), **options)
     device_name = str(sim.device.alias)
     rest_energy = 0.5 * float(sim.state(0).masses[0]) * pr.rest_speed ** 2  # a stem at the rest speed, J
     worlds = [WorldPhases(i, pr, rest_energy, clearance=pr.stem_outer_diameter) for i in range(len(full))]
@@ -257,7 +279,10 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
     recorder = None if log is None else _Recorder(log, log_world, pr, full[log_world], seed_list[log_world],
                                                   device_name)
     check_steps = max(1, int(round(pr.check_period / sim.dt)))
-    run = describe({"preset": pr.to_dict(), "params": full, "seeds": seed_list})
+    described = {"preset": pr.to_dict(), "params": full, "seeds": seed_list}
+    if options:  # only where given, so the checkpoints of runs without them stay valid
+        described["simulation_options"] = options
+    run = describe(described)
     checkpoints = _Checkpoints(sim, worlds, outcomes, run, checkpoint, checkpoint_interval, wall_limit, wall0)
     checkpoints.resume()
     try:
@@ -265,6 +290,8 @@ def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0,
             checkpoints.tick()
             sim.step(check_steps)
             _on_check(sim, worlds, outcomes, recorder)
+            if observer is not None:
+                observer(sim, [w.phase for w in worlds])
             lead = min(worlds, key=lambda w: (w.done, w.phase_start))
             bar.update(min(sim.time, limit), f"{lead.phase} (world {lead.index})" if len(worlds) > 1 else lead.phase)
     finally:

@@ -1,0 +1,138 @@
+"""Does a world's cylinder-lifting run depend on what runs beside it or on how its steps are scheduled?
+
+    python scripts/batch_identity.py --preset quick --seed 0 [--batch 4] [--segment-steps 17]
+        [--skin 0.5] [--override FIELD=VALUE ...] [--device cpu|cuda] [--out identity.json]
+
+Runs seed ``--seed`` of the preset at the study's claimed optimum several ways and compares them with
+the first, the world alone with the default options:
+
+- ``batch``: as world 0 of a batch of ``--batch`` worlds (the others seeds seed+1 ...);
+- ``segment``: alone with segments of ``--segment-steps`` steps (default 40);
+- ``skin``: alone with a neighbour-list skin of ``--skin`` (a fraction of the smallest radius).
+
+By design none of these changes the world's results (docs/physics.md: the batch, the segment length and
+the skin change the speed only). After every check (``preset.check_period`` of simulated time) each run
+keeps world 0's body poses and velocities (float64, copied from the device, which changes nothing in the
+run). The report says, for each way, whether every check equals the reference's to the bit and
+otherwise the first check that differs (its time, phase and the largest difference of a body's centre,
+m), and the angles. On the CPU every way is expected to be the same bits; on a GPU this is the test that
+is to show where a batch's world 0 parts from the world alone (docs/gpu_plan.md).
+
+Exit code 0 when every way equals the reference, 1 when one differs.
+
+Tiny mode on a CPU (about a minute):
+
+    python scripts/batch_identity.py --preset tiny --seed 3 --batch 2 --segment-steps 13 --override stems=12
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+import warp as wp
+
+import warpdem as wd
+from warpdem.scenarios import cylinder_lift_batch, preset_variant
+from warpdem.study import STUDY_OPTIMUM
+
+
+class _Trace:
+    """World 0's bodies after every check up to the one that measures its pile: the time, its phase and
+    (x, q, v, w) as one float64 array."""
+
+    def __init__(self):
+        self.times, self.phases, self.bodies = [], [], []
+
+    def __call__(self, sim, phases) -> None:
+        if self.phases and self.phases[-1] == "done":  # world 0 was measured; a batch steps on for the others
+            return
+        s, m = sim.state_arrays, sim.model
+        b0, b1 = int(m.world_body_start[0]), int(m.world_body_start[1])
+        arrays = [a.numpy()[b0:b1].reshape(b1 - b0, -1) for a in (s.body_x, s.body_q, s.body_v, s.body_w)]
+        self.times.append(sim.time)
+        self.phases.append(phases[0])
+        self.bodies.append(np.concatenate(arrays, axis=1).astype(np.float64))
+
+
+def _run(pr, seeds, device, options):
+    trace = _Trace()
+    t0 = time.perf_counter()
+    results = cylinder_lift_batch([dict(STUDY_OPTIMUM)] * len(seeds), preset=pr, seeds=seeds, device=device,
+                                  progress=False, observer=trace, simulation_options=options)
+    return trace, results[0], time.perf_counter() - t0
+
+
+def compare(ref: _Trace, other: _Trace) -> dict:
+    """Where ``other`` first parts from ``ref``: None if every common check is equal to the bit."""
+    n = min(len(ref.bodies), len(other.bodies))
+    for k in range(n):
+        a, b = ref.bodies[k], other.bodies[k]
+        if a.shape != b.shape or not np.array_equal(a.view(np.uint64), b.view(np.uint64)):
+            dx = float(np.max(np.linalg.norm(a[:, :3] - b[:, :3], axis=1))) if a.shape == b.shape else float("nan")
+            return {"check": k, "time": ref.times[k], "phase": ref.phases[k], "max_centre_difference_m": dx}
+    if len(ref.bodies) != len(other.bodies):
+        return {"check": n, "time": ref.times[n - 1], "phase": "its end (one way measured the pile at another check)",
+                "max_centre_difference_m": 0.0, "checks": [len(ref.bodies), len(other.bodies)]}
+    return None
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--preset", default="quick", choices=sorted(wd.scenarios.PRESETS))
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--batch", type=int, default=4, help="worlds of the batch way (>= 2; 0: skip it)")
+    ap.add_argument("--segment-steps", type=int, default=17, help="the segment way's length (0: skip it)")
+    ap.add_argument("--skin", type=float, default=0.0, help="the skin way's skin (0: skip it)")
+    ap.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE", help="a preset field")
+    ap.add_argument("--device", default=None)
+    ap.add_argument("--out", default=None, help="JSON report")
+    args = ap.parse_args(argv)
+    if args.seed < 0:
+        raise SystemExit(f"batch_identity: --seed must be >= 0, got {args.seed}")
+    if args.batch == 1 or args.batch < 0:
+        raise SystemExit(f"batch_identity: --batch must be 0 (skip) or >= 2, got {args.batch}")
+    if not 0 <= args.segment_steps <= 1000:
+        raise SystemExit(f"batch_identity: --segment-steps must be in [0, 1000] (0: skip), got {args.segment_steps}")
+    if args.skin < 0:
+        raise SystemExit(f"batch_identity: --skin must be >= 0 (0: skip), got {args.skin}")
+    try:
+        pr = preset_variant(args.preset, args.override)
+    except ValueError as e:
+        raise SystemExit(f"batch_identity: --override: {e}") from None
+
+    ways = {"alone": ([args.seed], {})}
+    if args.batch:
+        ways["batch"] = ([args.seed + i for i in range(args.batch)], {})
+    if args.segment_steps:
+        ways["segment"] = ([args.seed], {"segment_steps": args.segment_steps})
+    if args.skin:
+        ways["skin"] = ([args.seed], {"skin": args.skin})
+    report = {"preset": pr.to_dict(), "seed": args.seed, "device": None, "warp": wp.config.version, "ways": {}}
+    traces = {}
+    for name, (seeds, options) in ways.items():
+        trace, result, wall = _run(pr, seeds, args.device, options)
+        traces[name] = trace
+        entry = {"seeds": seeds, "options": options, "angle": result.angle, "phases": result.phases,
+                 "checks": len(trace.bodies), "wall_time": wall}
+        if name != "alone":
+            entry["first_difference"] = compare(traces["alone"], trace)
+        report["ways"][name] = entry
+        report["device"] = result.device
+        diff = entry.get("first_difference")
+        where = "" if name == "alone" else "  same bits at every check" if diff is None else \
+            (f"  parts at check {diff['check']} (t = {diff['time']:.4f} s, {diff['phase']}; "
+             f"centres up to {diff['max_centre_difference_m']:.3g} m apart)")
+        print(f"{name:8s} seeds {seeds} {options or ''}: angle {result.angle!r} deg, {len(trace.bodies)} checks, "
+              f"{wall:.1f} s{where}", flush=True)
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(report, f, indent=1, default=float)
+    return 0 if all(w.get("first_difference") is None for w in report["ways"].values()) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
