@@ -271,10 +271,11 @@ PRESETS = {
 #: each preset's measured repeatability (cone fit) and distance from the paper preset, from the tables of
 #: docs/precision.md (what ``warpdem pile`` prints); not part of what determines a run
 REPEATABILITY = {
-    "paper": ("replicate SD 3.7 deg at the study's optimum by the cone fit (8 seeds, H200, 2026-12-20), "
-              "36.4 deg there (95 % CI 33.3-39.5)"),
+    "paper": ("replicate SD 3.7 deg at the study's optimum and 2.2 deg at its middle by the cone fit (8 seeds "
+              "each, H200, 2026-12-20): 36.4 deg at the optimum (95 % CI 33.3-39.5), 45.5 at the middle "
+              "(43.6-47.4)"),
     "quick": ("replicate SD 6.8 deg at the study's middle and 8.4 deg at its optimum by the flank fit (16 seeds "
-              "each); at the optimum 9 deg below the paper preset by the same fit"),
+              "each); 13 deg below the paper preset at the middle and 9 deg at the optimum by the same fit"),
     "tiny": ("replicate SD 6.7 deg at the study's middle and 5.6 deg at its optimum by the flank fit (16 seeds "
-             "each); at the optimum 19 deg below the paper preset by the same fit"),
+             "each); 21 deg below the paper preset at the middle and 19 deg at the optimum by the same fit"),
 }
