@@ -8,7 +8,8 @@
 #
 # The default order (rewritten 2026-12-20, tenth session) puts first what is still to run: the GPU tests, the
 # batch-identity checks of a world on the GPU (bid_tiny, bid_quick: alone, in a batch of 4, other segments,
-# another skin; bid_paper by name), the 16-world bed and profile of the tree before the active spheres (g16lay, ncu16prev), one
+# another skin; bid_paper by name), the factories of a fill with this tree and the previous one (fill4, fill4prev:
+# the poses drawn ahead), the 16-world bed and profile of the tree before the active spheres (g16lay, ncu16prev), one
 # paper world on that tree (one_s0prev: the same pile?), and issue 14's study path for both rolling arms
 # (path_body, path_sphere: several calls each). Then, done on an H200 by 2026-12-20 but still wanted on an
 # H100 (issue 13 names one): the paper middle's pieces (mid_s0, mid_s4), the one-world lines, the cheap
@@ -142,6 +143,12 @@ bid() { # bid NAME SECONDS PRESET args...: scripts/batch_identity.py (seed 0 alo
   local n=$1 s=$2 pr=$3; shift 3; [ -e $D/$n ] && return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
   timed $n $s python $THIS/scripts/batch_identity.py --preset $pr --seed 0 --device cuda --out $OUT/$n.json "$@"
   touch $D/$n; }
+fill() { # fill NAME this|prev: the factories of 4 paper worlds' fill to 0.12 s (G x 0.1), with this tree's
+  # script and the package of this tree or the previous one: their host time and the stems' hash (equal: the same stems)
+  local n=$1 tree=$2 py pp=$PYTHONPATH; [ -e $D/$n ] && return 0; [ $(left) -lt 185 ] && return 1
+  pick_tree $n $tree || return 0
+  PYTHONPATH=$pp timed $n 180 python $THIS/scripts/bench_checks.py --device cuda --worlds 4 --fill 0.12 \
+    --override stiffness_scale=0.1; touch $D/$n; }
 gputests() {
   [ -e $D/gputests ] && return 0; [ $(left) -lt 190 ] && return 1
   WARPDEM_TEST_DEVICE=cuda timed gputests 180 python -m pytest -q -x tests/test_normal_contact.py tests/test_friction.py \
@@ -170,6 +177,8 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     g16skin50) bench g16skin50 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --skin 0.5 ;;
     path_body) sp path_body ;;
     path_sphere) sp path_sphere rolling_arm=sphere ;;
+    fill4) fill fill4 this ;;
+    fill4prev) fill fill4prev prev ;;
     chk16) checks chk16 this ;;
     chk16prev) checks chk16prev prev ;;
     ncu16) ncu_lines ncu16 150 bed16 this 16 ;;
@@ -194,7 +203,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests bid_tiny bid_quick g16lay ncu16prev one_s0prev path_body path_sphere mid_s0 g1lay g1off g1prev g1base mid_s4 g01_s0 g01_s4 one_s0 g16off g16prev g16base chk16 chk16prev ncu16 ncu1 ncu1prev g1bb256 g1skin50 g16bb256 g16skin50}
+ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4prev g16lay ncu16prev one_s0prev path_body path_sphere mid_s0 g1lay g1off g1prev g1base mid_s4 g01_s0 g01_s4 one_s0 g16off g16prev g16base chk16 chk16prev ncu16 ncu1 ncu1prev g1bb256 g1skin50 g16bb256 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"
@@ -204,5 +213,5 @@ if [ $(echo "$extra" | grep -c .) -gt 6 ]; then
   (cd $OUT && tar -cf bundle.tar $extra && rm -f $extra) && log "more than 8 files: all but times.txt and log.txt in bundle.tar"
 fi
 ls $D | tr '\n' ' ' >> $OUT/times.txt; echo >> $OUT/times.txt; cat $OUT/times.txt
-[ -e $OUT/log.txt ] && grep -E "^===|sphere-steps|bed:|memory|ms/step|rror|^angle|^wall time|paused|passed|failed|same bits|parts at" $OUT/log.txt | tail -60
+[ -e $OUT/log.txt ] && grep -E "^===|sphere-steps|bed:|memory|ms/step|rror|^angle|^wall time|paused|passed|failed|same bits|parts at|^factories|sha256" $OUT/log.txt | tail -60
 true

@@ -101,3 +101,36 @@ def test_sphere_tops_reduce_the_existing_spheres_of_each_world_on_the_device():
     np.testing.assert_array_equal(tops, kept)  # an earlier result is not overwritten by a later call
     with pytest.raises(ValueError, match="bodies must be a bool array of one flag a body"):
         sim.state(0).restricted([0, 1])
+
+
+@pytest.mark.parametrize("region", [wd.Box(lower=(-0.006, -0.006, 0.016), upper=(0.006, 0.006, 0.022)),
+                                    wd.Disc(center=(0.0, 0.0, 0.016), radius=0.007, height=0.006)])
+def test_drawing_batches_ahead_places_the_same_bodies_as_one_batch_at_a_time(region, monkeypatch):
+    """The lookahead (several batches of poses drawn and tested at once, the generator set back to the chosen
+    pose's batch) is a speed setting: one batch at a time (what the search did before it), the adaptive
+    lookahead and always the most give the same bodies, failed attempts and random states, to the bit."""
+    from warpdem import spawner
+
+    results = []
+    adaptive = spawner._lookahead
+    for rule in (lambda needed, most: 1, lambda needed, most: adaptive(needed, spawner.MAX_LOOKAHEAD),
+                 lambda needed, most: spawner.MAX_LOOKAHEAD):
+        monkeypatch.setattr(spawner, "_lookahead", rule)  # whatever the device's own cap
+        scene = _factory_scene(seed=4, count=30, rate=2e4, region=region, gravity=(0, 0, -9.81))
+        scene.factories[0] = wd.Factory(rod(), material="glass", region=region, rate=2e4, count=30, seed=4,
+                                        max_attempts=100)
+        sim = wd.Simulation(scene, device=DEVICE, dt=1e-5)
+        sim.step(3000)
+        report = sim.factory_reports(0)[0]
+        runs = sim.spawner.state_dict()["runs"]
+        results.append((sim.state(0), report, runs[0]["rng"], [r.lookahead for r in sim.spawner.runs]))
+    (ref, ref_report, ref_rng, _), *others = results
+    # crowded: searches of several batches, and searches that fail (the factory falls behind and tries again)
+    assert ref_report.failed_attempts > 200 and ref_report.placed >= 5 and ref_report.behind_since is not None
+    assert results[2][3] == [spawner.MAX_LOOKAHEAD]
+    for state, report, rng, _ in others:
+        assert (report.placed, report.failed_attempts, report.times) == \
+            (ref_report.placed, ref_report.failed_attempts, ref_report.times)
+        assert rng == ref_rng
+        for name in ("positions", "orientations", "velocities", "angular_velocities"):
+            assert np.array_equal(getattr(state, name), getattr(ref, name)), name

@@ -37,7 +37,7 @@ echo "$* [PYTHONPATH=$PYTHONPATH] [checkpoint=$ck]" >> "$CALLS"
 exit 0
 """
 
-TASKS = ["gputests", "bid_tiny", "bid_quick", "g16lay", "ncu16prev", "one_s0prev", "path_body", "path_sphere", "mid_s0", "g1lay",
+TASKS = ["gputests", "bid_tiny", "bid_quick", "fill4", "fill4prev", "g16lay", "ncu16prev", "one_s0prev", "path_body", "path_sphere", "mid_s0", "g1lay",
          "g1off", "g1prev", "g1base", "mid_s4", "g01_s0", "g01_s4", "one_s0", "g16off", "g16prev", "g16base", "chk16", "chk16prev",
          "ncu16", "ncu1", "ncu1prev", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
 PIECES = ["mid_s0", "mid_s4", "g01_s0", "g01_s4", "one_s0", "one_s0prev"]
@@ -123,6 +123,9 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert [c.split("--preset ")[1].split()[0] for c in bids] == ["tiny", "quick"]
     assert all("--seed 0 --device cuda --out " in c and "--batch 4 --segment-steps 17 --skin 0.5" in c for c in bids)
     assert calls.index(bids[1]) < calls.index(next(c for c in calls if _task(c) == "one_s0prev"))
+    fills = [c for c in calls if "--fill 0.12" in c]
+    assert len(fills) == 2 and all(c.split()[0].startswith(str(ROOT)) and "--worlds 4" in c for c in fills)
+    assert [c.split("PYTHONPATH=")[1].split("]")[0].endswith("/prev") for c in fills] == [False, True]
     g01 = next(c for c in calls if _task(c) == "g01_s4")
     assert "--seed 4 --point optimum" in g01 and "--override stiffness_scale=0.1" in g01
     assert "--override" not in next(c for c in calls if _task(c) == "mid_s4")

@@ -173,6 +173,17 @@ def test_bench_checks_tiny(script, capsys):
     out = capsys.readouterr().out
     assert "1 world(s) x 3 stems, 3 bodies" in out
     assert re.search(r"^energy check: \d+\.\d{3} ms$", out, re.M) and re.search(r"^status read .*: \d+\.\d{3} ms$", out, re.M)
+    hashes = []
+    for worlds in ("1", "1", "2"):  # the fill's factories: the same stems again, and world 0 is one of two
+        assert mod.main(["--device", DEVICE, "--fill", "0.02", "--preset", "tiny", "--worlds", worlds]) == 0
+        out = capsys.readouterr().out
+        m = re.search(r"factories: \d+\.\d\d s \(\d+\.\d % of the wall time\), \S+ s a world; placed (\d+), (\d+) poses rejected", out)
+        assert m and int(m[1]) > 0, out
+        hashes.append(re.search(r"^stem poses sha256 ([0-9a-f]{16})$", out, re.M)[1])
+    assert hashes[0] == hashes[1] != hashes[2]
+    with pytest.raises(SystemExit):
+        mod.main(["--fill", "0", "--device", DEVICE])
+    assert "--fill must be a simulated time in (0, 10] s, got 0.0" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         mod.main(["--device", DEVICE, "--repeats", "0"])
     assert "--repeats must be >= 1, got 0" in capsys.readouterr().err

@@ -43,6 +43,10 @@ class Box:
     def sample(self, rng: np.random.Generator) -> np.ndarray:
         return rng.uniform(self.lower, self.upper)
 
+    def sample_many(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """``n`` points (n, 3): the same draws and the same bits as ``n`` calls of :meth:`sample`."""
+        return rng.uniform(self.lower, self.upper, size=(n, 3))
+
     def bounds(self):
         return np.array(self.lower), np.array(self.upper)
 
@@ -68,6 +72,17 @@ class Disc:
         a = rng.uniform(0.0, 2.0 * math.pi)
         c = np.array(self.center)
         return c + np.array([r * math.cos(a), r * math.sin(a), self.height * rng.random()])
+
+    def sample_many(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """``n`` points (n, 3): the same draws and the same bits as ``n`` calls of :meth:`sample` (each point
+        draws its radius, angle and height in that order; ``uniform(0, 2 pi)`` is 0 + 2 pi u; the cosine
+        and sine are the math module's, as there, since numpy's may round otherwise)."""
+        u = rng.random((n, 3))
+        r = self.radius * np.sqrt(u[:, 0])
+        a = 0.0 + 2.0 * math.pi * u[:, 1]
+        cos = np.array([math.cos(x) for x in a.tolist()])
+        sin = np.array([math.sin(x) for x in a.tolist()])
+        return np.array(self.center) + np.stack([r * cos, r * sin, self.height * u[:, 2]], axis=1)
 
     def bounds(self):
         c = np.array(self.center)

@@ -239,16 +239,21 @@ def launch_sphere_contacts(model: Model, state: State, dt: float, overlap_limit:
 
 
 def launch_placement_overlaps(model: Model, state: State, grid: wp.HashGrid, world: int, spheres: np.ndarray,
-                              radii: np.ndarray) -> np.ndarray:
+                              radii: np.ndarray, buffers=None) -> np.ndarray:
     """Which of the attempted poses (candidate spheres (a, n, 3), m; radii (n,), m) overlap an existing
     sphere of ``world``, by ``grid`` built on the current spheres, with a margin of 5 % of the smallest
-    radius. Returns a (a,) bool array."""
+    radius. ``buffers`` (a :class:`~warpdem.spawner.PlacementBuffers`) keeps the device arrays between
+    calls; without it they are made for this call. Returns a (a,) bool array."""
     a, n = spheres.shape[:2]
     d = model.device
-    hit = wp.zeros(a, dtype=wp.int32, device=d)
+    if buffers is not None:
+        x, radius, attempt, hit = buffers.get(spheres, radii)
+    else:
+        hit = wp.zeros(a, dtype=wp.int32, device=d)
+        x = wp.array(spheres.reshape(-1, 3), dtype=wp.vec3d, device=d)
+        radius = wp.array(np.tile(radii, a).astype(np.float32), dtype=wp.float32, device=d)
+        attempt = wp.array(np.repeat(np.arange(a, dtype=np.int32), n), dtype=wp.int32, device=d)
     wp.launch(placement_overlaps, dim=a * n, device=d, inputs=[
         grid.id, state.sphere_x, model.sphere_radius, float(model.max_radius), float(0.05 * model.min_radius),
-        int(world), wp.array(spheres.reshape(-1, 3), dtype=wp.vec3d, device=d),
-        wp.array(np.tile(radii, a).astype(np.float32), dtype=wp.float32, device=d),
-        wp.array(np.repeat(np.arange(a, dtype=np.int32), n), dtype=wp.int32, device=d)], outputs=[hit])
+        int(world), x, radius, attempt], outputs=[hit])
     return hit.numpy().astype(bool)

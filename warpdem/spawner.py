@@ -20,7 +20,7 @@ from .kernels_bodies import launch_activate_bodies
 from .kernels_contact import launch_placement_overlaps
 from .kernels_neighbors import launch_build_grid
 
-__all__ = ["Spawner"]
+__all__ = ["MAX_LOOKAHEAD", "PlacementBuffers", "Spawner"]
 
 
 @dataclass
@@ -33,6 +33,7 @@ class _Run:
     rng: np.random.Generator
     report: FactoryReport
     next_try: float = 0.0  # s: this run is looked at no earlier, so other worlds' events never change it
+    lookahead: int = 1  # batches of poses drawn and tested at once (a speed setting only: see _find_pose)
 
 
 class Spawner:
@@ -47,6 +48,9 @@ class Spawner:
         for r in self.runs:
             r.next_try = r.factory.due_time(0)
         self.active = model.initial_active.astype(bool).copy()
+        self._buffers = PlacementBuffers(model.device)
+        # on the CPU the device test of a pose costs more than the call, so poses are drawn one batch at a time
+        self.max_lookahead = MAX_LOOKAHEAD if wp.get_device(model.device).is_cuda else 1
 
     @property
     def pending(self) -> bool:
@@ -92,7 +96,7 @@ class Spawner:
             if not built:
                 launch_build_grid(m, state, grid, cell_size)
                 built.append(True)
-            return launch_placement_overlaps(m, state, grid, world, spheres, radii)
+            return launch_placement_overlaps(m, state, grid, world, spheres, radii, self._buffers)
 
         walls = state.wall_origin.numpy()
         extent = m.body_extent_host
@@ -104,7 +108,8 @@ class Spawner:
             while r.report.placed < r.factory.due(time + eps):
                 b = r.bodies[r.report.placed]
                 pose = self._find_pose(r, placed_now, m.body_com_local[b], extent[b], m.wall_specs[w0:w1],
-                                       walls[w0:w1], lambda xs, rs: grid_check(r.world, xs, rs))
+                                       walls[w0:w1], lambda xs, rs: grid_check(r.world, xs, rs),
+                                       max_lookahead=self.max_lookahead)
                 if pose is None:
                     if r.report.behind_since is None:
                         r.report.behind_since = time
@@ -128,29 +133,89 @@ class Spawner:
 
     @staticmethod
     def _find_pose(r: _Run, near: "_Neighbourhood", com_local, extent: float, wall_specs, wall_origins,
-                   grid_check, batch: int = 32):
+                   grid_check, batch: int = 32, max_lookahead: int = 1):
         """A random pose of the run's template that overlaps nothing, or None after max_attempts.
 
         Poses are drawn ``batch`` at a time; ``grid_check(spheres (a, n, 3), radii (n,))`` (the device's
         broadphase) rejects those touching existing spheres; ``near`` holds bodies it cannot see.
+
+        The result is that of drawing one batch, testing it and drawing the next only if none passed. For
+        speed, ``r.lookahead`` batches are drawn in that order and tested in one device call (the device's
+        test of a pose does not depend on the poses before it), and the generator is set back to where
+        the batch of the chosen pose left it: the same poses, the same choice and the same random state
+        afterwards, with fewer device calls. The lookahead follows the batches the last search needed
+        (a power of two, 1 to ``max_lookahead``: :data:`MAX_LOOKAHEAD` on CUDA, where a call costs more
+        than testing the poses drawn ahead, and 1 on the CPU, where it is the other way round).
         """
-        n = len(r.radii)
+        limit = r.factory.max_attempts
         tried = 0
-        while tried < r.factory.max_attempts:
-            a = min(batch, r.factory.max_attempts - tried)
-            origins = np.array([r.factory.region.sample(r.rng) for _ in range(a)])
-            qs = random_quaternions(r.rng, a)
-            spheres = origins[:, None, :] + quat_rotate(np.repeat(qs[:, None, :], n, 1),
-                                                        np.broadcast_to(r.local_sphere_offsets, (a, n, 3)))
+        needed = 0
+        while tried < limit:
+            sizes, states, origins, qs = [], [], [], []
+            drawn = tried
+            while len(sizes) < r.lookahead and drawn < limit:
+                a = min(batch, limit - drawn)
+                origins.append(r.factory.region.sample_many(r.rng, a))
+                qs.append(random_quaternions(r.rng, a))
+                states.append(r.rng.bit_generator.state)
+                sizes.append(a)
+                drawn += a
+            origin_all, q_all = np.concatenate(origins), np.concatenate(qs)
+            spheres = origin_all[:, None, :] + quat_rotate(q_all[:, None, :], r.local_sphere_offsets[None])
             blocked = grid_check(spheres, r.radii)
-            for k in range(a):
-                tried += 1
-                if blocked[k] or not _clear_of_walls(spheres[k], r.radii, wall_specs, wall_origins) or \
-                        near.overlaps(origins[k] + quat_rotate(qs[k], com_local), extent, spheres[k], r.radii):
-                    r.report.failed_attempts += 1
-                    continue
-                return origins[k], qs[k], spheres[k]
+            k = 0
+            for state, a in zip(states, sizes):
+                needed += 1
+                for _ in range(a):
+                    tried += 1
+                    if blocked[k] or not _clear_of_walls(spheres[k], r.radii, wall_specs, wall_origins) or \
+                            near.overlaps(origin_all[k] + quat_rotate(q_all[k], com_local), extent, spheres[k], r.radii):
+                        r.report.failed_attempts += 1
+                        k += 1
+                        continue
+                    r.rng.bit_generator.state = state  # as though the later batches had not been drawn
+                    r.lookahead = _lookahead(needed, max_lookahead)
+                    return origin_all[k], q_all[k], spheres[k]
+        r.lookahead = _lookahead(needed, max_lookahead)
         return None
+
+
+#: the most batches of poses :meth:`Spawner._find_pose` draws and tests at once
+MAX_LOOKAHEAD = 16
+
+
+def _lookahead(needed: int, most: int) -> int:
+    """The power of two (1 to ``most``) at or above the batches a search needed."""
+    return min(most, 1 << max(0, needed - 1).bit_length())
+
+
+class PlacementBuffers:
+    """Device arrays of the placement test kept between calls (one set per number of candidate spheres): the
+    candidates' centres are copied in each call; their radii and pose indices only when they change."""
+
+    def __init__(self, device):
+        self.device = device
+        self._sets = {}
+
+    def get(self, spheres: np.ndarray, radii: np.ndarray):
+        """The arrays for candidate spheres (a, n, 3) of radii (n,): centres, radii, pose index, hits (zeroed)."""
+        a, n = spheres.shape[:2]
+        d = self.device
+        entry = self._sets.get((a, n))
+        if entry is None:
+            entry = self._sets[(a, n)] = {
+                "x": wp.empty(a * n, dtype=wp.vec3d, device=d),
+                "radius": wp.empty(a * n, dtype=wp.float32, device=d),
+                "attempt": wp.array(np.repeat(np.arange(a, dtype=np.int32), n), dtype=wp.int32, device=d),
+                "hit": wp.empty(a, dtype=wp.int32, device=d),
+                "radii": None,
+            }
+        if entry["radii"] is None or not np.array_equal(entry["radii"], radii):
+            entry["radius"].assign(np.tile(radii, a).astype(np.float32))
+            entry["radii"] = np.array(radii, copy=True)
+        entry["x"].assign(np.ascontiguousarray(spheres, dtype=np.float64).reshape(-1, 3))
+        entry["hit"].zero_()
+        return entry["x"], entry["radius"], entry["attempt"], entry["hit"]
 
 
 class _Neighbourhood:
