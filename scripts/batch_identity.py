@@ -7,7 +7,7 @@ Runs seed ``--seed`` of the preset at the study's claimed optimum several ways a
 the first, the world alone with the default options:
 
 - ``batch``: as world 0 of a batch of ``--batch`` worlds (the others seeds seed+1 ...);
-- ``segment``: alone with segments of ``--segment-steps`` steps (default 40);
+- ``segment``: alone with segments of ``--segment-steps`` steps (default 17; the simulation's own are 40);
 - ``skin``: alone with a neighbour-list skin of ``--skin`` (a fraction of the smallest radius).
 
 By design none of these changes the world's results (docs/physics.md: the batch, the segment length and
@@ -41,11 +41,11 @@ from warpdem.study import STUDY_OPTIMUM
 
 
 class _Trace:
-    """World 0's bodies after every check up to the one that measures its pile: the time, its phase and
-    (x, q, v, w) as one float64 array."""
+    """World 0's bodies after every check up to the one that measures its pile: the time, its phase,
+    (x, q, v, w) as one float64 array and which bodies exist (factory bodies wait parked far away)."""
 
     def __init__(self):
-        self.times, self.phases, self.bodies = [], [], []
+        self.times, self.phases, self.bodies, self.active = [], [], [], []
 
     def __call__(self, sim, phases) -> None:
         if self.phases and self.phases[-1] == "done":  # world 0 was measured; a batch steps on for the others
@@ -56,6 +56,7 @@ class _Trace:
         self.times.append(sim.time)
         self.phases.append(phases[0])
         self.bodies.append(np.concatenate(arrays, axis=1).astype(np.float64))
+        self.active.append(s.body_active.numpy()[b0:b1] != 0)
 
 
 def _run(pr, seeds, device, options):
@@ -72,8 +73,10 @@ def compare(ref: _Trace, other: _Trace) -> dict:
     for k in range(n):
         a, b = ref.bodies[k], other.bodies[k]
         if a.shape != b.shape or not np.array_equal(a.view(np.uint64), b.view(np.uint64)):
-            dx = float(np.max(np.linalg.norm(a[:, :3] - b[:, :3], axis=1))) if a.shape == b.shape else float("nan")
-            return {"check": k, "time": ref.times[k], "phase": ref.phases[k], "max_centre_difference_m": dx}
+            both = ref.active[k] & other.active[k] if a.shape == b.shape else np.zeros(0, bool)
+            dx = float(np.max(np.linalg.norm(a[both, :3] - b[both, :3], axis=1))) if both.any() else float("nan")
+            return {"check": k, "time": ref.times[k], "phase": ref.phases[k], "max_centre_difference_m": dx,
+                    "bodies_created": [int(ref.active[k].sum()), int(other.active[k].sum())]}
     if len(ref.bodies) != len(other.bodies):
         return {"check": n, "time": ref.times[n - 1], "phase": "its end (one way measured the pile at another check)",
                 "max_centre_difference_m": 0.0, "checks": [len(ref.bodies), len(other.bodies)]}
@@ -124,8 +127,9 @@ def main(argv=None) -> int:
         report["device"] = result.device
         diff = entry.get("first_difference")
         where = "" if name == "alone" else "  same bits at every check" if diff is None else \
-            (f"  parts at check {diff['check']} (t = {diff['time']:.4f} s, {diff['phase']}; "
-             f"centres up to {diff['max_centre_difference_m']:.3g} m apart)")
+            (f"  parts at check {diff['check']} (t = {diff['time']:.4f} s, {diff['phase']}; the centres of the bodies "
+             f"both hold up to {diff['max_centre_difference_m']:.3g} m apart; bodies created "
+             f"{diff.get('bodies_created')})")
         print(f"{name:8s} seeds {seeds} {options or ''}: angle {result.angle!r} deg, {len(trace.bodies)} checks, "
               f"{wall:.1f} s{where}", flush=True)
     if args.out:

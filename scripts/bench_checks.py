@@ -84,7 +84,7 @@ def main(argv=None) -> int:
     p.add_argument("--stems", type=int, default=500, help="stems per world")
     p.add_argument("--repeats", type=int, default=300, help="timed calls of each check")
     p.add_argument("--fill", type=float, default=None, metavar="T", help="time the factories of a fill to T s instead")
-    p.add_argument("--preset", default="paper", help="the fill's preset (with --fill)")
+    p.add_argument("--preset", default="paper", choices=sorted(wd.scenarios.PRESETS), help="the fill's preset (with --fill)")
     p.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE", help="a preset field (with --fill)")
     args = p.parse_args(argv)
     for name in ("worlds", "stems", "repeats"):

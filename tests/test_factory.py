@@ -134,3 +134,18 @@ def test_drawing_batches_ahead_places_the_same_bodies_as_one_batch_at_a_time(reg
         assert rng == ref_rng
         for name in ("positions", "orientations", "velocities", "angular_velocities"):
             assert np.array_equal(getattr(state, name), getattr(ref, name)), name
+
+
+def test_two_factories_of_one_world_due_together_do_not_place_into_each_other():
+    """Bodies one factory creates in a round are not in the grid yet: the world's other factories due in the
+    same round test against them too (before, each factory saw only its own)."""
+    region = wd.Box(lower=(-0.01, -0.01, 0.02), upper=(0.01, 0.01, 0.03))
+    for seeds in ((1, 5), (2, 7), (3, 3)):
+        scene = ball_scene()
+        for seed in seeds:
+            scene.add_factory(wd.Factory(rod(), material="glass", region=region, rate=10.0, count=3, seed=seed))
+        sim = wd.Simulation(scene, device=DEVICE, dt=1e-5)
+        sim.step(1)
+        assert [r.placed for r in sim.factory_reports(0)] == [1, 1]
+        gap_bodies, _ = _overlaps(sim.state(0), sim.model.wall_specs)
+        assert gap_bodies > 0.0, seeds

@@ -374,10 +374,13 @@ def test_batch_identity_tiny(script, tmp_path, capsys):
         for k in range(3):
             trace.times.append(0.002 * (k + 1))
             trace.phases.append("fill")
-            trace.bodies.append(np.full((2, 13), 1.0) + (shift if k == 2 else 0.0))
+            trace.bodies.append(np.full((3, 13), 1.0) + (shift if k == 2 else 0.0))
+            trace.active.append(np.array([True, True, k == 2 and shift > 0]))  # a body only one run has created
+    other.bodies[2][2, :3] = 1e3  # where it waits parked: not a difference of a body both runs hold
     assert mod.compare(ref, ref) is None
     diff = mod.compare(ref, other)
-    assert diff["check"] == 2 and diff["time"] == pytest.approx(0.006) and diff["max_centre_difference_m"] > 0
+    assert diff["check"] == 2 and diff["time"] == pytest.approx(0.006)
+    assert 0 < diff["max_centre_difference_m"] < 1e-11 and diff["bodies_created"] == [2, 3]
     for bad, message in ((["--batch", "1"], "--batch"), (["--seed", "-1"], "--seed"), (["--skin", "-1"], "--skin"),
                          (["--segment-steps", "2000"], "--segment-steps")):
         with pytest.raises(SystemExit, match=message):

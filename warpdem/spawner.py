@@ -101,10 +101,12 @@ class Spawner:
         walls = state.wall_origin.numpy()
         extent = m.body_extent_host
         ids, coms, quats, vels = [], [], [], []
+        # each world's bodies created in this round, by any of its factories: the grid does not hold them yet
+        placed_in_round: dict[int, _Neighbourhood] = {}
         for r in due:
             w0, w1 = m.world_wall_start_host[r.world], m.world_wall_start_host[r.world + 1]
             r.next_try = None
-            placed_now = _Neighbourhood()  # bodies created in this round, which the grid does not hold yet
+            placed_now = placed_in_round.setdefault(r.world, _Neighbourhood())
             while r.report.placed < r.factory.due(time + eps):
                 b = r.bodies[r.report.placed]
                 pose = self._find_pose(r, placed_now, m.body_com_local[b], extent[b], m.wall_specs[w0:w1],

@@ -194,9 +194,10 @@ def _observe(sim: Simulation, w: WorldPhases, t: float, energy: np.ndarray, lift
 
 
 #: the :class:`~warpdem.Simulation` options a cylinder-lifting run accepts (``simulation_options``): by
-#: design they change its speed, never its results, so a world's pile must not depend on them
-NEUTRAL_OPTIONS = ("segment_steps", "skin", "use_graphs", "body_block", "contact_capacity", "cell_size_factor",
-                   "check_interval")
+#: design they change its speed, never its results, so a world's pile must not depend on them. Not among
+#: them: ``check_interval`` (a factory that fell behind tries again after it) and ``body_block`` (on CUDA
+#: the order of a body's force sum follows the block)
+NEUTRAL_OPTIONS = ("segment_steps", "skin", "use_graphs", "contact_capacity", "cell_size_factor")
 
 
 def _check_arguments(params_list, preset, seeds, device, log, progress, log_world, checkpoint_interval, wall_limit,
