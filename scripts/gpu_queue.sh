@@ -11,7 +11,8 @@
 # another skin; bid_paper by name), the factories of a fill with this tree and the previous one (fill4, fill4prev:
 # the poses drawn ahead), the 16-world bed and profile of the tree before the active spheres (g16lay, ncu16prev), one
 # paper world on that tree (one_s0prev: the same pile?), issue 14's study path for both rolling arms
-# (path_body, path_sphere: several calls each) and issue 15's campaign (study: several sessions). Then, done on an H200 by 2026-12-20 but still wanted on an
+# (path_body, path_sphere: several calls each), issue 15's campaign (study: several sessions) and issue 16's
+# Bayesian calibration beside it (bayes). Then, done on an H200 by 2026-12-20 but still wanted on an
 # H100 (issue 13 names one): the paper middle's pieces (mid_s0, mid_s4), the one-world lines, the cheap
 # scale's pieces (stiffness_scale=0.1, g01_s0 and g01_s4), one paper world alone, the 16-world lines, the host's
 # checks of a chunk (chk16, chk16prev), the other profiles, and last the bb256 lines (blocks of 256 threads a body in integrate_bodies) and the skin50 lines
@@ -95,20 +96,19 @@ sp() { # sp NAME OVERRIDE...: issue 14's study path (scripts/study_path.py, the 
   elif [ -e $dir/campaign.sqlite ]; then tar -C $dir -cf $OUT/$n.store.tar campaign.sqlite; log "$n: paused; its store is back"
   fi
   [ -e $D/$n ]; }
-st() { # st NAME: issue 15's campaign (scripts/reproduce_study.py, the paper preset at full stiffness, its
-  # verification at the paper preset and 3 transfer runs of the study's optimum, batches of 8 worlds) into
-  # $HOME/NAME. Its stores come back every call ($OUT/NAME.store.tar; NAME.tar with the report, summary, runs
-  # and plots once done); a batch cut off at the wall-time limit stays in $HOME/NAME/checkpoints for the next
-  # call on this machine. On a new machine it continues from the stores carried in .resume
-  # ($RESUME/NAME.store.tar: finished runs are kept, the cut batch runs again).
-  local n=$1 l dir=$HOME/$1; [ -e $D/$n ] && return 0; l=$(left); [ $l -lt 300 ] && return 1
+st() { # st NAME CMD...: a resumable campaign, CMD with --out $HOME/NAME and a wall-time limit: issue 15's
+  # (study: scripts/reproduce_study.py) or issue 16's Bayesian calibration (bayes: warpdem calibrate bayes). Its
+  # stores come back every call ($OUT/NAME.store.tar; NAME.tar with the report, summary, runs and plots once done);
+  # a batch cut off at the wall-time limit stays in $HOME/NAME/checkpoints for the next call on this machine. On a
+  # new machine it continues from the stores carried in .resume ($RESUME/NAME.store.tar: finished runs are kept,
+  # the cut batch runs again).
+  local n=$1 l dir=$HOME/$1 stores; shift; [ -e $D/$n ] && return 0; l=$(left); [ $l -lt 300 ] && return 1
   if [ ! -d $dir ] && [ -e $RESUME/$n.store.tar ]; then
     mkdir -p $dir && tar -C $dir -xf $RESUME/$n.store.tar && log "$n: continues the carried $n.store.tar"; fi
-  timed $n $(( l - 10 )) python $THIS/scripts/reproduce_study.py --preset paper --transfer 3 \
-    --batch-size 8 --device cuda --out $dir --wall-limit $(( l - 40 ))
-  local stores=$(cd $dir 2>/dev/null && ls campaign.sqlite campaign_verify.sqlite 2>/dev/null)
+  timed $n $(( l - 10 )) "$@" --out $dir --wall-limit $(( l - 40 ))
+  stores=$(cd $dir 2>/dev/null && ls *.sqlite 2>/dev/null)
   if [ -e $dir/summary.json ]; then
-    touch $D/$n; tar -C $dir -cf $OUT/$n.tar $(cd $dir && ls report.md summary.json runs.csv *.png) $stores
+    touch $D/$n; tar -C $dir -cf $OUT/$n.tar $(cd $dir && ls report.md summary.json runs.csv *.png 2>/dev/null) $stores
   elif [ -n "$stores" ]; then tar -C $dir -cf $OUT/$n.store.tar $stores; log "$n: paused; its stores are back"
   fi
   [ -e $D/$n ]; }
@@ -194,7 +194,12 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     g16skin50) bench g16skin50 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --skin 0.5 ;;
     path_body) sp path_body ;;
     path_sphere) sp path_sphere rolling_arm=sphere ;;
-    study) st study ;;  # issue 15, after issue 14's paths
+    # issue 15's campaign at full stiffness (the paper preset for every stage, 3 runs of the study's own
+    # optimum), after issue 14's paths; then issue 16's Bayesian calibration to the same target (4 settings x 2
+    # replicates a batch, 32 runs at most), whose runs to the target are compared with the campaign's
+    study) st study python $THIS/scripts/reproduce_study.py --preset paper --transfer 3 --batch-size 8 --device cuda ;;
+    bayes) st bayes python -m warpdem.cli calibrate bayes --target 30.82 --preset paper --replicates 2 --batch 4 \
+      --max-runs 32 --device cuda ;;
     fill4) fill fill4 this ;;
     fill4prev) fill fill4prev prev ;;
     chk16) checks chk16 this ;;
@@ -221,7 +226,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4prev g16lay ncu16prev one_s0prev path_body path_sphere study mid_s0 g1lay g1off g1prev g1base mid_s4 g01_s0 g01_s4 one_s0 g16off g16prev g16base chk16 chk16prev ncu16 ncu1 ncu1prev g1bb256 g1skin50 g16bb256 g16skin50}
+ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4prev g16lay ncu16prev one_s0prev path_body path_sphere study bayes mid_s0 g1lay g1off g1prev g1base mid_s4 g01_s0 g01_s4 one_s0 g16off g16prev g16base chk16 chk16prev ncu16 ncu1 ncu1prev g1bb256 g1skin50 g16bb256 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

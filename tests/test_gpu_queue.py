@@ -22,7 +22,7 @@ if [[ "$*" == *study_path.py* ]]; then  # a study path: its store, and its table
   [ -z "${PAUSE:-}" ] && touch "$o/path.json" "$o/path.md"
   echo "$* [PYTHONPATH=$PYTHONPATH]" >> "$CALLS"; exit 0
 fi
-if [[ "$*" == *reproduce_study.py* ]]; then  # the campaign: its stores, and its report unless PAUSE is set
+if [[ "$*" == *reproduce_study.py* || "$*" == *"calibrate bayes"* ]]; then  # a campaign: stores; a report unless PAUSE
   for ((i = 0; i < ${#args[@]}; i++)); do [ "${args[$i]}" = --out ] && o="${args[$((i + 1))]}"; done
   mkdir -p "$o"; for f in campaign.sqlite campaign_verify.sqlite; do echo "store of $$ after $(cat "$o/$f" 2>/dev/null)" > "$o/$f"; done
   [ -z "${PAUSE:-}" ] && touch "$o/summary.json" "$o/report.md" "$o/runs.csv" "$o/pareto.png"
@@ -43,7 +43,7 @@ echo "$* [PYTHONPATH=$PYTHONPATH] [checkpoint=$ck]" >> "$CALLS"
 exit 0
 """
 
-TASKS = ["gputests", "bid_tiny", "bid_quick", "fill4", "fill4prev", "g16lay", "ncu16prev", "one_s0prev", "path_body", "path_sphere", "study", "mid_s0", "g1lay",
+TASKS = ["gputests", "bid_tiny", "bid_quick", "fill4", "fill4prev", "g16lay", "ncu16prev", "one_s0prev", "path_body", "path_sphere", "study", "bayes", "mid_s0", "g1lay",
          "g1off", "g1prev", "g1base", "mid_s4", "g01_s0", "g01_s4", "one_s0", "g16off", "g16prev", "g16base", "chk16", "chk16prev",
          "ncu16", "ncu1", "ncu1prev", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
 PIECES = ["mid_s0", "mid_s4", "g01_s0", "g01_s4", "one_s0", "one_s0prev"]
@@ -143,7 +143,7 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     # at most 8 files come back from a call: the 8 pieces' and 2 paths' tars went into one bundle
     assert names == ["bundle.tar", "log.txt", "times.txt"] and "in bundle.tar" in (out / "times.txt").read_text()
     with tarfile.open(out / "bundle.tar") as bundle:
-        assert sorted(bundle.getnames()) == sorted([f"{t}.tar" for t in PIECES + ["path_body", "path_sphere", "study"]]
+        assert sorted(bundle.getnames()) == sorted([f"{t}.tar" for t in PIECES + ["path_body", "path_sphere", "study", "bayes"]]
                                                    + ["bid_tiny.json", "bid_quick.json"])
         bundle.extractall(out, filter="data")
     with tarfile.open(out / "mid_s4.tar") as tar:
@@ -227,6 +227,19 @@ def test_the_campaign_brings_its_stores_back_every_call_and_continues_from_them(
         names = sorted(tar.getnames())
         assert names == ["campaign.sqlite", "campaign_verify.sqlite", "pareto.png", "report.md", "runs.csv", "summary.json"]
         assert b"after store of" in tar.extractfile("campaign_verify.sqlite").read()  # the carried store, continued
+
+
+def test_the_bayesian_calibration_runs_after_the_campaign_and_resumes_the_same_way(queue, tmp_path):
+    out, calls, done = queue(600, "bayes", pause=True)
+    assert done == [] and len(calls) == 1
+    c = calls[0]
+    assert c.startswith("-m warpdem.cli calibrate bayes --target 30.82 --preset paper --replicates 2 --batch 4")
+    assert "--max-runs 32 --device cuda --out " in c and "/home/bayes --wall-limit " in c
+    assert [p.name for p in out.iterdir() if p.suffix == ".tar"] == ["bayes.store.tar"]
+    out, calls, done = queue(600, "bayes")  # the same machine: its folder is still there
+    assert done == ["bayes"]
+    with tarfile.open(out / "bayes.tar") as tar:
+        assert "summary.json" in tar.getnames() and "campaign.sqlite" in tar.getnames()
 
 
 def test_failing_gpu_tests_stop_the_queue_before_any_run(queue):
