@@ -11,7 +11,7 @@
 # another skin; bid_paper by name), the factories of a fill with this tree and the previous one (fill4, fill4prev:
 # the poses drawn ahead), the 16-world bed and profile of the tree before the active spheres (g16lay, ncu16prev), one
 # paper world on that tree (one_s0prev: the same pile?), issue 14's study path for both rolling arms
-# (path_body, path_sphere: several calls each), issue 15's campaign (study: several sessions) and issue 16's
+# (path_body, path_sphere: several calls each) and its levers at the optimum (lev_*: 4 seeds each), issue 15's campaign (study: several sessions) and issue 16's
 # Bayesian calibration beside it (bayes). Then, done on an H200 by 2026-12-20 but still wanted on an
 # H100 (issue 13 names one): the paper middle's pieces (mid_s0, mid_s4), the one-world lines, the cheap
 # scale's pieces (stiffness_scale=0.1, g01_s0 and g01_s4), one paper world alone, the 16-world lines, the host's
@@ -223,10 +223,19 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     # issue 12's cheap scale at today's time step: the stem shear modulus x 0.1, at the optimum (8 seeds)
     g01_s0) nb g01_s0 optimum 0 4 stiffness_scale=0.1 ;;
     g01_s4) nb g01_s4 optimum 4 4 stiffness_scale=0.1 ;;
+    # issue 14's template and protocol levers at the optimum, seeds 0-3 (paired with opt_s0's): rings touching,
+    # no stagger, 16 spheres a ring, a tube of no thickness (as EDEM's shells), the settle to the study's 6 s,
+    # a finite floor of 0.1 m radius (the finite-floor test failed on CUDA once: read this one with care)
+    lev_rings25) nb lev_rings25 optimum 0 4 stem_rings=25 ;;
+    lev_nostagger) nb lev_nostagger optimum 0 4 stem_stagger=false ;;
+    lev_spr16) nb lev_spr16 optimum 0 4 stem_spheres_per_ring=16 ;;
+    lev_thin) nb lev_thin optimum 0 4 tube_thickness=1e-9 ;;
+    lev_settle6) nb lev_settle6 optimum 0 4 settle_until=6 ;;
+    lev_floor) nb lev_floor optimum 0 4 floor_radius=0.1 ;;
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4prev g16lay ncu16prev one_s0prev path_body path_sphere study bayes mid_s0 g1lay g1off g1prev g1base mid_s4 g01_s0 g01_s4 one_s0 g16off g16prev g16base chk16 chk16prev ncu16 ncu1 ncu1prev g1bb256 g1skin50 g16bb256 g16skin50}
+ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4prev g16lay ncu16prev one_s0prev path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes mid_s0 g1lay g1off g1prev g1base mid_s4 g01_s0 g01_s4 one_s0 g16off g16prev g16base chk16 chk16prev ncu16 ncu1 ncu1prev g1bb256 g1skin50 g16bb256 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

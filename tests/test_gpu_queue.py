@@ -43,10 +43,11 @@ echo "$* [PYTHONPATH=$PYTHONPATH] [checkpoint=$ck]" >> "$CALLS"
 exit 0
 """
 
-TASKS = ["gputests", "bid_tiny", "bid_quick", "fill4", "fill4prev", "g16lay", "ncu16prev", "one_s0prev", "path_body", "path_sphere", "study", "bayes", "mid_s0", "g1lay",
+TASKS = ["gputests", "bid_tiny", "bid_quick", "fill4", "fill4prev", "g16lay", "ncu16prev", "one_s0prev", "path_body", "path_sphere", "lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor", "study", "bayes", "mid_s0", "g1lay",
          "g1off", "g1prev", "g1base", "mid_s4", "g01_s0", "g01_s4", "one_s0", "g16off", "g16prev", "g16base", "chk16", "chk16prev",
          "ncu16", "ncu1", "ncu1prev", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
-PIECES = ["mid_s0", "mid_s4", "g01_s0", "g01_s4", "one_s0", "one_s0prev"]
+LEVERS = ["lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor"]
+PIECES = ["mid_s0", "mid_s4", "g01_s0", "g01_s4", "one_s0", "one_s0prev"] + LEVERS
 
 
 @pytest.fixture
@@ -124,7 +125,11 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert "--body-block 256" in bb1 and "--body-block 256" in bb16 and "--body-block" not in off1 + off16
     assert "--skin 0.5" in skin1 and "--skin 0.5" in skin16 and "--skin" not in off1 + off16
     order = [t for t in (_task(c) for c in calls) if t]
-    assert order == ["gputests", "one_s0prev", "mid_s0", "mid_s4", "g01_s0", "g01_s4", "one_s0"]
+    assert order == ["gputests", "one_s0prev", *LEVERS, "mid_s0", "mid_s4", "g01_s0", "g01_s4", "one_s0"]
+    levers = {_task(c): c for c in calls if _task(c) in LEVERS}
+    assert all("--replicates 4 --seed 0 --point optimum" in c for c in levers.values())
+    assert "--override stem_rings=25" in levers["lev_rings25"] and "--override settle_until=6" in levers["lev_settle6"]
+    assert "--override floor_radius=0.1" in levers["lev_floor"] and "--override stem_stagger=false" in levers["lev_nostagger"]
     bids = [c for c in calls if "batch_identity.py" in c]
     assert [c.split("--preset ")[1].split()[0] for c in bids] == ["tiny", "quick"]
     assert all("--seed 0 --device cuda --out " in c and "--batch 4 --segment-steps 17 --skin 0.5" in c for c in bids)
