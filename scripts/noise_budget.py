@@ -26,6 +26,11 @@ the same preset settings and, point by point, the same parameters, and no seed m
 statistics are computed again from every run's angle and sectors, and the record lists the files,
 devices and dates behind it and the summed wall time. Nothing is run.
 
+``--compare A.json B.json [--out D.json]`` sets two single-point budgets side by side (a lever against the
+preset, a cheap scale against full stiffness): for every measurement method, A - B as the difference of the
+means with its Welch 95 % interval, and seed by seed over the seeds both ran, with its paired interval, and the
+preset settings and parameters in which the two differ. Nothing is run.
+
 Tiny mode on a CPU (a few seconds):
 
     python scripts/noise_budget.py --preset tiny --replicates 2 --override stems=8 --device cpu --quiet
@@ -75,7 +80,26 @@ def main(argv=None) -> int:
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--merge", nargs="+", default=None, metavar="BUDGET.json",
                     help="join these budgets (other batches of the same preset and points) into --out; runs nothing")
+    ap.add_argument("--compare", nargs=2, default=None, metavar="BUDGET.json",
+                    help="A - B of two single-point budgets by every method, unpaired and paired; runs nothing")
     args = ap.parse_args(argv)
+    if args.compare:
+        try:
+            record = json_safe(compare_budgets(*args.compare))
+        except (OSError, ValueError, KeyError) as e:
+            raise SystemExit(f"noise_budget: --compare: {e}") from None
+        print(f"{record['a']} - {record['b']}; they differ in: {', '.join(record['differs_in']) or 'nothing'}")
+        for method, d in record["methods"].items():
+            u = d["unpaired"]
+            line = (f"  {method:10s} {d['mean_a']:.2f} - {d['mean_b']:.2f} = {u['mean']:+.2f} deg, Welch 95 % "
+                    + (f"{u['ci95'][0]:+.2f} .. {u['ci95'][1]:+.2f}" if u["ci95"][0] is not None else "(too few seeds)")
+                    + f" ({d['n_a']} and {d['n_b']} seeds)")
+            print(line + ("; " + difference_line("paired", d["paired"]) if d["paired"] else ""))
+        if args.out:
+            writable("--out", args.out, prog="noise_budget")
+            write_atomically(args.out, json.dumps(record, indent=2))
+            print(f"written to {args.out}")
+        return 0
     if args.merge:
         if not args.out:
             raise SystemExit("noise_budget: --merge needs --out for the joined budget")
@@ -237,6 +261,54 @@ def merge_budgets(paths) -> dict:
             record["difference"] = {"of": f"{last_name} - {first_name}",
                                     **paired_difference([a[k] for k in common], [b[k] for k in common])}
     return record
+
+
+def _single_point(path: str) -> tuple[dict, dict]:
+    with open(path) as fh:
+        rec = json.load(fh)
+    points = _points_of(rec)
+    if len(points) != 1:
+        raise ValueError(f"{path}: a budget of {len(points)} points; compare single-point budgets (or merge them first)")
+    return rec, next(iter(points.values()))
+
+
+def welch_difference(a, b) -> dict:
+    """Mean of a minus mean of b (deg) with its Welch 95 % t-interval (None with fewer than 2 values a side)."""
+    from scipy import stats
+
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    mean = float(a.mean() - b.mean())
+    if len(a) < 2 or len(b) < 2:
+        return {"mean": mean, "se": None, "ci95": [None, None], "df": None}
+    va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+    se = float(np.sqrt(va + vb))
+    df = float((va + vb) ** 2 / (va ** 2 / (len(a) - 1) + vb ** 2 / (len(b) - 1))) if se > 0 else float("inf")
+    h = float(stats.t.ppf(0.975, df)) * se
+    return {"mean": mean, "se": se, "ci95": [mean - h, mean + h], "df": df}
+
+
+def compare_budgets(path_a: str, path_b: str) -> dict:
+    """A - B of two single-point budgets (JSON files this script wrote), for every method both record:
+    unpaired (Welch) and over the seeds both ran (paired), with what differs between them."""
+    rec_a, a = _single_point(path_a)
+    rec_b, b = _single_point(path_b)
+    sa, sb = rec_a["preset_settings"], rec_b["preset_settings"]
+    differs = [f"{k} ({sa.get(k)!r} / {sb.get(k)!r})" for k in sorted(set(sa) | set(sb))
+               if k != "name" and sa.get(k) != sb.get(k)]
+    differs += [f"{k} ({a['params'].get(k)!r} / {b['params'].get(k)!r})" for k in sorted(set(a["params"]) | set(b["params"]))
+                if a["params"].get(k) != b["params"].get(k)]
+    methods = [m for m in a["runs"][0]["methods"] if all(m in r["methods"] for r in a["runs"] + b["runs"])]
+    out = {}
+    for m in methods:
+        va = {r["seed"]: r["methods"][m]["angle"] for r in a["runs"]}
+        vb = {r["seed"]: r["methods"][m]["angle"] for r in b["runs"]}
+        common = sorted(set(va) & set(vb))
+        out[m] = {"mean_a": float(np.mean(list(va.values()))), "mean_b": float(np.mean(list(vb.values()))),
+                  "n_a": len(va), "n_b": len(vb), "unpaired": welch_difference(list(va.values()), list(vb.values())),
+                  "paired": paired_difference([va[k] for k in common], [vb[k] for k in common]) if common else None,
+                  "paired_seeds": common}
+    return {"a": Path(path_a).name, "b": Path(path_b).name, "preset_a": rec_a["preset"], "preset_b": rec_b["preset"],
+            "differs_in": differs, "methods": out}
 
 
 def report(record: dict) -> None:

@@ -417,6 +417,39 @@ def test_noise_budget_tiny(script, tmp_path, capsys):
         script("noise_budget").main(["--preset", "tiny", "--override", "colour=3"])
 
 
+def test_noise_budget_compares_two_budgets_unpaired_and_by_seed(script, tmp_path, capsys):
+    mod = script("noise_budget")
+    params = {"stem_stem_static_friction": 0.27}
+
+    def budget(name, angles, settings):
+        runs = [{"seed": k, "angle": v, "params": params, "preset_settings": settings,
+                 "methods": {"cone": {"angle": v}, "flank": {"angle": v - 1.0}}} for k, v in angles.items()]
+        path = tmp_path / name
+        path.write_text(json.dumps({"preset": settings["name"], "preset_settings": settings, "params": params, "runs": runs}))
+        return str(path)
+
+    a = budget("a.json", {0: 10.0, 1: 12.0, 2: 14.0}, {"name": "paper[x]", "stiffness_scale": 0.1})
+    b = budget("b.json", {0: 9.0, 1: 10.0, 2: 13.0, 3: 20.0}, {"name": "paper", "stiffness_scale": 1.0})
+    out = tmp_path / "d.json"
+    assert mod.main(["--compare", a, b, "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "they differ in: stiffness_scale (0.1 / 1.0)" in text
+    rec = json.loads(out.read_text())
+    cone = rec["methods"]["cone"]
+    assert cone["unpaired"]["mean"] == pytest.approx(12.0 - 13.0) and cone["paired_seeds"] == [0, 1, 2]
+    assert cone["paired"]["mean"] == pytest.approx(4.0 / 3.0) and cone["paired"]["n"] == 3
+    va, vb = np.var([10, 12, 14], ddof=1) / 3, np.var([9, 10, 13, 20], ddof=1) / 4
+    assert cone["unpaired"]["se"] == pytest.approx(math.sqrt(va + vb))
+    lo, hi = cone["unpaired"]["ci95"]
+    assert lo < -1.0 < hi and hi - lo > 2 * 1.96 * math.sqrt(va + vb)  # a t quantile, wider than the normal one
+    assert rec["methods"]["flank"]["paired"]["mean"] == pytest.approx(4.0 / 3.0)
+    two = tmp_path / "two.json"
+    two.write_text(json.dumps({"preset": "paper", "preset_settings": {}, "points": {
+        "middle": {"params": params, "runs": []}, "optimum": {"params": params, "runs": []}}}))
+    with pytest.raises(SystemExit, match="a budget of 2 points; compare single-point budgets"):
+        mod.main(["--compare", str(two), b])
+
+
 def test_noise_budget_two_points_in_one_batch(script, tmp_path, capsys):
     """--point middle --point optimum: both sets as worlds of one batch, the same seeds at each, each point
     summarised as alone, and the paired difference optimum - middle from the seed-by-seed differences."""
