@@ -12,7 +12,8 @@
 # the poses drawn ahead), the 16-world bed and profile of the tree before the active spheres (g16lay, ncu16prev), one
 # paper world on that tree (one_s0prev: the same pile?), issue 14's study path for both rolling arms
 # (path_body, path_sphere: several calls each) and its levers at the optimum (lev_*: 4 seeds each), issue 15's campaign (study: several sessions) and issue 16's
-# Bayesian calibration beside it (bayes). Then, done on an H200 by 2026-12-20 but still wanted on an
+# Bayesian calibration beside it (bayes). The blocks of 128 and 256 threads a body (g1bb128, g1bb256, g16bb128,
+# g16bb256, beside g1off and g16off in the same call) come before the paths: the one-world step's likeliest lever. Then, done on an H200 by 2026-12-20 but still wanted on an
 # H100 (issue 13 names one): the paper middle's pieces (mid_s0, mid_s4), the one-world lines, the cheap
 # scale's pieces (stiffness_scale=0.1, g01_s0 and g01_s4), one paper world alone, the 16-world lines, the host's
 # checks of a chunk (chk16, chk16prev), the other profiles, and last the bb256 lines (blocks of 256 threads a body in integrate_bodies) and the skin50 lines
@@ -24,7 +25,7 @@
 # the 16-world (1-world) bed's kernels with Nsight Compute for this tree and the previous one. Each of .base and .prev is
 # `git archive COMMIT warpdem scripts | tar -x -C DIR`, carried; docs/gpu_plan.md names the commits. Name
 # tasks after BUDGET to run only those, in that order (the optimum's pieces, opt_s0 and opt_s4, ran on
-# 2026-12-20 and run only by name).
+# 2026-12-20 and run only by name, as do mid_s0, mid_s4, g01_s0 and g01_s4 since the tenth session).
 #
 # A task that is done leaves a mark in $HOME/done; a noise budget that pauses at its wall-time limit
 # continues from its checkpoint in $HOME at the next call on the same machine, and its checkpoint and
@@ -184,12 +185,14 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     g1off) bench g1off 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off ;;
     g1base) bench g1base 60 bed1 base --steps 4000 --warmup 1000 --grid-on-demand off ;;
     g1prev) bench g1prev 60 bed1 prev --steps 4000 --warmup 1000 --grid-on-demand off ;;
+    g1bb128) bench g1bb128 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --body-block 128 ;;
     g1bb256) bench g1bb256 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --body-block 256 ;;
     g1skin50) bench g1skin50 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --skin 0.5 ;;
     g16lay) lay g16lay 150 bed16 --worlds 16 ;;
     g16off) bench g16off 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off ;;
     g16base) bench g16base 90 bed16 base --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off ;;
     g16prev) bench g16prev 90 bed16 prev --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off ;;
+    g16bb128) bench g16bb128 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --body-block 128 ;;
     g16bb256) bench g16bb256 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --body-block 256 ;;
     g16skin50) bench g16skin50 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --skin 0.5 ;;
     path_body) sp path_body ;;
@@ -235,7 +238,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4prev g16lay ncu16prev one_s0prev path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes mid_s0 g1lay g1off g1prev g1base mid_s4 g01_s0 g01_s4 one_s0 g16off g16prev g16base chk16 chk16prev ncu16 ncu1 ncu1prev g1bb256 g1skin50 g16bb256 g16skin50}
+ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4prev g16lay ncu16prev one_s0prev g1lay g1off g1bb128 g1bb256 g16off g16bb128 g16bb256 path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1prev g1base one_s0 g16prev g16base chk16 chk16prev ncu16 ncu1 ncu1prev g1skin50 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

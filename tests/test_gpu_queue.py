@@ -43,11 +43,11 @@ echo "$* [PYTHONPATH=$PYTHONPATH] [checkpoint=$ck]" >> "$CALLS"
 exit 0
 """
 
-TASKS = ["gputests", "bid_tiny", "bid_quick", "fill4", "fill4prev", "g16lay", "ncu16prev", "one_s0prev", "path_body", "path_sphere", "lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor", "study", "bayes", "mid_s0", "g1lay",
-         "g1off", "g1prev", "g1base", "mid_s4", "g01_s0", "g01_s4", "one_s0", "g16off", "g16prev", "g16base", "chk16", "chk16prev",
-         "ncu16", "ncu1", "ncu1prev", "g1bb256", "g1skin50", "g16bb256", "g16skin50"]
+TASKS = ["gputests", "bid_tiny", "bid_quick", "fill4", "fill4prev", "g16lay", "ncu16prev", "one_s0prev", "g1lay", "g1off",
+         "g1bb128", "g1bb256", "g16off", "g16bb128", "g16bb256", "path_body", "path_sphere", "lev_rings25", "lev_nostagger",
+         "lev_spr16", "lev_thin", "lev_settle6", "lev_floor", "study", "bayes", "g1prev", "g1base", "one_s0", "g16prev", "g16base", "chk16", "chk16prev", "ncu16", "ncu1", "ncu1prev", "g1skin50", "g16skin50"]
 LEVERS = ["lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor"]
-PIECES = ["mid_s0", "mid_s4", "g01_s0", "g01_s4", "one_s0", "one_s0prev"] + LEVERS
+PIECES = ["one_s0", "one_s0prev"] + LEVERS
 
 
 @pytest.fixture
@@ -98,7 +98,7 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     out, calls, done = queue(600)
     assert done == sorted(TASKS)
     benches = [c for c in calls if "bench.py" in c]
-    assert len(benches) == 12 and all("--device cuda" in c for c in benches)
+    assert len(benches) == 14 and all("--device cuda" in c for c in benches)
 
     def tree(c):  # which tree's bench.py ran, and which package was first on its path
         script, path = c.split()[0], c.split("PYTHONPATH=")[1].split("]")[0]
@@ -108,24 +108,26 @@ def test_the_queue_runs_every_task_once_in_order(queue):
                 return name
         return "this"
 
-    lay16, lay1, off1, prev1, base1, off16, prev16, base16, bb1, skin1, bb16, skin16 = benches
+    (lay16, lay1, off1, bb128_1, bb1, off16, bb128_16, bb16, prev1, base1, prev16, base16, skin1, skin16) = benches
     # each bed is laid once, by the baseline tree (whose checkpoint format every tree reads) ...
     assert [tree(c) for c in (lay1, lay16)] == ["base", "base"] and "--steps 10 " in lay1
     assert "/home/bed1.npz " in lay1 and "--worlds 16" in lay16 and "/home/bed16.npz " in lay16
     # ... and every line times a fresh copy of it: the same bed for this tree, the previous one and the baseline
-    assert [tree(c) for c in (off1, prev1, base1, bb1, skin1, off16, prev16, base16, bb16, skin16)] \
-        == ["this", "prev", "base", "this", "this"] * 2
-    for c in (off1, prev1, base1, bb1, skin1):
+    ones = (off1, prev1, base1, bb128_1, bb1, skin1)
+    sixteens = (off16, prev16, base16, bb128_16, bb16, skin16)
+    assert [tree(c) for c in ones + sixteens] == ["this", "prev", "base", "this", "this", "this"] * 2
+    for c in ones:
         assert "/home/run_bed1.npz " in c and "--steps 4000 --warmup 1000" in c and "[checkpoint=bed by " in c
         assert c.split("[checkpoint=")[1].startswith("bed by " + lay1.split(" [")[0])  # the laid bed, not an earlier line's
-    for c in (off16, prev16, base16, bb16, skin16):
+    for c in sixteens:
         assert "--worlds 16" in c and "/home/run_bed16.npz " in c
         assert c.split("[checkpoint=")[1].startswith("bed by " + lay16.split(" [")[0])
-    assert all("--grid-on-demand off" in c for c in (off1, prev1, base1, bb1, skin1, off16, prev16, base16, bb16, skin16))
+    assert all("--grid-on-demand off" in c for c in ones + sixteens)
     assert "--body-block 256" in bb1 and "--body-block 256" in bb16 and "--body-block" not in off1 + off16
+    assert "--body-block 128" in bb128_1 and "--body-block 128" in bb128_16
     assert "--skin 0.5" in skin1 and "--skin 0.5" in skin16 and "--skin" not in off1 + off16
     order = [t for t in (_task(c) for c in calls) if t]
-    assert order == ["gputests", "one_s0prev", *LEVERS, "mid_s0", "mid_s4", "g01_s0", "g01_s4", "one_s0"]
+    assert order == ["gputests", "one_s0prev", *LEVERS, "one_s0"]  # the middle's and G x 0.1's pieces: by name only
     levers = {_task(c): c for c in calls if _task(c) in LEVERS}
     assert all("--replicates 4 --seed 0 --point optimum" in c for c in levers.values())
     assert "--override stem_rings=25" in levers["lev_rings25"] and "--override settle_until=6" in levers["lev_settle6"]
@@ -137,26 +139,25 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     fills = [c for c in calls if "--fill 0.12" in c]
     assert len(fills) == 2 and all(c.split()[0].startswith(str(ROOT)) and "--worlds 4" in c for c in fills)
     assert [c.split("PYTHONPATH=")[1].split("]")[0].endswith("/prev") for c in fills] == [False, True]
-    g01 = next(c for c in calls if _task(c) == "g01_s4")
-    assert "--seed 4 --point optimum" in g01 and "--override stiffness_scale=0.1" in g01
-    assert "--override" not in next(c for c in calls if _task(c) == "mid_s4")
     prev_piece = next(c for c in calls if _task(c) == "one_s0prev")
     assert prev_piece.split()[4].endswith("/prev/scripts/noise_budget.py"), prev_piece  # the previous tree's script
     assert prev_piece.split("PYTHONPATH=")[1].split("]")[0].endswith("/prev")  # and its package
     assert next(c for c in calls if _task(c) == "one_s0").split()[4].startswith(str(ROOT))
     names = sorted(p.name for p in out.iterdir())
-    # at most 8 files come back from a call: the 8 pieces' and 2 paths' tars went into one bundle
+    # at most 8 files come back from a call: the pieces', paths' and campaigns' tars went into one bundle
     assert names == ["bundle.tar", "log.txt", "times.txt"] and "in bundle.tar" in (out / "times.txt").read_text()
     with tarfile.open(out / "bundle.tar") as bundle:
         assert sorted(bundle.getnames()) == sorted([f"{t}.tar" for t in PIECES + ["path_body", "path_sphere", "study", "bayes"]]
                                                    + ["bid_tiny.json", "bid_quick.json"])
         bundle.extractall(out, filter="data")
-    with tarfile.open(out / "mid_s4.tar") as tar:
+    with tarfile.open(out / "lev_thin.tar") as tar:
         members = sorted(tar.getnames())
-    assert members[:2] == ["mid_s4.json", "mid_s4_piles.npz"] and members[2].startswith("prof_mid_s4.")
-    assert "--replicates 4 --seed 4 --point middle" in next(c for c in calls if _task(c) == "mid_s4")
+    assert members[:2] == ["lev_thin.json", "lev_thin_piles.npz"] and members[2].startswith("prof_lev_thin.")
     _, again, _ = queue(600)
     assert again == []  # nothing is left to run
+    _, calls, done = queue(600, "mid_s4", "g01_s4")  # done pieces run by name
+    assert "--replicates 4 --seed 4 --point middle" in calls[0] and "--override" not in calls[0]
+    assert "--seed 4 --point optimum" in calls[1] and "--override stiffness_scale=0.1" in calls[1]
 
 
 def test_a_paused_piece_stops_the_queue_and_runs_again_next_call(queue):
