@@ -82,6 +82,20 @@ nb() { # nb NAME POINT SEED REPLICATES [OVERRIDE...]: a paper noise budget piece
     --wall-limit $(( l - 40 )) --out $RES/$n.json --piles $RES/${n}_piles.npz ${ov[@]+"${ov[@]}"}
   [ -e $RES/$n.json ] || { pack_paused $n; return 1; }
   touch $D/$n; tar -C $RES -cf $OUT/$n.tar $(cd $RES && ls $n.json ${n}_piles.npz prof_$n.*); }
+pack_ckpt() { # pack_ckpt NAME DIR: the checkpoint of a campaign's cut batch (DIR/checkpoints) into
+  # $OUT/NAME.ckpt.tar (parts of 15 MiB if larger), so that a new machine resumes the batch instead of running it again
+  local n=$1 dir=$2; ls $dir/checkpoints/*.npz > /dev/null 2>&1 || return 0
+  tar -C $dir -cf $OUT/$n.ckpt.tar checkpoints
+  if [ $(stat -c %s $OUT/$n.ckpt.tar) -gt 15728640 ]; then
+    split -b 15M -d $OUT/$n.ckpt.tar $OUT/$n.ckpt.tar.part- && rm $OUT/$n.ckpt.tar; fi
+  log "$n: its cut batch's checkpoint is back: $(cd $OUT && ls $n.ckpt.tar* | tr '\n' ' ')"; }
+unpack_ckpt() { # unpack_ckpt NAME DIR: a carried checkpoint of a campaign's cut batch ($RESUME/NAME.ckpt.tar or its
+  # parts) into DIR/checkpoints, where the campaign finds it by the batch's content and resumes it
+  local n=$1 dir=$2; [ -d $dir/checkpoints ] && return 0
+  if ls $RESUME/$n.ckpt.tar.part-* > /dev/null 2>&1; then mkdir -p $dir && cat $RESUME/$n.ckpt.tar.part-* | tar -C $dir -xf -
+  elif [ -e $RESUME/$n.ckpt.tar ]; then mkdir -p $dir && tar -C $dir -xf $RESUME/$n.ckpt.tar
+  else return 0; fi
+  log "$n: resumes its cut batch from the carried $n.ckpt.tar"; }
 sp() { # sp NAME OVERRIDE...: issue 14's study path (scripts/study_path.py, the paper preset, 3 replicates, batches
   # of 7 worlds) into $HOME/NAME. Its campaign store comes back every call ($OUT/NAME.store.tar, or NAME.tar with
   # path.md and path.json once done); a batch cut off at the wall-time limit stays in $HOME/NAME/checkpoints for the
@@ -89,12 +103,14 @@ sp() { # sp NAME OVERRIDE...: issue 14's study path (scripts/study_path.py, the 
   # ($RESUME/NAME.store.tar: finished runs are kept, the cut batch runs again).
   local n=$1 l dir=$HOME/$1 ov=() o; shift; [ -e $D/$n ] && return 0; l=$(left); [ $l -lt 240 ] && return 1
   if [ ! -d $dir ] && [ -e $RESUME/$n.store.tar ]; then
-    mkdir -p $dir && tar -C $dir -xf $RESUME/$n.store.tar && log "$n: continues the carried $n.store.tar"; fi
+    mkdir -p $dir && tar -C $dir -xf $RESUME/$n.store.tar && log "$n: continues the carried $n.store.tar"
+    unpack_ckpt $n $dir; fi
   for o in "$@"; do ov+=(--override "$o"); done
   timed $n $(( l - 10 )) python $THIS/scripts/study_path.py --preset paper --replicates 3 --device cuda --batch-size 7 \
     --out $dir --wall-limit $(( l - 40 )) --quiet ${ov[@]+"${ov[@]}"}
   if [ -e $dir/path.json ]; then touch $D/$n; tar -C $dir -cf $OUT/$n.tar path.md path.json campaign.sqlite
   elif [ -e $dir/campaign.sqlite ]; then tar -C $dir -cf $OUT/$n.store.tar campaign.sqlite; log "$n: paused; its store is back"
+    pack_ckpt $n $dir
   fi
   [ -e $D/$n ]; }
 st() { # st NAME CMD...: a resumable campaign, CMD with --out $HOME/NAME and a wall-time limit: issue 15's
@@ -105,12 +121,14 @@ st() { # st NAME CMD...: a resumable campaign, CMD with --out $HOME/NAME and a w
   # the cut batch runs again).
   local n=$1 l dir=$HOME/$1 stores; shift; [ -e $D/$n ] && return 0; l=$(left); [ $l -lt 300 ] && return 1
   if [ ! -d $dir ] && [ -e $RESUME/$n.store.tar ]; then
-    mkdir -p $dir && tar -C $dir -xf $RESUME/$n.store.tar && log "$n: continues the carried $n.store.tar"; fi
+    mkdir -p $dir && tar -C $dir -xf $RESUME/$n.store.tar && log "$n: continues the carried $n.store.tar"
+    unpack_ckpt $n $dir; fi
   timed $n $(( l - 10 )) "$@" --out $dir --wall-limit $(( l - 40 ))
   stores=$(cd $dir 2>/dev/null && ls *.sqlite 2>/dev/null)
   if [ -e $dir/summary.json ]; then
     touch $D/$n; tar -C $dir -cf $OUT/$n.tar $(cd $dir && ls report.md summary.json runs.csv *.png 2>/dev/null) $stores
   elif [ -n "$stores" ]; then tar -C $dir -cf $OUT/$n.store.tar $stores; log "$n: paused; its stores are back"
+    pack_ckpt $n $dir
   fi
   [ -e $D/$n ]; }
 use_base() { # use_base [TREE]: point py (the tree's root) and pp (its PYTHONPATH) of the caller at TREE
@@ -246,6 +264,8 @@ ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4prev g16lay ncu16prev one_s0pr
 extra=$(cd $OUT && ls | grep -v -x -e times.txt -e log.txt)
 if [ $(echo "$extra" | grep -c .) -gt 6 ]; then
   (cd $OUT && tar -cf bundle.tar $extra && rm -f $extra) && log "more than 8 files: all but times.txt and log.txt in bundle.tar"
+  if [ $(stat -c %s $OUT/bundle.tar) -gt 15728640 ]; then  # a file comes back only up to 16 MiB
+    (cd $OUT && split -b 15M -d bundle.tar bundle.tar.part- && rm bundle.tar) && log "bundle.tar in parts of 15 MiB"; fi
 fi
 ls $D | tr '\n' ' ' >> $OUT/times.txt; echo >> $OUT/times.txt; cat $OUT/times.txt
 [ -e $OUT/log.txt ] && grep -E "^===|sphere-steps|bed:|memory|ms/step|rror|^angle|^wall time|paused|passed|failed|same bits|parts at|^factories|sha256" $OUT/log.txt | tail -60

@@ -16,11 +16,13 @@ QUEUE = ROOT / "scripts" / "gpu_queue.sh"
 FAKE_PYTHON = """#!/usr/bin/env bash
 args=("$@")
 ck=no
-if [[ "$*" == *study_path.py* ]]; then  # a study path: its store, and its table unless PAUSE is set
+if [[ "$*" == *study_path.py* ]]; then  # a study path: its store, and its table unless PAUSE is set (then a cut batch)
   for ((i = 0; i < ${#args[@]}; i++)); do [ "${args[$i]}" = --out ] && o="${args[$((i + 1))]}"; done
   mkdir -p "$o"; echo "store of $$ after $(cat "$o/campaign.sqlite" 2>/dev/null)" > "$o/campaign.sqlite"
-  [ -z "${PAUSE:-}" ] && touch "$o/path.json" "$o/path.md"
-  echo "$* [PYTHONPATH=$PYTHONPATH]" >> "$CALLS"; exit 0
+  cut="$(cat "$o/checkpoints/batch-1.npz" 2>/dev/null | head -c 40)"
+  if [ -z "${PAUSE:-}" ]; then touch "$o/path.json" "$o/path.md"; rm -rf "$o/checkpoints"
+  else mkdir -p "$o/checkpoints"; { echo "cut by $$"; [ -n "${BIG:-}" ] && head -c 20000000 /dev/zero; } > "$o/checkpoints/batch-1.npz"; fi
+  echo "$* [PYTHONPATH=$PYTHONPATH] [cut batch=$cut]" >> "$CALLS"; exit 0
 fi
 if [[ "$*" == *reproduce_study.py* || "$*" == *"calibrate bayes"* ]]; then  # a campaign: stores; a report unless PAUSE
   for ((i = 0; i < ${#args[@]}; i++)); do [ "${args[$i]}" = --out ] && o="${args[$((i + 1))]}"; done
@@ -203,7 +205,7 @@ def test_a_study_path_brings_its_store_back_every_call_and_continues_from_it(que
     out, calls, done = queue(600, "path_sphere", pause=True)
     assert done == [] and len(calls) == 1
     assert "--override rolling_arm=sphere" in calls[0] and "--batch-size 7" in calls[0] and "--wall-limit" in calls[0]
-    assert [p.name for p in out.iterdir() if p.suffix == ".tar"] == ["path_sphere.store.tar"]
+    assert sorted(p.name for p in out.iterdir() if p.suffix == ".tar") == ["path_sphere.ckpt.tar", "path_sphere.store.tar"]
     resume = tmp_path / "resume"
     resume.mkdir()
     (resume / "path_sphere.store.tar").write_bytes((out / "path_sphere.store.tar").read_bytes())
@@ -246,6 +248,23 @@ def test_the_bayesian_calibration_runs_after_the_campaign_and_resumes_the_same_w
     assert done == ["bayes"]
     with tarfile.open(out / "bayes.tar") as tar:
         assert "summary.json" in tar.getnames() and "campaign.sqlite" in tar.getnames()
+
+
+@pytest.mark.parametrize("big", [False, True])
+def test_a_cut_batch_comes_back_and_a_new_machine_resumes_it(queue, tmp_path, big):
+    out, calls, _ = queue(600, "path_body", pause=True, big=big)
+    back = sorted(p.name for p in out.iterdir() if ".ckpt.tar" in p.name)
+    assert back == (["path_body.ckpt.tar.part-00", "path_body.ckpt.tar.part-01"] if big else ["path_body.ckpt.tar"])
+    assert all((out / name).stat().st_size <= 15 * 2**20 for name in back)
+    assert "its cut batch's checkpoint is back" in (out / "times.txt").read_text()
+    resume = tmp_path / f"resume_cut_{big}"
+    resume.mkdir()
+    for name in back + ["path_body.store.tar"]:
+        (resume / name).write_bytes((out / name).read_bytes())
+    out, calls, done = queue(600, "path_body", home_dir=tmp_path / f"fresh_cut_{big}", resume=resume)
+    assert done == ["path_body"] and "resumes its cut batch from the carried" in (out / "times.txt").read_text()
+    assert "[cut batch=cut by " in calls[0]  # the campaign found the cut batch's checkpoint where it looks
+    assert not any(".ckpt.tar" in p.name for p in out.iterdir())  # finished: nothing cut to bring back
 
 
 def test_failing_gpu_tests_stop_the_queue_before_any_run(queue):
