@@ -201,15 +201,21 @@ def test_the_checks_run_this_tree_s_script_on_each_package(queue):
     assert paths[0].endswith(str(ROOT)) and paths[1].endswith("/prev")
 
 
+def _on_a_new_machine(queue, tmp_path, task, out, names):
+    """Carry the files ``names`` that call ``out`` brought back (as .resume) to a fresh machine and run ``task``."""
+    resume = tmp_path / f"resume_{len(list(tmp_path.glob('resume_*')))}"
+    resume.mkdir()
+    for name in names:
+        (resume / name).write_bytes((out / name).read_bytes())
+    return queue(600, task, home_dir=tmp_path / f"fresh_{resume.name}", resume=resume)
+
+
 def test_a_study_path_brings_its_store_back_every_call_and_continues_from_it(queue, tmp_path):
     out, calls, done = queue(600, "path_sphere", pause=True)
     assert done == [] and len(calls) == 1
     assert "--override rolling_arm=sphere" in calls[0] and "--batch-size 7" in calls[0] and "--wall-limit" in calls[0]
     assert sorted(p.name for p in out.iterdir() if p.suffix == ".tar") == ["path_sphere.ckpt.tar", "path_sphere.store.tar"]
-    resume = tmp_path / "resume"
-    resume.mkdir()
-    (resume / "path_sphere.store.tar").write_bytes((out / "path_sphere.store.tar").read_bytes())
-    out, calls, done = queue(600, "path_sphere", home_dir=tmp_path / "fresh", resume=resume)  # another machine
+    out, calls, done = _on_a_new_machine(queue, tmp_path, "path_sphere", out, ["path_sphere.store.tar"])
     assert done == ["path_sphere"] and "continues the carried path_sphere.store.tar" in (out / "times.txt").read_text()
     with tarfile.open(out / "path_sphere.tar") as tar:
         assert sorted(tar.getnames()) == ["campaign.sqlite", "path.json", "path.md"]
@@ -226,10 +232,7 @@ def test_the_campaign_brings_its_stores_back_every_call_and_continues_from_them(
     assert [p.name for p in out.iterdir() if p.suffix == ".tar"] == ["study.store.tar"]
     with tarfile.open(out / "study.store.tar") as tar:
         assert sorted(tar.getnames()) == ["campaign.sqlite", "campaign_verify.sqlite"]
-    resume = tmp_path / "resume_study"
-    resume.mkdir()
-    (resume / "study.store.tar").write_bytes((out / "study.store.tar").read_bytes())
-    out, calls, done = queue(600, "study", home_dir=tmp_path / "fresh_study", resume=resume)  # another machine
+    out, calls, done = _on_a_new_machine(queue, tmp_path, "study", out, ["study.store.tar"])
     assert done == ["study"] and "continues the carried study.store.tar" in (out / "times.txt").read_text()
     with tarfile.open(out / "study.tar") as tar:
         names = sorted(tar.getnames())
@@ -257,11 +260,7 @@ def test_a_cut_batch_comes_back_and_a_new_machine_resumes_it(queue, tmp_path, bi
     assert back == (["path_body.ckpt.tar.part-00", "path_body.ckpt.tar.part-01"] if big else ["path_body.ckpt.tar"])
     assert all((out / name).stat().st_size <= 15 * 2**20 for name in back)
     assert "its cut batch's checkpoint is back" in (out / "times.txt").read_text()
-    resume = tmp_path / f"resume_cut_{big}"
-    resume.mkdir()
-    for name in back + ["path_body.store.tar"]:
-        (resume / name).write_bytes((out / name).read_bytes())
-    out, calls, done = queue(600, "path_body", home_dir=tmp_path / f"fresh_cut_{big}", resume=resume)
+    out, calls, done = _on_a_new_machine(queue, tmp_path, "path_body", out, back + ["path_body.store.tar"])
     assert done == ["path_body"] and "resumes its cut batch from the carried" in (out / "times.txt").read_text()
     assert "[cut batch=cut by " in calls[0]  # the campaign found the cut batch's checkpoint where it looks
     assert not any(".ckpt.tar" in p.name for p in out.iterdir())  # finished: nothing cut to bring back
