@@ -8,8 +8,8 @@
 #
 # The default order (rewritten 2026-12-20, tenth session) puts first what is still to run: the GPU tests, the
 # batch-identity checks of a world on the GPU (bid_tiny, bid_quick: alone, in a batch of 4, other segments,
-# another skin; bid_paper by name), the factories of a fill with this tree and the previous one (fill4, fill4prev:
-# the poses drawn ahead), the 16-world bed and profile of the tree before the active spheres (g16lay, ncu16prev), one
+# another skin; bid_paper by name), the factories of a fill with poses drawn ahead and one batch at a time (fill4,
+# fill4one), the 16-world bed and profile of the tree before the active spheres (g16lay, ncu16prev), one
 # paper world on that tree (one_s0prev: the same pile?), issue 14's study path for both rolling arms
 # (path_body, path_sphere: several calls each) and its levers at the optimum (lev_*: 4 seeds each), issue 15's campaign (study: several sessions) and issue 16's
 # Bayesian calibration beside it (bayes). The blocks of 128 and 256 threads a body (g1bb128, g1bb256, g16bb128,
@@ -179,12 +179,11 @@ bid() { # bid NAME SECONDS PRESET args...: scripts/batch_identity.py (seed 0 alo
   local n=$1 s=$2 pr=$3; shift 3; [ -e $D/$n ] && return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
   timed $n $s python $THIS/scripts/batch_identity.py --preset $pr --seed 0 --device cuda --out $OUT/$n.json "$@"
   touch $D/$n; }
-fill() { # fill NAME this|prev: the factories of 4 paper worlds' fill to 0.12 s (G x 0.1), with this tree's
-  # script and the package of this tree or the previous one: their host time and the stems' hash (equal: the same stems)
-  local n=$1 tree=$2 py pp=$PYTHONPATH; [ -e $D/$n ] && return 0; [ $(left) -lt 185 ] && return 1
-  pick_tree $n $tree || return 0
-  PYTHONPATH=$pp timed $n 180 python $THIS/scripts/bench_checks.py --device cuda --worlds 4 --fill 0.12 \
-    --override stiffness_scale=0.1; touch $D/$n; }
+fill() { # fill NAME [args...]: the factories of 4 paper worlds' fill to 0.12 s (G x 0.1): their host time and the
+  # stems' hash (equal hashes: the same stems), with the device's lookahead or the args' (--max-lookahead 1)
+  local n=$1; shift; [ -e $D/$n ] && return 0; [ $(left) -lt 185 ] && return 1
+  timed $n 180 python $THIS/scripts/bench_checks.py --device cuda --worlds 4 --fill 0.12 \
+    --override stiffness_scale=0.1 "$@"; touch $D/$n; }
 gputests() {
   [ -e $D/gputests ] && return 0; [ $(left) -lt 190 ] && return 1
   WARPDEM_TEST_DEVICE=cuda timed gputests 180 python -m pytest -q -x tests/test_normal_contact.py tests/test_friction.py \
@@ -221,8 +220,8 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     study) st study python $THIS/scripts/reproduce_study.py --preset paper --transfer 3 --batch-size 8 --device cuda ;;
     bayes) st bayes python -m warpdem.cli calibrate bayes --target 30.82 --preset paper --replicates 2 --batch 4 \
       --max-runs 32 --device cuda ;;
-    fill4) fill fill4 this ;;
-    fill4prev) fill fill4prev prev ;;
+    fill4) fill fill4 ;;
+    fill4one) fill fill4one --max-lookahead 1 ;;
     chk16) checks chk16 this ;;
     chk16prev) checks chk16prev prev ;;
     ncu16) ncu_lines ncu16 150 bed16 this 16 ;;
@@ -256,7 +255,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4prev g16lay ncu16prev one_s0prev g1lay g1off g1bb128 g1bb256 g16off g16bb128 g16bb256 path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1prev g1base one_s0 g16prev g16base chk16 chk16prev ncu16 ncu1 ncu1prev g1skin50 g16skin50}
+ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4one g16lay ncu16prev one_s0prev g1lay g1off g1bb128 g1bb256 g16off g16bb128 g16bb256 path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1prev g1base one_s0 g16prev g16base chk16 chk16prev ncu16 ncu1 ncu1prev g1skin50 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

@@ -1,5 +1,7 @@
 """Rigid multi-sphere bodies, batched worlds, determinism, buffer growth and moving walls."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -449,3 +451,37 @@ def test_one_walls_origin_in_every_world_comes_from_one_copy():
     assert tubes[1, 2] > tubes[0, 2] > 0
     with pytest.raises(ValueError, match=r"wall must lie in \[0, 1\]"):
         sim.wall_origin_per_world(2)
+
+
+def test_a_segment_s_later_steps_place_spheres_and_walls_with_the_bits_of_its_first():
+    """Within a segment integrate_bodies places the next step's spheres and walls, at a segment's first step
+    spheres_from_bodies does: the two must give the same bits, or a run depends on where its segments begin (and
+    so on the batch beside it). On CUDA the compiler once fused the same formula differently in the two
+    kernels (kernels_bodies compiles without contraction since); bodies spinning about every axis and a
+    moving wall make every term of the rotation count."""
+    from warpdem.kernels_bodies import launch_integrate_bodies, launch_spheres_from_bodies
+
+    rng = np.random.default_rng(11)
+    scene = rod_stack_scene(6, seed=4)
+    # a lifting tube, as in the cylinder-lift test, at an odd velocity
+    tube = scene.add_wall(wd.Cylinder(center=(0, 0, 0), radius=0.02, height=0.05, thickness=2e-3), material="steel",
+                          velocity=(0.013, -0.021, 0.05))
+    sim = wd.Simulation(scene, device=DEVICE)
+    s, m = sim.state_arrays, sim.model
+    n = m.num_bodies
+    q = rng.normal(size=(n, 4))
+    s.body_q.assign(q / np.linalg.norm(q, axis=1, keepdims=True))
+    s.body_w.assign(rng.uniform(-40.0, 40.0, (n, 3)))
+    assert int(s.neighbors.active_count.numpy()[0]) == m.num_spheres  # no build yet: every sphere is placed
+    for segment_step in range(3):
+        launch_spheres_from_bodies(m, s, sim.dt, math.inf, math.inf, segment_step, in_step=True)
+        launch_integrate_bodies(m, s, sim.dt, sim.max_speed, sim.wall_margin, sim.body_block, segment_step,
+                                next_spheres=True, soon=math.inf, late=math.inf)
+        placed = s.sphere_x.numpy().copy(), s.sphere_v.numpy().copy(), s.wall_origin.numpy().copy()
+        launch_spheres_from_bodies(m, s, sim.dt, math.inf, math.inf, segment_step + 1, in_step=True)
+        again = s.sphere_x.numpy(), s.sphere_v.numpy(), s.wall_origin.numpy()
+        for name, a, b in zip(("sphere_x", "sphere_v", "wall_origin"), placed, again):
+            assert np.array_equal(a.view(np.uint8), b.view(np.uint8)), (name, segment_step)
+    assert int(s.status.numpy()[0]) == 0
+    origin = s.wall_origin.numpy()[tube]
+    assert np.all(origin != 0.0)  # the tube has moved on every axis: its placement was tested at new poses

@@ -45,7 +45,7 @@ echo "$* [PYTHONPATH=$PYTHONPATH] [checkpoint=$ck]" >> "$CALLS"
 exit 0
 """
 
-TASKS = ["gputests", "bid_tiny", "bid_quick", "fill4", "fill4prev", "g16lay", "ncu16prev", "one_s0prev", "g1lay", "g1off",
+TASKS = ["gputests", "bid_tiny", "bid_quick", "fill4", "fill4one", "g16lay", "ncu16prev", "one_s0prev", "g1lay", "g1off",
          "g1bb128", "g1bb256", "g16off", "g16bb128", "g16bb256", "path_body", "path_sphere", "lev_rings25", "lev_nostagger",
          "lev_spr16", "lev_thin", "lev_settle6", "lev_floor", "study", "bayes", "g1prev", "g1base", "one_s0", "g16prev", "g16base", "chk16", "chk16prev", "ncu16", "ncu1", "ncu1prev", "g1skin50", "g16skin50"]
 LEVERS = ["lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor"]
@@ -140,7 +140,7 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert calls.index(bids[1]) < calls.index(next(c for c in calls if _task(c) == "one_s0prev"))
     fills = [c for c in calls if "--fill 0.12" in c]
     assert len(fills) == 2 and all(c.split()[0].startswith(str(ROOT)) and "--worlds 4" in c for c in fills)
-    assert [c.split("PYTHONPATH=")[1].split("]")[0].endswith("/prev") for c in fills] == [False, True]
+    assert ["--max-lookahead 1" in c for c in fills] == [False, True]
     prev_piece = next(c for c in calls if _task(c) == "one_s0prev")
     assert prev_piece.split()[4].endswith("/prev/scripts/noise_budget.py"), prev_piece  # the previous tree's script
     assert prev_piece.split("PYTHONPATH=")[1].split("]")[0].endswith("/prev")  # and its package

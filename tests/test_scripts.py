@@ -180,7 +180,13 @@ def test_bench_checks_tiny(script, capsys):
         m = re.search(r"factories: \d+\.\d\d s \(\d+\.\d % of the wall time\), \S+ s a world; placed (\d+), (\d+) poses rejected", out)
         assert m and int(m[1]) > 0, out
         hashes.append(re.search(r"^stem poses sha256 ([0-9a-f]{16})$", out, re.M)[1])
+    assert mod.main(["--device", DEVICE, "--fill", "0.02", "--preset", "tiny", "--max-lookahead", "16"]) == 0
+    out = capsys.readouterr().out  # drawing ahead (as on CUDA) places the same stems
+    assert "poses drawn up to 16 batch(es) ahead" in out and f"stem poses sha256 {hashes[0]}" in out
     assert hashes[0] == hashes[1] != hashes[2]
+    with pytest.raises(SystemExit):
+        mod.main(["--fill", "0.02", "--max-lookahead", "0", "--device", DEVICE])
+    assert "--max-lookahead must lie in [1, 16], got 0" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         mod.main(["--fill", "0", "--device", DEVICE])
     assert "--fill must be a simulated time in (0, 10] s, got 0.0" in capsys.readouterr().err

@@ -12,7 +12,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 import warp as wp
 
-wp.set_module_options({"enable_backward": False})
+# No floating-point contraction (FMA fusion) in this module: the same formula is compiled in two kernels (a sphere's
+# place_sphere and a wall's wall_origin_at, at a segment's first step in spheres_from_bodies and at its later steps
+# in integrate_bodies), and CUDA's compiler fused them differently there (integrate_bodies hoists the rotation's
+# 2 w^2 - 1 out of its loop and then fuses x c instead of q d: PTX of 2026-12-20), so a sphere's bits depended on
+# where a segment began, and with it on the batch beside it. The CPU build fuses nothing, and its bits stay.
+wp.set_module_options({"enable_backward": False, "fuse_fp": False})
 
 from .kernels_status import NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS, raise_status
 from .kernels_walls import WallMotion, WallShape, move_wall, wall_distance, wall_motion, wall_origin_at
@@ -140,6 +145,14 @@ def spheres_from_bodies(
 
 
 @wp.func
+def next_flag(flags: wp.array(dtype=wp.int32), s: wp.int32, end: wp.int32):
+    """``flags[s]``, or 0 past ``end`` (a strided loop's next element, read ahead)."""
+    if s < end:
+        return flags[s]
+    return wp.int32(0)
+
+
+@wp.func
 def moved_bound(x: wp.vec3d, q: wp.quatd, x_ref: wp.vec3d, q_ref: wp.quatd, extent: wp.float64):
     """An upper bound (m) on how far any sphere centre of a body at pose (x, q) lies from where the pose
     (x_ref, q_ref) put it: |x - x_ref| + 2 sin(theta / 2) ``extent``, theta the angle of the rotation
@@ -264,14 +277,20 @@ def integrate_bodies(
     part = vec7d()  # force (N), torque (N m), rolling moment (N m): one reduction for the three sums
     first_sphere = body_sphere_start[b]
     end = body_sphere_start[b + 1]
+    # each loop reads the next sphere's flag before this sphere's data, so the two loads are in flight together
+    # (a load behind the flag's branch would wait for the flag: one more memory latency a stride)
     s = first_sphere + lane
+    on = next_flag(sphere_on, s, end)
     while s < end:
-        if sphere_on[s] != 0:  # the others' forces are zeros until the next build: adding them changes no bit
+        following = s + wp.block_dim()
+        on_following = next_flag(sphere_on, following, end)
+        if on != 0:  # the others' forces are zeros until the next build: adding them changes no bit
             f = sphere_force[s]
             t = sphere_torque[s]
             part += vec7d(wp.float64(f[0]), wp.float64(f[1]), wp.float64(f[2]), wp.float64(t[0]), wp.float64(t[1]),
                           wp.float64(t[2]), wp.float64(sphere_rolling[s]))
-        s += wp.block_dim()
+        s = following
+        on = on_following
     total = wp.tile_sum(wp.tile(part, preserve_type=True))[0]
     force = wp.vec3d(total[0], total[1], total[2])
     torque = wp.vec3d(total[3], total[4], total[5])
@@ -328,20 +347,21 @@ def integrate_bodies(
     w = body_w[b]
     bound = body_moved[b]
     s = first_sphere + lane
+    on = next_flag(sphere_on, s, end)
     while s < end:
-        on = sphere_on[s]
-        if on == 0 and bound <= soon:  # nothing reads it before the segment's end, and it has not moved far
-            s += wp.block_dim()
-            continue
-        local = sphere_local[s]
-        xs, vs = place_sphere(x, q, v, w, local)
-        if on != 0:
-            sphere_x[s] = xs
-            sphere_v[s] = vs
-        if bound > soon:
-            if past_skin(moved_since_build(xs, body_x_ref[b], body_q_ref[b], local), soon, late, rebuild):
-                stale[0] = 1
-        s += wp.block_dim()
+        following = s + wp.block_dim()
+        on_following = next_flag(sphere_on, following, end)
+        if on != 0 or bound > soon:  # else nothing reads it before the segment's end, and it has not moved far
+            local = sphere_local[s]
+            xs, vs = place_sphere(x, q, v, w, local)
+            if on != 0:
+                sphere_x[s] = xs
+                sphere_v[s] = vs
+            if bound > soon:
+                if past_skin(moved_since_build(xs, body_x_ref[b], body_q_ref[b], local), soon, late, rebuild):
+                    stale[0] = 1
+        s = following
+        on = on_following
 
 
 @wp.kernel
