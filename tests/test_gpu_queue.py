@@ -46,8 +46,9 @@ exit 0
 """
 
 TASKS = ["gputests", "bid_tiny", "bid_quick", "fill4", "fill4one", "g16lay", "ncu16prev", "one_s0prev", "g1lay", "g1off",
-         "g1bb128", "g1bb256", "g16off", "g16bb128", "g16bb256", "path_body", "path_sphere", "lev_rings25", "lev_nostagger",
-         "lev_spr16", "lev_thin", "lev_settle6", "lev_floor", "study", "bayes", "g1prev", "g1base", "one_s0", "g16prev", "g16base", "chk16", "chk16prev", "ncu16", "ncu1", "ncu1prev", "g1skin50", "g16skin50"]
+         "g1prev", "g1bb128", "g1bb256", "g16off", "g16prev", "g16bb128", "g16bb256", "one_s0", "path_body", "path_sphere",
+         "lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor", "study", "bayes", "g1base",
+         "g16base", "chk16", "chk16prev", "ncu16", "ncu1", "ncu1prev", "g1skin50", "g16skin50"]
 LEVERS = ["lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor"]
 PIECES = ["one_s0", "one_s0prev"] + LEVERS
 
@@ -110,7 +111,7 @@ def test_the_queue_runs_every_task_once_in_order(queue):
                 return name
         return "this"
 
-    (lay16, lay1, off1, bb128_1, bb1, off16, bb128_16, bb16, prev1, base1, prev16, base16, skin1, skin16) = benches
+    (lay16, lay1, off1, prev1, bb128_1, bb1, off16, prev16, bb128_16, bb16, base1, base16, skin1, skin16) = benches
     # each bed is laid once, by the baseline tree (whose checkpoint format every tree reads) ...
     assert [tree(c) for c in (lay1, lay16)] == ["base", "base"] and "--steps 10 " in lay1
     assert "/home/bed1.npz " in lay1 and "--worlds 16" in lay16 and "/home/bed16.npz " in lay16
@@ -129,7 +130,7 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert "--body-block 128" in bb128_1 and "--body-block 128" in bb128_16
     assert "--skin 0.5" in skin1 and "--skin 0.5" in skin16 and "--skin" not in off1 + off16
     order = [t for t in (_task(c) for c in calls) if t]
-    assert order == ["gputests", "one_s0prev", *LEVERS, "one_s0"]  # the middle's and G x 0.1's pieces: by name only
+    assert order == ["gputests", "one_s0prev", "one_s0", *LEVERS]  # the middle's and G x 0.1's pieces: by name only
     levers = {_task(c): c for c in calls if _task(c) in LEVERS}
     assert all("--replicates 4 --seed 0 --point optimum" in c for c in levers.values())
     assert "--override stem_rings=25" in levers["lev_rings25"] and "--override settle_until=6" in levers["lev_settle6"]
