@@ -485,3 +485,20 @@ def test_a_segment_s_later_steps_place_spheres_and_walls_with_the_bits_of_its_fi
     assert int(s.status.numpy()[0]) == 0
     origin = s.wall_origin.numpy()[tube]
     assert np.all(origin != 0.0)  # the tube has moved on every axis: its placement was tested at new poses
+
+
+def test_kernels_bodies_is_compiled_for_cuda_without_contraction(tmp_path):
+    """The guard of the test above where no GPU is: the sm_90 PTX of kernels_bodies (NVRTC, which Warp carries,
+    compiles it on a machine without a GPU) holds no fused multiply-add, while kernels_contact's, compiled with
+    contraction, does (so the check can see one)."""
+    import warpdem.kernels_bodies as kb
+    import warpdem.kernels_contact as kc
+
+    try:
+        ptx = {name: wp.compile_aot_module(mod, arch=90, module_dir=tmp_path / name, use_ptx=True)[0].read_text()
+               for name, mod in (("bodies", kb), ("contact", kc))}
+    except Exception as e:  # no NVRTC in this Warp build: nothing to compile with
+        pytest.skip(f"no CUDA compiler here: {type(e).__name__}: {e}")
+    assert ".entry integrate_bodies" in ptx["bodies"] and ".entry spheres_from_bodies" in ptx["bodies"]
+    assert "fma.rn" not in ptx["bodies"]
+    assert "fma.rn.f32" in ptx["contact"] or "fma.rn.f64" in ptx["contact"]
