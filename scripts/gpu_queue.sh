@@ -116,7 +116,7 @@ sp() { # sp NAME OVERRIDE...: issue 14's study path (scripts/study_path.py, the 
   [ -e $D/$n ]; }
 st() { # st NAME CMD...: a resumable campaign, CMD with --out $HOME/NAME and a wall-time limit: issue 15's
   # (study: scripts/reproduce_study.py) or issue 16's Bayesian calibration (bayes: warpdem calibrate bayes). Its
-  # stores come back every call ($OUT/NAME.store.tar; NAME.tar with the report, summary, runs and plots once done);
+  # stores come back every call ($OUT/NAME.store.tar; NAME.tar with the report, summary, tables and plots once done);
   # a batch cut off at the wall-time limit stays in $HOME/NAME/checkpoints for the next call on this machine. On a
   # new machine it continues from the stores carried in .resume ($RESUME/NAME.store.tar: finished runs are kept,
   # the cut batch runs again).
@@ -127,7 +127,7 @@ st() { # st NAME CMD...: a resumable campaign, CMD with --out $HOME/NAME and a w
   timed $n $(( l - 10 )) "$@" --out $dir --wall-limit $(( l - 40 ))
   stores=$(cd $dir 2>/dev/null && ls *.sqlite 2>/dev/null)
   if [ -e $dir/summary.json ]; then
-    touch $D/$n; tar -C $dir -cf $OUT/$n.tar $(cd $dir && ls report.md summary.json runs.csv *.png 2>/dev/null) $stores
+    touch $D/$n; tar -C $dir -cf $OUT/$n.tar $(cd $dir && ls report.md summary.json *.csv *.png 2>/dev/null) $stores
   elif [ -n "$stores" ]; then tar -C $dir -cf $OUT/$n.store.tar $stores; log "$n: paused; its stores are back"
     pack_ckpt $n $dir
   fi
