@@ -8,13 +8,14 @@
 #
 # The default order (rewritten 2026-12-20, tenth session) puts first what is still to run: the GPU tests, the
 # batch-identity checks of a world on the GPU (bid_tiny, bid_quick: alone, in a batch of 4, other segments,
-# another skin; bid_paper by name), the factories of a fill with poses drawn ahead and one batch at a time (fill4,
+# another skin; bid_paper after the benches), the factories of a fill with poses drawn ahead and one batch at a time (fill4,
 # fill4one), the 16-world bed and profile of the tree before the active spheres (g16lay, ncu16prev), one
 # paper world on that tree (one_s0prev: the same pile?), issue 14's study path for both rolling arms
 # (path_body, path_sphere: several calls each) and its levers at the optimum (lev_*: 4 seeds each), issue 15's campaign (study: several sessions) and issue 16's
 # Bayesian calibration beside it (bayes). The bench lines of this tree and the previous one and the blocks of 128
-# and 256 threads a body (g1off, g1prev, g1bb128, g1bb256 and the same for 16 worlds, in one call) and one paper
-# world alone (one_s0) come before the paths: 416fd90's cost and the one-world step's likeliest lever. Then, done on an H200 by 2026-12-20 but still wanted on an
+# and 256 threads a body (g1off, g1prev, g1bb128, g1bb256 and the same for 16 worlds, in one call) and the paper
+# world alone and in a batch of 2 (bid_paper) come before the paths: 416fd90's cost and the one-world step's
+# likeliest lever, the one-world run's time, and the batch identity where it failed. Then, done on an H200 by 2026-12-20 but still wanted on an
 # H100 (issue 13 names one): the paper middle's pieces (mid_s0, mid_s4), the one-world lines, the cheap
 # scale's pieces (stiffness_scale=0.1, g01_s0 and g01_s4), one paper world alone, the 16-world lines, the host's
 # checks of a chunk (chk16, chk16prev), the other profiles, and last the bb256 lines (blocks of 256 threads a body in integrate_bodies) and the skin50 lines
@@ -232,7 +233,9 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     gputests) gputests ;;
     bid_tiny) bid bid_tiny 150 tiny --batch 4 --segment-steps 17 --skin 0.5 ;;
     bid_quick) bid bid_quick 300 quick --batch 4 --segment-steps 17 --skin 0.5 ;;
-    bid_paper) bid bid_paper 560 paper --batch 2 --segment-steps 17 ;;  # about 8 minutes on an H200: by name only
+    # the paper world alone (the one-world run's wall time, issue 13's 90 s) and as world 0 of a batch of 2: the
+    # identity check where the batch dependence was seen (about 5.5 minutes on an H200)
+    bid_paper) bid bid_paper 420 paper --batch 2 --segment-steps 0 ;;
     opt_s0) nb opt_s0 optimum 0 4 ;;
     opt_s4) nb opt_s4 optimum 4 4 ;;
     one_s0) nb one_s0 optimum 0 1 ;;  # issue 13: one paper world's wall time (fill, lift, settle) and its host work
@@ -256,7 +259,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4one g16lay ncu16prev one_s0prev g1lay g1off g1prev g1bb128 g1bb256 g16off g16prev g16bb128 g16bb256 one_s0 path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1base g16base chk16 chk16prev ncu16 ncu1 ncu1prev g1skin50 g16skin50}
+ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4one g16lay ncu16prev one_s0prev g1lay g1off g1prev g1bb128 g1bb256 g16off g16prev g16bb128 g16bb256 bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1base g16base chk16 chk16prev ncu16 ncu1 ncu1prev g1skin50 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

@@ -46,11 +46,11 @@ exit 0
 """
 
 TASKS = ["gputests", "bid_tiny", "bid_quick", "fill4", "fill4one", "g16lay", "ncu16prev", "one_s0prev", "g1lay", "g1off",
-         "g1prev", "g1bb128", "g1bb256", "g16off", "g16prev", "g16bb128", "g16bb256", "one_s0", "path_body", "path_sphere",
+         "g1prev", "g1bb128", "g1bb256", "g16off", "g16prev", "g16bb128", "g16bb256", "bid_paper", "path_body", "path_sphere",
          "lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor", "study", "bayes", "g1base",
-         "g16base", "chk16", "chk16prev", "ncu16", "ncu1", "ncu1prev", "g1skin50", "g16skin50"]
+         "g16base", "chk16", "chk16prev", "ncu16", "ncu1", "ncu1prev", "g1skin50", "g16skin50"]  # one_s0: by name
 LEVERS = ["lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor"]
-PIECES = ["one_s0", "one_s0prev"] + LEVERS
+PIECES = ["one_s0prev"] + LEVERS
 
 
 @pytest.fixture
@@ -130,14 +130,16 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert "--body-block 128" in bb128_1 and "--body-block 128" in bb128_16
     assert "--skin 0.5" in skin1 and "--skin 0.5" in skin16 and "--skin" not in off1 + off16
     order = [t for t in (_task(c) for c in calls) if t]
-    assert order == ["gputests", "one_s0prev", "one_s0", *LEVERS]  # the middle's and G x 0.1's pieces: by name only
+    assert order == ["gputests", "one_s0prev", *LEVERS]  # one_s0 and the middle's and G x 0.1's pieces: by name only
     levers = {_task(c): c for c in calls if _task(c) in LEVERS}
     assert all("--replicates 4 --seed 0 --point optimum" in c for c in levers.values())
     assert "--override stem_rings=25" in levers["lev_rings25"] and "--override settle_until=6" in levers["lev_settle6"]
     assert "--override floor_radius=0.1" in levers["lev_floor"] and "--override stem_stagger=false" in levers["lev_nostagger"]
     bids = [c for c in calls if "batch_identity.py" in c]
-    assert [c.split("--preset ")[1].split()[0] for c in bids] == ["tiny", "quick"]
-    assert all("--seed 0 --device cuda --out " in c and "--batch 4 --segment-steps 17 --skin 0.5" in c for c in bids)
+    assert [c.split("--preset ")[1].split()[0] for c in bids] == ["tiny", "quick", "paper"]
+    assert all("--seed 0 --device cuda --out " in c and "--batch 4 --segment-steps 17 --skin 0.5" in c for c in bids[:2])
+    assert "--batch 2 --segment-steps 0" in bids[2] and "--skin" not in bids[2]
+    assert calls.index(bids[2]) > calls.index(next(c for c in calls if "--body-block 256" in c and "--worlds 16" in c))
     assert calls.index(bids[1]) < calls.index(next(c for c in calls if _task(c) == "one_s0prev"))
     fills = [c for c in calls if "--fill 0.12" in c]
     assert len(fills) == 2 and all(c.split()[0].startswith(str(ROOT)) and "--worlds 4" in c for c in fills)
@@ -145,22 +147,22 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     prev_piece = next(c for c in calls if _task(c) == "one_s0prev")
     assert prev_piece.split()[4].endswith("/prev/scripts/noise_budget.py"), prev_piece  # the previous tree's script
     assert prev_piece.split("PYTHONPATH=")[1].split("]")[0].endswith("/prev")  # and its package
-    assert next(c for c in calls if _task(c) == "one_s0").split()[4].startswith(str(ROOT))
     names = sorted(p.name for p in out.iterdir())
     # at most 8 files come back from a call: the pieces', paths' and campaigns' tars went into one bundle
     assert names == ["bundle.tar", "log.txt", "times.txt"] and "in bundle.tar" in (out / "times.txt").read_text()
     with tarfile.open(out / "bundle.tar") as bundle:
         assert sorted(bundle.getnames()) == sorted([f"{t}.tar" for t in PIECES + ["path_body", "path_sphere", "study", "bayes"]]
-                                                   + ["bid_tiny.json", "bid_quick.json"])
+                                                   + ["bid_tiny.json", "bid_quick.json", "bid_paper.json"])
         bundle.extractall(out, filter="data")
     with tarfile.open(out / "lev_thin.tar") as tar:
         members = sorted(tar.getnames())
     assert members[:2] == ["lev_thin.json", "lev_thin_piles.npz"] and members[2].startswith("prof_lev_thin.")
     _, again, _ = queue(600)
     assert again == []  # nothing is left to run
-    _, calls, done = queue(600, "mid_s4", "g01_s4")  # done pieces run by name
+    _, calls, done = queue(600, "mid_s4", "g01_s4", "one_s0")  # done pieces run by name
     assert "--replicates 4 --seed 4 --point middle" in calls[0] and "--override" not in calls[0]
     assert "--seed 4 --point optimum" in calls[1] and "--override stiffness_scale=0.1" in calls[1]
+    assert "--replicates 1 --seed 0 --point optimum" in calls[2] and calls[2].split()[4].startswith(str(ROOT))
 
 
 def test_a_paused_piece_stops_the_queue_and_runs_again_next_call(queue):
