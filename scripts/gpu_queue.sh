@@ -6,28 +6,28 @@
 #   bash scripts/gpu_queue.sh BUDGET                              # the next calls on the same warm machine
 #   bash scripts/gpu_queue.sh BUDGET TASK...                      # only these tasks, in this order
 #
-# The default order (rewritten 2026-12-20, tenth session) puts first what is still to run: the GPU tests, the
-# batch-identity checks of a world on the GPU (bid_tiny, bid_quick: alone, in a batch of 4, other segments,
-# another skin; bid_paper after the benches), the factories of a fill with poses drawn ahead and one batch at a time (fill4,
-# fill4one), the 16-world bed and profile of the tree before the active spheres (g16lay, ncu16prev), one
-# paper world on that tree (one_s0prev: the same pile?), issue 14's study path for both rolling arms
-# (path_body, path_sphere: several calls each) and its levers at the optimum (lev_*: 4 seeds each), issue 15's campaign (study: several sessions) and issue 16's
-# Bayesian calibration beside it (bayes). The bench lines of this tree and the previous one and the blocks of 128
-# and 256 threads a body (g1off, g1prev, g1bb128, g1bb256 and the same for 16 worlds, in one call) and the paper
-# world alone and in a batch of 2 (bid_paper) come before the paths: 416fd90's cost and the one-world step's
-# likeliest lever, the one-world run's time, and the batch identity where it failed. Then, done on an H200 by 2026-12-20 but still wanted on an
-# H100 (issue 13 names one): the paper middle's pieces (mid_s0, mid_s4), the one-world lines, the cheap
-# scale's pieces (stiffness_scale=0.1, g01_s0 and g01_s4), one paper world alone, the 16-world lines, the host's
-# checks of a chunk (chk16, chk16prev), the other profiles, and last the bb256 lines (blocks of 256 threads a body in integrate_bodies) and the skin50 lines
-# (this tree at the skin of 0.5 smallest radii it had before 0.25 became the default, as the baseline tree
-# runs). The benches lay their bed once (g1lay, g16lay) and time a
-# fresh copy of it for each line: this tree (g1off, g16off), the tree before the latest kernel change
-# (g1prev, g16prev, where one came in .prev) and the baseline tree (g1base, g16base, where one came in
-# .base), with the grid every segment (on demand it fails on CUDA); ncu16 and ncu16prev (ncu1, ncu1prev) profile
-# the 16-world (1-world) bed's kernels with Nsight Compute for this tree and the previous one. Each of .base and .prev is
-# `git archive COMMIT warpdem scripts | tar -x -C DIR`, carried; docs/gpu_plan.md names the commits. Name
-# tasks after BUDGET to run only those, in that order (the optimum's pieces, opt_s0 and opt_s4, ran on
-# 2026-12-20 and run only by name, as do mid_s0, mid_s4, g01_s0 and g01_s4 since the tenth session).
+# The default order (rewritten 2026-12-20, tenth session), ORDER below:
+#  1. the GPU tests (gputests);
+#  2. the batch-identity checks (bid_tiny, bid_quick: seed 0 alone, in a batch of 4, with other segments and skin);
+#  3. the factories of a fill drawing poses ahead and one batch at a time (fill4, fill4one);
+#  4. the 16-world bed and the profile of the tree before 416fd90 (g16lay, ncu16prev), and one paper world on it
+#     (one_s0prev);
+#  5. the bench lines of this tree and the previous one, and blocks of 128 and 256 threads a body (g1lay, g1off,
+#     g1prev, g1bb128, g1bb256, and the same for 16 worlds), in one call;
+#  6. the paper world alone and in a batch of 2 (bid_paper: the identity where it failed, and the one-world time);
+#  7. issue 14's study path for both rolling arms (path_body, path_sphere: several calls each) and its levers at the
+#     optimum (lev_*: 4 seeds each);
+#  8. issue 15's campaign (study: several sessions) and issue 16's Bayesian calibration (bayes);
+#  9. what ran on an H200 but issue 13 wants on an H100: the baseline lines (g1base, g16base), the host's checks
+#     (chk16, chk16prev), the other profiles (ncu16, ncu1, ncu1prev) and the skin50 lines (this tree at the skin
+#     of 0.5 smallest radii it had before 0.25 became the default, as the baseline tree runs).
+# The benches lay their bed once (g1lay, g16lay) and time a fresh copy of it for each line: this tree (g1off,
+# g16off), the tree before the latest kernel change (g1prev, g16prev, where one came in .prev) and the baseline
+# tree (g1base, g16base, where one came in .base), with the grid every segment (on demand it fails on CUDA).
+# ncu16 and ncu16prev (ncu1, ncu1prev) profile the 16-world (1-world) bed's kernels with Nsight Compute for this
+# tree and the previous one. Each of .base and .prev is `git archive COMMIT warpdem scripts | tar -x -C DIR`,
+# carried; docs/gpu_plan.md names the commits. Name tasks after BUDGET to run only those, in that order: the
+# pieces that are done (opt_s0, opt_s4, mid_s0, mid_s4, g01_s0, g01_s4) and one_s0 run only by name.
 #
 # A task that is done leaves a mark in $HOME/done; a noise budget that pauses at its wall-time limit
 # continues from its checkpoint in $HOME at the next call on the same machine, and its checkpoint and
