@@ -17,10 +17,9 @@ the same stems to the bit. Tiny mode (a second or two on a CPU): ``python script
 from __future__ import annotations
 
 import argparse
+import hashlib
 import sys
 import time
-
-import hashlib
 
 import numpy as np
 import warp as wp

@@ -60,19 +60,21 @@ timed() { # timed NAME SECONDS cmd...: the command's output to $OUT/log.txt, its
   timeout $s "$@" >> $OUT/log.txt 2>&1; rc=$?; log "$n rc=$rc $(( $(date +%s) - t )) s: $*"; return $rc; }
 failed() { # failed NAME: a test task failed; the queue stops, since the rest would run code that fails its tests
   log "$1 failed: the queue stops here (the next call runs it again)"; return 1; }
+split_big() { # split_big FILE: FILE in parts of 15 MiB (FILE.part-NN) if it is larger (a file comes back up to 16 MiB)
+  [ $(stat -c %s $1) -gt 15728640 ] && split -b 15M -d $1 $1.part- && rm $1; true; }
+carried() { # carried FILE: .resume's FILE (whole, or joined from its parts) on stdout; 1 if .resume has neither
+  if ls $RESUME/$1.part-* > /dev/null 2>&1; then cat $RESUME/$1.part-*
+  elif [ -e $RESUME/$1 ]; then cat $RESUME/$1
+  else return 1; fi; }
 unpack() { # unpack NAME: a paused piece's checkpoint and profiles carried from an earlier machine, if any
   local n=$1; [ -e $HOME/$n.npz ] && return 0
-  if ls $RESUME/$n.paused.tar.part-* > /dev/null 2>&1; then cat $RESUME/$n.paused.tar.part-* > $RES/$n.paused.tar
-  elif [ -e $RESUME/$n.paused.tar ]; then cp $RESUME/$n.paused.tar $RES/$n.paused.tar
-  else return 0; fi
+  carried $n.paused.tar > $RES/$n.paused.tar || { rm -f $RES/$n.paused.tar; return 0; }
   tar -C $RES -xf $RES/$n.paused.tar && mv $RES/$n.npz $HOME/$n.npz && log "$n: resumes the carried $n.paused.tar"
   rm -f $RES/$n.paused.tar; }
 pack_paused() { # pack_paused NAME: a paused piece's checkpoint and profiles into $OUT (parts of 15 MiB if larger)
   local n=$1; [ -e $HOME/$n.npz ] || return 0
   cp $HOME/$n.npz $RES/$n.npz; tar -C $RES -cf $OUT/$n.paused.tar $(cd $RES && ls $n.npz prof_$n.* 2>/dev/null)
-  rm -f $RES/$n.npz
-  if [ $(stat -c %s $OUT/$n.paused.tar) -gt 15728640 ]; then
-    split -b 15M -d $OUT/$n.paused.tar $OUT/$n.paused.tar.part- && rm $OUT/$n.paused.tar; fi
+  rm -f $RES/$n.npz; split_big $OUT/$n.paused.tar
   log "$n: paused; back in $OUT: $(cd $OUT && ls $n.paused.tar* | tr '\n' ' ')"; }
 nb() { # nb NAME POINT SEED REPLICATES [OVERRIDE...]: a paper noise budget piece (of the preset's variant with
   # these FIELD=VALUE overrides), profiled, checkpointed
@@ -87,52 +89,32 @@ nb() { # nb NAME POINT SEED REPLICATES [OVERRIDE...]: a paper noise budget piece
 pack_ckpt() { # pack_ckpt NAME DIR: the checkpoint of a campaign's cut batch (DIR/checkpoints) into
   # $OUT/NAME.ckpt.tar (parts of 15 MiB if larger), so that a new machine resumes the batch instead of running it again
   local n=$1 dir=$2; ls $dir/checkpoints/*.npz > /dev/null 2>&1 || return 0
-  tar -C $dir -cf $OUT/$n.ckpt.tar checkpoints
-  if [ $(stat -c %s $OUT/$n.ckpt.tar) -gt 15728640 ]; then
-    split -b 15M -d $OUT/$n.ckpt.tar $OUT/$n.ckpt.tar.part- && rm $OUT/$n.ckpt.tar; fi
+  tar -C $dir -cf $OUT/$n.ckpt.tar checkpoints; split_big $OUT/$n.ckpt.tar
   log "$n: its cut batch's checkpoint is back: $(cd $OUT && ls $n.ckpt.tar* | tr '\n' ' ')"; }
-unpack_ckpt() { # unpack_ckpt NAME DIR: a carried checkpoint of a campaign's cut batch ($RESUME/NAME.ckpt.tar or its
-  # parts) into DIR/checkpoints, where the campaign finds it by the batch's content and resumes it
-  local n=$1 dir=$2; [ -d $dir/checkpoints ] && return 0
-  if ls $RESUME/$n.ckpt.tar.part-* > /dev/null 2>&1; then mkdir -p $dir && cat $RESUME/$n.ckpt.tar.part-* | tar -C $dir -xf -
-  elif [ -e $RESUME/$n.ckpt.tar ]; then mkdir -p $dir && tar -C $dir -xf $RESUME/$n.ckpt.tar
-  else return 0; fi
-  log "$n: resumes its cut batch from the carried $n.ckpt.tar"; }
-sp() { # sp NAME OVERRIDE...: issue 14's study path (scripts/study_path.py, the paper preset, 3 replicates, batches
-  # of 7 worlds) into $HOME/NAME. Its campaign store comes back every call ($OUT/NAME.store.tar, or NAME.tar with
-  # path.md and path.json once done); a batch cut off at the wall-time limit stays in $HOME/NAME/checkpoints for the
-  # next call on this machine. On a new machine it continues from the store carried in .resume
-  # ($RESUME/NAME.store.tar: finished runs are kept, the cut batch runs again).
-  local n=$1 l dir=$HOME/$1 ov=() o; shift; [ -e $D/$n ] && return 0; l=$(left); [ $l -lt 240 ] && return 1
+st() { # st NAME MIN DONE CMD...: a resumable campaign, CMD with --out $HOME/NAME and a wall-time limit, started
+  # with at least MIN s left and finished when it has written DONE: issue 14's study path (path_*: scripts/study_path.py),
+  # issue 15's campaign (study: scripts/reproduce_study.py) or issue 16's Bayesian calibration (bayes: warpdem
+  # calibrate bayes). Its stores come back every call ($OUT/NAME.store.tar; NAME.tar with its reports, tables and
+  # plots and the stores once done), and a cut batch's checkpoint with them (pack_ckpt); the checkpoint also stays in
+  # $HOME/NAME/checkpoints for the next call on this machine. On a new machine it continues from the stores carried
+  # in .resume ($RESUME/NAME.store.tar: finished runs are kept) and the cut batch from its carried checkpoint.
+  local n=$1 min=$2 done=$3 l dir=$HOME/$1 stores; shift 3; [ -e $D/$n ] && return 0; l=$(left); [ $l -lt $min ] && return 1
   if [ ! -d $dir ] && [ -e $RESUME/$n.store.tar ]; then
     mkdir -p $dir && tar -C $dir -xf $RESUME/$n.store.tar && log "$n: continues the carried $n.store.tar"
-    unpack_ckpt $n $dir; fi
-  for o in "$@"; do ov+=(--override "$o"); done
-  timed $n $(( l - 10 )) python $THIS/scripts/study_path.py --preset paper --replicates 3 --device cuda --batch-size 7 \
-    --out $dir --wall-limit $(( l - 40 )) --quiet ${ov[@]+"${ov[@]}"}
-  if [ -e $dir/path.json ]; then touch $D/$n; tar -C $dir -cf $OUT/$n.tar path.md path.json campaign.sqlite
-  elif [ -e $dir/campaign.sqlite ]; then tar -C $dir -cf $OUT/$n.store.tar campaign.sqlite; log "$n: paused; its store is back"
-    pack_ckpt $n $dir
+    carried $n.ckpt.tar | tar -C $dir -xf - 2> /dev/null && log "$n: resumes its cut batch from the carried $n.ckpt.tar"
   fi
-  [ -e $D/$n ]; }
-st() { # st NAME CMD...: a resumable campaign, CMD with --out $HOME/NAME and a wall-time limit: issue 15's
-  # (study: scripts/reproduce_study.py) or issue 16's Bayesian calibration (bayes: warpdem calibrate bayes). Its
-  # stores come back every call ($OUT/NAME.store.tar; NAME.tar with the report, summary, tables and plots once done);
-  # a batch cut off at the wall-time limit stays in $HOME/NAME/checkpoints for the next call on this machine. On a
-  # new machine it continues from the stores carried in .resume ($RESUME/NAME.store.tar: finished runs are kept,
-  # the cut batch runs again).
-  local n=$1 l dir=$HOME/$1 stores; shift; [ -e $D/$n ] && return 0; l=$(left); [ $l -lt 300 ] && return 1
-  if [ ! -d $dir ] && [ -e $RESUME/$n.store.tar ]; then
-    mkdir -p $dir && tar -C $dir -xf $RESUME/$n.store.tar && log "$n: continues the carried $n.store.tar"
-    unpack_ckpt $n $dir; fi
   timed $n $(( l - 10 )) "$@" --out $dir --wall-limit $(( l - 40 ))
   stores=$(cd $dir 2>/dev/null && ls *.sqlite 2>/dev/null)
-  if [ -e $dir/summary.json ]; then
-    touch $D/$n; tar -C $dir -cf $OUT/$n.tar $(cd $dir && ls report.md summary.json *.csv *.png 2>/dev/null) $stores
+  if [ -e $dir/$done ]; then
+    touch $D/$n; tar -C $dir -cf $OUT/$n.tar $(cd $dir && ls *.md *.json *.csv *.png 2>/dev/null) $stores
   elif [ -n "$stores" ]; then tar -C $dir -cf $OUT/$n.store.tar $stores; log "$n: paused; its stores are back"
     pack_ckpt $n $dir
   fi
   [ -e $D/$n ]; }
+sp() { # sp NAME OVERRIDE...: issue 14's study path (the paper preset, 3 replicates, batches of 7 worlds), as st runs it
+  local n=$1 ov=() o; shift; for o in "$@"; do ov+=(--override "$o"); done
+  st $n 240 path.json python $THIS/scripts/study_path.py --preset paper --replicates 3 --device cuda --batch-size 7 \
+    --quiet ${ov[@]+"${ov[@]}"}; }
 use_base() { # use_base [TREE]: point py (the tree's root) and pp (its PYTHONPATH) of the caller at TREE
   # (default $BASE; 1 if none came)
   local t=${1:-$BASE}; [ -d $t/warpdem ] || return 1; py=$t; pp=$HOME/.warp-site:$t; }
@@ -219,9 +201,10 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     # issue 15's campaign at full stiffness (the paper preset for every stage, 3 runs of the study's own
     # optimum), after issue 14's paths; then issue 16's Bayesian calibration to the same target (4 settings x 2
     # replicates a batch, 32 runs at most), whose runs to the target are compared with the campaign's
-    study) st study python $THIS/scripts/reproduce_study.py --preset paper --transfer 3 --batch-size 8 --device cuda ;;
-    bayes) st bayes python -m warpdem.cli calibrate bayes --target 30.82 --preset paper --replicates 2 --batch 4 \
-      --max-runs 32 --device cuda ;;
+    study) st study 300 summary.json python $THIS/scripts/reproduce_study.py --preset paper --transfer 3 --batch-size 8 \
+      --device cuda ;;
+    bayes) st bayes 300 summary.json python -m warpdem.cli calibrate bayes --target 30.82 --preset paper --replicates 2 \
+      --batch 4 --max-runs 32 --device cuda ;;
     fill4) fill fill4 ;;
     fill4one) fill fill4one --max-lookahead 1 ;;
     chk16) checks chk16 this ;;
@@ -267,8 +250,7 @@ ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4one g16lay ncu16prev one_s0pre
 extra=$(cd $OUT && ls | grep -v -x -e times.txt -e log.txt)
 if [ $(echo "$extra" | grep -c .) -gt 6 ]; then
   (cd $OUT && tar -cf bundle.tar $extra && rm -f $extra) && log "more than 8 files: all but times.txt and log.txt in bundle.tar"
-  if [ $(stat -c %s $OUT/bundle.tar) -gt 15728640 ]; then  # a file comes back only up to 16 MiB
-    (cd $OUT && split -b 15M -d bundle.tar bundle.tar.part- && rm bundle.tar) && log "bundle.tar in parts of 15 MiB"; fi
+  split_big $OUT/bundle.tar; [ -e $OUT/bundle.tar ] || log "bundle.tar in parts of 15 MiB"
 fi
 ls $D | tr '\n' ' ' >> $OUT/times.txt; echo >> $OUT/times.txt; cat $OUT/times.txt
 [ -e $OUT/log.txt ] && grep -E "^===|sphere-steps|bed:|memory|ms/step|rror|^angle|^wall time|paused|passed|failed|same bits|parts at|^factories|sha256" $OUT/log.txt | tail -60

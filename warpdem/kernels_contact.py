@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from .model import Model
     from .state import State
 
-__all__ = ["launch_placement_overlaps", "launch_sphere_contacts", "placement_overlaps", "sphere_contacts"]
+__all__ = ["PlacementBuffers", "launch_placement_overlaps", "launch_sphere_contacts", "placement_overlaps", "sphere_contacts"]
 
 
 @wp.func
@@ -238,22 +238,44 @@ def launch_sphere_contacts(model: Model, state: State, dt: float, overlap_limit:
     ], outputs=[s.sphere_force, s.sphere_torque, s.sphere_rolling, s.wall_work])
 
 
+class PlacementBuffers:
+    """Device arrays of the placement test kept between calls (one set per number of candidate spheres): the
+    candidates' centres are copied in each call; their radii and pose indices only when they change."""
+
+    def __init__(self, device):
+        self.device = device
+        self._sets = {}
+
+    def get(self, spheres: np.ndarray, radii: np.ndarray):
+        """The arrays for candidate spheres (a, n, 3) of radii (n,): centres, radii, pose index, hits (zeroed)."""
+        a, n = spheres.shape[:2]
+        d = self.device
+        entry = self._sets.get((a, n))
+        if entry is None:
+            entry = self._sets[(a, n)] = {
+                "x": wp.empty(a * n, dtype=wp.vec3d, device=d),
+                "radius": wp.empty(a * n, dtype=wp.float32, device=d),
+                "attempt": wp.array(np.repeat(np.arange(a, dtype=np.int32), n), dtype=wp.int32, device=d),
+                "hit": wp.empty(a, dtype=wp.int32, device=d),
+                "radii": None,
+            }
+        if entry["radii"] is None or not np.array_equal(entry["radii"], radii):
+            entry["radius"].assign(np.tile(radii, a).astype(np.float32))
+            entry["radii"] = np.array(radii, copy=True)
+        entry["x"].assign(np.ascontiguousarray(spheres, dtype=np.float64).reshape(-1, 3))
+        entry["hit"].zero_()
+        return entry["x"], entry["radius"], entry["attempt"], entry["hit"]
+
+
 def launch_placement_overlaps(model: Model, state: State, grid: wp.HashGrid, world: int, spheres: np.ndarray,
-                              radii: np.ndarray, buffers=None) -> np.ndarray:
+                              radii: np.ndarray, buffers: PlacementBuffers | None = None) -> np.ndarray:
     """Which of the attempted poses (candidate spheres (a, n, 3), m; radii (n,), m) overlap an existing
     sphere of ``world``, by ``grid`` built on the current spheres, with a margin of 5 % of the smallest
-    radius. ``buffers`` (a :class:`~warpdem.spawner.PlacementBuffers`) keeps the device arrays between
-    calls; without it they are made for this call. Returns a (a,) bool array."""
-    a, n = spheres.shape[:2]
+    radius. ``buffers`` keeps the device arrays between calls (without it they are made for this call).
+    Returns a (a,) bool array."""
     d = model.device
-    if buffers is not None:
-        x, radius, attempt, hit = buffers.get(spheres, radii)
-    else:
-        hit = wp.zeros(a, dtype=wp.int32, device=d)
-        x = wp.array(spheres.reshape(-1, 3), dtype=wp.vec3d, device=d)
-        radius = wp.array(np.tile(radii, a).astype(np.float32), dtype=wp.float32, device=d)
-        attempt = wp.array(np.repeat(np.arange(a, dtype=np.int32), n), dtype=wp.int32, device=d)
-    wp.launch(placement_overlaps, dim=a * n, device=d, inputs=[
+    x, radius, attempt, hit = (buffers or PlacementBuffers(d)).get(spheres, radii)
+    wp.launch(placement_overlaps, dim=len(attempt), device=d, inputs=[
         grid.id, state.sphere_x, model.sphere_radius, float(model.max_radius), float(0.05 * model.min_radius),
         int(world), x, radius, attempt], outputs=[hit])
     return hit.numpy().astype(bool)

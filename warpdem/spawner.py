@@ -17,10 +17,10 @@ import warp as wp
 from ._quat import quat_multiply, quat_rotate
 from .factory import Factory, FactoryReport, random_quaternions
 from .kernels_bodies import launch_activate_bodies
-from .kernels_contact import launch_placement_overlaps
+from .kernels_contact import PlacementBuffers, launch_placement_overlaps
 from .kernels_neighbors import launch_build_grid
 
-__all__ = ["MAX_LOOKAHEAD", "PlacementBuffers", "Spawner"]
+__all__ = ["MAX_LOOKAHEAD", "Spawner"]
 
 
 @dataclass
@@ -189,35 +189,6 @@ MAX_LOOKAHEAD = 16
 def _lookahead(needed: int, most: int) -> int:
     """The power of two (1 to ``most``) at or above the batches a search needed."""
     return min(most, 1 << max(0, needed - 1).bit_length())
-
-
-class PlacementBuffers:
-    """Device arrays of the placement test kept between calls (one set per number of candidate spheres): the
-    candidates' centres are copied in each call; their radii and pose indices only when they change."""
-
-    def __init__(self, device):
-        self.device = device
-        self._sets = {}
-
-    def get(self, spheres: np.ndarray, radii: np.ndarray):
-        """The arrays for candidate spheres (a, n, 3) of radii (n,): centres, radii, pose index, hits (zeroed)."""
-        a, n = spheres.shape[:2]
-        d = self.device
-        entry = self._sets.get((a, n))
-        if entry is None:
-            entry = self._sets[(a, n)] = {
-                "x": wp.empty(a * n, dtype=wp.vec3d, device=d),
-                "radius": wp.empty(a * n, dtype=wp.float32, device=d),
-                "attempt": wp.array(np.repeat(np.arange(a, dtype=np.int32), n), dtype=wp.int32, device=d),
-                "hit": wp.empty(a, dtype=wp.int32, device=d),
-                "radii": None,
-            }
-        if entry["radii"] is None or not np.array_equal(entry["radii"], radii):
-            entry["radius"].assign(np.tile(radii, a).astype(np.float32))
-            entry["radii"] = np.array(radii, copy=True)
-        entry["x"].assign(np.ascontiguousarray(spheres, dtype=np.float64).reshape(-1, 3))
-        entry["hit"].zero_()
-        return entry["x"], entry["radius"], entry["attempt"], entry["hit"]
 
 
 class _Neighbourhood:
