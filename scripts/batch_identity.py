@@ -1,17 +1,19 @@
 """Does a world's cylinder-lifting run depend on what runs beside it or on how its steps are scheduled?
 
     python scripts/batch_identity.py --preset quick --seed 0 [--batch 4] [--segment-steps 17]
-        [--skin 0.5] [--override FIELD=VALUE ...] [--device cpu|cuda] [--out identity.json]
+        [--skin 0.5] [--body-block 256] [--override FIELD=VALUE ...] [--device cpu|cuda] [--out identity.json]
 
 Runs seed ``--seed`` of the preset at the study's claimed optimum several ways and compares them with
 the first, the world alone with the default options:
 
 - ``batch``: as world 0 of a batch of ``--batch`` worlds (the others seeds seed+1 ...);
 - ``segment``: alone with segments of ``--segment-steps`` steps (default 17; the simulation's own are 40);
-- ``skin``: alone with a neighbour-list skin of ``--skin`` (a fraction of the smallest radius).
+- ``skin``: alone with a neighbour-list skin of ``--skin`` (a fraction of the smallest radius);
+- ``block``: alone with ``--body-block`` threads integrating each body on CUDA (>= 64; the sum of a body's
+  forces keeps its 64 lanes, so the bits; on the CPU a body is one thread whatever the block).
 
-By design none of these changes the world's results (docs/physics.md: the batch, the segment length and
-the skin change the speed only). After every check (``preset.check_period`` of simulated time) each run
+By design none of these changes the world's results (docs/physics.md: the batch, the segment length, the
+skin and the body block change the speed only). After every check (``preset.check_period`` of simulated time) each run
 keeps world 0's body poses and velocities (float64, copied from the device, which changes nothing in the
 run). The report says, for each way, whether every check equals the reference's to the bit and
 otherwise the first check that differs (its time, phase and the largest difference of a body's centre,
@@ -90,6 +92,7 @@ def main(argv=None) -> int:
     ap.add_argument("--batch", type=int, default=4, help="worlds of the batch way (>= 2; 0: skip it)")
     ap.add_argument("--segment-steps", type=int, default=17, help="the segment way's length (0: skip it)")
     ap.add_argument("--skin", type=float, default=0.0, help="the skin way's skin (0: skip it)")
+    ap.add_argument("--body-block", type=int, default=0, help="the block way's body_block (0: skip; >= 64)")
     ap.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE", help="a preset field")
     ap.add_argument("--device", default=None)
     ap.add_argument("--out", default=None, help="JSON report")
@@ -102,6 +105,9 @@ def main(argv=None) -> int:
         raise SystemExit(f"batch_identity: --segment-steps must be in [0, 1000] (0: skip), got {args.segment_steps}")
     if args.skin < 0:
         raise SystemExit(f"batch_identity: --skin must be >= 0 (0: skip), got {args.skin}")
+    if args.body_block and (args.body_block < 64 or args.body_block > 1024 or args.body_block % 64):
+        raise SystemExit(f"batch_identity: --body-block must be 0 (skip) or a multiple of 64 in [64, 1024], "
+                         f"got {args.body_block}")
     try:
         pr = preset_variant(args.preset, args.override)
     except ValueError as e:
@@ -114,6 +120,8 @@ def main(argv=None) -> int:
         ways["segment"] = ([args.seed], {"segment_steps": args.segment_steps})
     if args.skin:
         ways["skin"] = ([args.seed], {"skin": args.skin})
+    if args.body_block:
+        ways["block"] = ([args.seed], {"body_block": args.body_block})
     report = {"preset": pr.to_dict(), "seed": args.seed, "device": None, "warp": wp.config.version, "ways": {}}
     traces = {}
     for name, (seeds, options) in ways.items():

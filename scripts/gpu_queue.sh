@@ -214,8 +214,8 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     ncu1) ncu_lines ncu1 120 bed1 this 1 ;;
     ncu1prev) ncu_lines ncu1prev 120 bed1 prev 1 ;;
     gputests) gputests ;;
-    bid_tiny) bid bid_tiny 150 tiny --batch 4 --segment-steps 17 --skin 0.5 ;;
-    bid_quick) bid bid_quick 300 quick --batch 4 --segment-steps 17 --skin 0.5 ;;
+    bid_tiny) bid bid_tiny 150 tiny --batch 4 --segment-steps 17 --skin 0.5 --body-block 256 ;;
+    bid_quick) bid bid_quick 300 quick --batch 4 --segment-steps 17 --skin 0.5 --body-block 256 ;;
     # the paper world alone (the one-world run's wall time, issue 13's 90 s) and as world 0 of a batch of 2: the
     # identity check where the batch dependence was seen (about 5.5 minutes on an H200)
     bid_paper) bid bid_paper 420 paper --batch 2 --segment-steps 0 ;;

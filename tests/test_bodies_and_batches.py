@@ -225,27 +225,44 @@ def test_segment_length_changes_the_speed_not_the_result():
         wd.Simulation(_scenes(), device=DEVICE, grid_on_demand=1)
 
 
-def test_body_block_sets_the_sum_order_and_each_size_repeats_itself():
-    """The block that sums a body's sphere forces (``body_block``) fixes the order of the sum: each size
-    repeats its own bits, and on the CPU (one thread a body, whatever the size) every size gives the same
-    bits; on CUDA other sizes differ only by the rounding of the sum's order. Sizes that are not whole warps
-    in [32, 1024] are refused by name."""
+def test_body_block_sets_the_speed_not_the_sum_order_from_64_threads():
+    """The block that integrates a body (``body_block``) sums its sphere forces in 64 lanes whatever its
+    size (``kernels_bodies.SUM_LANES``): every size from 64 up gives the same bits, each size repeats
+    itself, and a block of 32 (32 lanes) differs only by the rounding of its own order. On the CPU (one
+    thread a body, whatever the size) every size gives the same bits. Sizes that are not whole warps in
+    [32, 1024], or above 64 not multiples of 64, are refused by name."""
+    from warpdem.study import TUBE_HEIGHT, TUBE_INNER_RADIUS, hollow_stem, layered_rods, study_scene
+
+    def scenes():  # the rods, and the study's stems (308 spheres: five strides of 64, two rounds of 256)
+        stems = study_scene()
+        stems.add_wall(wd.Plane(point=(0, 0, 0), normal=(0, 0, 1)), material="steel")
+        stems.add_wall(wd.Cylinder(center=(0, 0, 0), radius=TUBE_INNER_RADIUS, height=TUBE_HEIGHT), material="steel")
+        pos, q = layered_rods(4, TUBE_INNER_RADIUS, 25e-3, 5.2e-3, gap=2e-5, z0=2e-5, seed=3)
+        rng = np.random.default_rng(4)  # thrown down and spinning, so they press on the floor and each other
+        stems.add_particles(hollow_stem(), "stem", positions=pos, orientations=q,
+                            velocities=np.tile([0.0, 0.0, -0.2], (len(pos), 1)),
+                            angular_velocities=rng.uniform(-20, 20, (len(pos), 3)))
+        return _scenes() + [stems]
+
     runs = {}
-    for block in (64, 64, 256, 32):
-        sim = wd.Simulation(_scenes(), device=DEVICE, body_block=block)
+    dt = None
+    for block in (64, 64, 128, 256, 32):
+        sim = wd.Simulation(scenes(), device=DEVICE, body_block=block, dt=dt)
+        dt = sim.dt
         sim.step(300)
-        runs.setdefault(block, []).append([sim.state(w) for w in range(3)])
+        runs.setdefault(block, []).append([sim.state(w) for w in range(4)])
+    assert np.all(runs[64][0][3].velocities[:, 2] > -0.2)  # the stems have struck the floor
     first, again = runs[64]
     for a, b in zip(first, again):
         np.testing.assert_array_equal(a.centers_of_mass, b.centers_of_mass)
-    for block in (256, 32):
+    for block in (128, 256, 32):
         for a, b in zip(first, runs[block][0]):
-            if wp.get_device(DEVICE).is_cpu:
+            if block != 32 or wp.get_device(DEVICE).is_cpu:
                 np.testing.assert_array_equal(a.centers_of_mass, b.centers_of_mass)
                 np.testing.assert_array_equal(a.angular_velocities, b.angular_velocities)
             else:
                 np.testing.assert_allclose(a.centers_of_mass, b.centers_of_mass, rtol=0, atol=1e-9)
-    for bad in (0, 16, 48, 2048):
+    for bad in (0, 16, 48, 96, 160, 2048):
         with pytest.raises(ValueError, match=r"body_block must .*\[32, 1024\]"):
             wd.Simulation(_scenes(), device=DEVICE, body_block=bad)
 

@@ -138,9 +138,10 @@ def test_the_batch_refuses_bad_observers_and_simulation_options_before_building(
     with pytest.raises(ValueError, match=r"simulation_options: 'dt' is not one of the options that leave the "
                                          r"results as they are \(segment_steps, skin"):
         run([{}], preset="tiny", device=DEVICE, simulation_options={"dt": 1e-6})
-    for changes_results in ("check_interval", "body_block"):  # a factory's retry time; a CUDA sum's order
-        with pytest.raises(ValueError, match=f"simulation_options: '{changes_results}' is not one of"):
-            run([{}], preset="tiny", device=DEVICE, simulation_options={changes_results: 64})
+    with pytest.raises(ValueError, match="simulation_options: 'check_interval' is not one of"):  # a factory's retry
+        run([{}], preset="tiny", device=DEVICE, simulation_options={"check_interval": 64})
+    with pytest.raises(ValueError, match=r"simulation_options: body_block must be >= 64 here, got 32"):  # its own order
+        run([{}], preset="tiny", device=DEVICE, simulation_options={"body_block": 32})
     with pytest.raises(ValueError, match=r"segment_steps must lie in \[1, 1000\]"):
         run([{}], preset=wd.scenarios.preset_variant("tiny", ["stems=2"]), device=DEVICE,
             simulation_options={"segment_steps": 0})

@@ -363,13 +363,14 @@ def test_batch_identity_tiny(script, tmp_path, capsys):
     mod = script("batch_identity")
     out = tmp_path / "identity.json"
     code = mod.main(["--preset", "tiny", "--seed", "3", "--batch", "2", "--segment-steps", "13", "--skin", "0.5",
-                     "--override", "stems=12", "--device", DEVICE, "--out", str(out)])
+                     "--body-block", "128", "--override", "stems=12", "--device", DEVICE, "--out", str(out)])
     text = capsys.readouterr().out
     report = json.loads(out.read_text())
-    assert set(report["ways"]) == {"alone", "batch", "segment", "skin"}
+    assert set(report["ways"]) == {"alone", "batch", "segment", "skin", "block"}
+    assert report["ways"]["block"]["options"] == {"body_block": 128}
     assert report["ways"]["batch"]["seeds"] == [3, 4] and report["ways"]["segment"]["options"] == {"segment_steps": 13}
     if DEVICE == "cpu":
-        assert code == 0 and text.count("same bits at every check") == 3
+        assert code == 0 and text.count("same bits at every check") == 4
         angles = {w["angle"] for w in report["ways"].values()}
         assert len(angles) == 1
     checks = report["ways"]["alone"]["checks"]
@@ -388,7 +389,8 @@ def test_batch_identity_tiny(script, tmp_path, capsys):
     assert diff["check"] == 2 and diff["time"] == pytest.approx(0.006)
     assert 0 < diff["max_centre_difference_m"] < 1e-11 and diff["bodies_created"] == [2, 3]
     for bad, message in ((["--batch", "1"], "--batch"), (["--seed", "-1"], "--seed"), (["--skin", "-1"], "--skin"),
-                         (["--segment-steps", "2000"], "--segment-steps")):
+                         (["--segment-steps", "2000"], "--segment-steps"), (["--body-block", "32"], "--body-block"),
+                         (["--body-block", "96"], "--body-block")):
         with pytest.raises(SystemExit, match=message):
             mod.main(["--preset", "tiny", *bad])
 

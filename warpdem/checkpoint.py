@@ -22,6 +22,7 @@ import numpy as np
 
 from .errors import CheckpointError
 from .identity import first_difference
+from .kernels_bodies import SUM_LANES
 from .state import MAX_CAPACITY, MAX_STEPS, RUN_ARRAYS
 
 __all__ = ["FORMAT_VERSION", "READABLE_FORMATS", "load_checkpoint", "read_checkpoint", "save_checkpoint"]
@@ -144,10 +145,13 @@ def load_checkpoint(sim, path, read=None) -> tuple[dict, dict]:
     if meta.get("check_interval") != sim.check_interval:  # it sets when a factory that fell behind tries again
         raise CheckpointError(f"checkpoint {path} was run with check_interval {meta.get('check_interval')!r}, this "
                               f"simulation has {sim.check_interval!r}")
-    # on CUDA the block that sums a body's forces sets their order, so the bits (the CPU sums one way)
-    if sim.device.is_cuda and meta.get("device_kind") == "cuda" and meta.get("body_block", sim.body_block) != sim.body_block:
-        raise CheckpointError(f"checkpoint {path} was run on CUDA with body_block {meta.get('body_block')!r}, this "
-                              f"simulation has {sim.body_block!r} (its sums would follow another order)")
+    # on CUDA the lanes that sum a body's forces (the block, up to SUM_LANES) set their order, so the bits (the
+    # CPU sums one way); blocks of SUM_LANES threads or more sum alike
+    saved = meta.get("body_block", sim.body_block)
+    if sim.device.is_cuda and meta.get("device_kind") == "cuda" and (
+            not isinstance(saved, int) or min(saved, SUM_LANES) != min(sim.body_block, SUM_LANES)):
+        raise CheckpointError(f"checkpoint {path} was run on CUDA with body_block {saved!r}, this simulation has "
+                              f"{sim.body_block!r} (its sums would follow another order)")
     state = _validated(sim, path, meta, arrays)
     sim.load_state_dict(state)
     extra_arrays = {k[len("extra_"):]: v for k, v in arrays.items() if k.startswith("extra_")}

@@ -30,7 +30,12 @@ if TYPE_CHECKING:
 #: ``Simulation(body_block=...)``
 BODY_BLOCK = 64
 #: the block sizes ``Simulation(body_block=...)`` accepts: whole warps, up to CUDA's 1024 threads a block
+#: (above :data:`SUM_LANES`, multiples of it)
 BODY_BLOCK_RANGE = (32, 1024)
+#: lanes that sum a body's sphere forces on CUDA: lane j adds spheres j, j + 64, ... in turn, then a tree
+#: adds the lanes. A wider block loads more spheres at once but sums them in this order, so every block of
+#: 64 threads or more gives the same bits (a block of 32 has 32 lanes, its own order)
+SUM_LANES = 64
 #: registers a thread of the two heavy kernels (sphere_contacts, integrate_bodies) may use on CUDA
 CUDA_REGISTERS = 64
 #: walls of a world the body-level wall test covers (bits of ``body_wall_mask``); later walls are
@@ -43,7 +48,7 @@ ALL_WALLS = -1
 class vec7d(wp.types.vector(length=7, dtype=wp.float64)):
     """A body's force (3), torque (3) and rolling moment (1) sums, float64."""
 
-__all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "activate_bodies", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
+__all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "SUM_LANES", "activate_bodies", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
            "launch_sphere_tops", "launch_spheres_from_bodies", "moved_bound", "moved_since_build", "place_sphere", "sphere_tops",
            "spheres_from_bodies"]
 
@@ -153,6 +158,16 @@ def next_flag(flags: wp.array(dtype=wp.int32), s: wp.int32, end: wp.int32):
 
 
 @wp.func
+def sphere_sums(sphere_force: wp.array(dtype=wp.vec3f), sphere_torque: wp.array(dtype=wp.vec3f),
+                sphere_rolling: wp.array(dtype=wp.float32), s: wp.int32):
+    """Sphere ``s``'s force (N), torque (N m) and rolling moment (N m) as one float64 7-vector."""
+    f = sphere_force[s]
+    t = sphere_torque[s]
+    return vec7d(wp.float64(f[0]), wp.float64(f[1]), wp.float64(f[2]), wp.float64(t[0]), wp.float64(t[1]),
+                 wp.float64(t[2]), wp.float64(sphere_rolling[s]))
+
+
+@wp.func
 def moved_bound(x: wp.vec3d, q: wp.quatd, x_ref: wp.vec3d, q_ref: wp.quatd, extent: wp.float64):
     """An upper bound (m) on how far any sphere centre of a body at pose (x, q) lies from where the pose
     (x_ref, q_ref) put it: |x - x_ref| + 2 sin(theta / 2) ``extent``, theta the angle of the rotation
@@ -254,9 +269,12 @@ def integrate_bodies(
     poses at this step from their motion (:func:`kernels_walls.wall_origin_at`), since block 0 is moving
     the stored ones.
 
-    Launched tiled, one block per body: the block's threads sum strided parts of the body's
-    spheres and a tile reduction adds the parts (a fixed order, so runs repeat exactly; on the CPU
-    the block is one thread and the sum runs in sphere order). Thread 0 alone reads the status,
+    Launched tiled, one block per body: the first :data:`SUM_LANES` threads sum strided parts of the
+    body's spheres (lane j: spheres j, j + 64, ... in turn) and a tile reduction adds the parts (a fixed
+    order, so runs repeat exactly). A block of more threads loads a round of ``block_dim`` spheres at once
+    and hands them to the lanes through a tile, in the same order, so it gives the same bits as a block of
+    64 sooner; a block of 32 sums in 32 lanes. On the CPU the block is one thread and the sum runs in
+    sphere order. Thread 0 alone reads the status,
     integrates and writes the body (the status may be raised during the launch, and every thread of
     a block must reach the tile operations). Whether it committed the new pose reaches the block's
     threads through a second reduction, one integer a thread, whose barrier also orders thread 0's
@@ -277,20 +295,36 @@ def integrate_bodies(
     part = vec7d()  # force (N), torque (N m), rolling moment (N m): one reduction for the three sums
     first_sphere = body_sphere_start[b]
     end = body_sphere_start[b + 1]
-    # each loop reads the next sphere's flag before this sphere's data, so the two loads are in flight together
-    # (a load behind the flag's branch would wait for the flag: one more memory latency a stride)
-    s = first_sphere + lane
-    on = next_flag(sphere_on, s, end)
-    while s < end:
-        following = s + wp.block_dim()
-        on_following = next_flag(sphere_on, following, end)
-        if on != 0:  # the others' forces are zeros until the next build: adding them changes no bit
-            f = sphere_force[s]
-            t = sphere_torque[s]
-            part += vec7d(wp.float64(f[0]), wp.float64(f[1]), wp.float64(f[2]), wp.float64(t[0]), wp.float64(t[1]),
-                          wp.float64(t[2]), wp.float64(sphere_rolling[s]))
-        s = following
-        on = on_following
+    if wp.block_dim() <= SUM_LANES:  # the same for the whole block
+        # each loop reads the next sphere's flag before this sphere's data, so the two loads are in flight
+        # together (a load behind the flag's branch would wait for the flag: one more memory latency a stride)
+        s = first_sphere + lane
+        on = next_flag(sphere_on, s, end)
+        while s < end:
+            following = s + wp.block_dim()
+            on_following = next_flag(sphere_on, following, end)
+            if on != 0:  # the others' forces are zeros until the next build: adding them changes no bit
+                part += sphere_sums(sphere_force, sphere_torque, sphere_rolling, s)
+            s = following
+            on = on_following
+    else:
+        # a wider block loads a round of block_dim spheres at once, and lane j < SUM_LANES adds the round's
+        # spheres j, j + SUM_LANES, ... in turn: the order of a block of SUM_LANES, so the same bits
+        base = first_sphere
+        while base < end:  # the same for the whole block: every thread reaches the tile
+            s = base + lane
+            mine = vec7d()  # a zero where there is no sphere or it is off: adding it changes no bit
+            if s < end:
+                if sphere_on[s] != 0:
+                    mine = sphere_sums(sphere_force, sphere_torque, sphere_rolling, s)
+            round_sums = wp.tile(mine, preserve_type=True)
+            if lane < SUM_LANES:
+                k = lane
+                while k < wp.block_dim():
+                    part += wp.tile_extract(round_sums, k)
+                    k += SUM_LANES
+            base += wp.block_dim()
+    # the lanes past SUM_LANES hold zeros, which leave the tree of the first SUM_LANES' sums exact
     total = wp.tile_sum(wp.tile(part, preserve_type=True))[0]
     force = wp.vec3d(total[0], total[1], total[2])
     torque = wp.vec3d(total[3], total[4], total[5])

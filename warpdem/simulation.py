@@ -22,7 +22,7 @@ import warp as wp
 from ._checks import boolean, integer, real_in, sequence, time_or_never, warp_device
 from .energy import EnergyBudget
 from .errors import ContactCapacityError, SimulationError
-from .kernels_bodies import ALL_WALLS, BODY_BLOCK, BODY_BLOCK_RANGE, launch_integrate_bodies, launch_sphere_tops, launch_spheres_from_bodies
+from .kernels_bodies import ALL_WALLS, BODY_BLOCK, BODY_BLOCK_RANGE, SUM_LANES, launch_integrate_bodies, launch_sphere_tops, launch_spheres_from_bodies
 from .kernels_contact import launch_sphere_contacts
 from .kernels_neighbors import launch_rebuild
 from .kernels_status import (CONTACT_OVERFLOW, DEEP_OVERLAP, NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS,
@@ -110,10 +110,11 @@ class Simulation:
             at every segment's start. The grid is read only by the rebuild, so the results are the same
             bits. None (the default): on for the CPU, where it is measured (docs/performance.md), off on
             CUDA, where such a graph fails to instantiate (Warp 1.20.1; True is refused there with graphs).
-        body_block: threads of the block that sums one body's sphere forces on CUDA, a multiple of 32 in
-            [32, 1024] (the CPU uses one thread a body, whatever this says). More threads hold more of a
-            body's loads in flight, which matters when few bodies fill the GPU (one world); the sum's
-            order follows the block, so each size repeats its own bits exactly. Default 64
+        body_block: threads of the block that integrates one body on CUDA, a multiple of 32 in [32, 1024]
+            and above 64 a multiple of 64 (the CPU uses one thread a body, whatever this says). More threads
+            hold more of a body's loads in flight, which matters when few bodies fill the GPU (one world).
+            The sum of a body's forces runs in 64 lanes whatever the block (:data:`kernels_bodies.SUM_LANES`),
+            so every size from 64 up gives the same bits; 32 sums in 32 lanes, its own order. Default 64
             (:data:`kernels_bodies.BODY_BLOCK`).
     """
 
@@ -147,9 +148,10 @@ class Simulation:
         self.check_interval = integer("check_interval", check_interval, 1, MAX_STEPS)
         self.segment_steps = integer("segment_steps", segment_steps, 1, MAX_SEGMENT_STEPS)
         self.body_block = integer("body_block", body_block, *BODY_BLOCK_RANGE)
-        if self.body_block % 32:
+        if self.body_block % 32 or (self.body_block > SUM_LANES and self.body_block % SUM_LANES):
             raise ValueError(f"body_block must be a multiple of 32 (whole warps) in [{BODY_BLOCK_RANGE[0]}, "
-                             f"{BODY_BLOCK_RANGE[1]}], got {self.body_block}")
+                             f"{BODY_BLOCK_RANGE[1]}], and above {SUM_LANES} a multiple of {SUM_LANES} (the lanes "
+                             f"that sum a body's forces), got {self.body_block}")
         capacity = integer("contact_capacity", contact_capacity, 1, MAX_CAPACITY)
         boolean("use_graphs", use_graphs)
         boolean("allow_large_dt", allow_large_dt)

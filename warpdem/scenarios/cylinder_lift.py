@@ -23,6 +23,7 @@ from ..checkpoint import load_checkpoint, read_checkpoint
 from ..errors import CheckpointError
 from ..factory import Disc, Factory
 from ..identity import describe, first_difference
+from ..kernels_bodies import SUM_LANES
 from ..progress import Progress
 from ..scene import Scene
 from ..shapes import hollow_stem
@@ -194,10 +195,11 @@ def _observe(sim: Simulation, w: WorldPhases, t: float, energy: np.ndarray, lift
 
 
 #: the :class:`~warpdem.Simulation` options a cylinder-lifting run accepts (``simulation_options``): by
-#: design they change its speed, never its results, so a world's pile must not depend on them. Not among
-#: them: ``check_interval`` (a factory that fell behind tries again after it) and ``body_block`` (on CUDA
-#: the order of a body's force sum follows the block)
-NEUTRAL_OPTIONS = ("segment_steps", "skin", "use_graphs", "contact_capacity", "cell_size_factor")
+#: design they change its speed, never its results, so a world's pile must not depend on them. ``body_block``
+#: is among them from 64 threads up (:data:`~warpdem.kernels_bodies.SUM_LANES`: the sum of a body's forces
+#: runs in 64 lanes whatever the block); a block of 32 is refused here, as it sums in another order. Not
+#: among them: ``check_interval`` (a factory that fell behind tries again after it)
+NEUTRAL_OPTIONS = ("segment_steps", "skin", "use_graphs", "contact_capacity", "cell_size_factor", "body_block")
 
 
 def _check_arguments(params_list, preset, seeds, device, log, progress, log_world, checkpoint_interval, wall_limit,
@@ -238,6 +240,10 @@ def _check_arguments(params_list, preset, seeds, device, log, progress, log_worl
             if name not in NEUTRAL_OPTIONS:
                 raise ValueError(f"simulation_options: {name!r} is not one of the options that leave the results "
                                  f"as they are ({', '.join(NEUTRAL_OPTIONS)})")
+        block = simulation_options.get("body_block", SUM_LANES)
+        if isinstance(block, (int, np.integer)) and not isinstance(block, bool) and block < SUM_LANES:
+            raise ValueError(f"simulation_options: body_block must be >= {SUM_LANES} here, got {block} (a block of "
+                             f"fewer threads sums a body's forces in another order, so it changes the bits)")
 
 
 def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0, device=None, log=None,
