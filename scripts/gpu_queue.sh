@@ -158,6 +158,10 @@ checks() { # checks NAME this|prev: scripts/bench_checks.py (this tree's script)
   local n=$1 tree=$2 py pp=$PYTHONPATH; [ -e $D/$n ] && return 0; [ $(left) -lt 95 ] && return 1
   pick_tree $n $tree || return 0
   PYTHONPATH=$pp timed $n 90 python $THIS/scripts/bench_checks.py --device cuda --worlds 16; touch $D/$n; }
+scaling() { # scaling NAME SECONDS [args...]: scripts/scaling.py over 1-64 worlds of 500 stems into $OUT/NAME.json
+  local n=$1 s=$2; shift 2; [ -e $D/$n ] && return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
+  timed $n $s python $THIS/scripts/scaling.py --device cuda --worlds 1,2,4,8,16,32,64 --stems "" --steps 500 \
+    --warmup 3000 --json $OUT/$n.json "$@"; touch $D/$n; }
 bid() { # bid NAME SECONDS PRESET args...: scripts/batch_identity.py (seed 0 alone, in a batch, with other
   # segments and skin) into $OUT/NAME.json: does a world's pile on the GPU depend on its batch or schedule?
   local n=$1 s=$2 pr=$3; shift 3; [ -e $D/$n ] && return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
@@ -196,6 +200,9 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     g16bb128) bench g16bb128 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --body-block 128 ;;
     g16bb256) bench g16bb256 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --body-block 256 ;;
     g16skin50) bench g16skin50 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --skin 0.5 ;;
+    # issue 13's scaling over 1-64 worlds on this tree (the bench's bed after 3000 steps, as the 2026-12-13 table)
+    scale) scaling scale 240 ;;
+    scale256) scaling scale256 240 --body-block 256 ;;
     path_body) sp path_body ;;
     path_sphere) sp path_sphere rolling_arm=sphere ;;
     # issue 15's campaign at full stiffness (the paper preset for every stage, 3 runs of the study's own
@@ -242,7 +249,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4one g16lay ncu16prev one_s0prev g1lay g1off g1prev g1bb128 g1bb256 g16off g16prev g16bb128 g16bb256 bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1base g16base chk16 chk16prev ncu16 ncu1 ncu1prev g1skin50 g16skin50}
+ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4one g16lay ncu16prev one_s0prev g1lay g1off g1prev g1bb128 g1bb256 g16off g16prev g16bb128 g16bb256 scale scale256 bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1base g16base chk16 chk16prev ncu16 ncu1 ncu1prev g1skin50 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

@@ -1,7 +1,7 @@
 """How the cost of a step grows with the work: batches of 1..64 worlds and beds of 100..2000 stems.
 
     python scripts/scaling.py [--device cuda] [--worlds 1,2,4,8,16,32,64] [--stems 100,250,500,1000,2000]
-        [--world-stems 500] [--steps 1000] [--warmup 300] [--json PATH]
+        [--world-stems 500] [--steps 1000] [--warmup 300] [--body-block 64] [--json PATH]
 
 Each row runs the bench's settling bed (scripts/bench.py) in its own Simulation: ``--world-stems``
 stems per world for the batch rows, one world for the stem rows. Prints a markdown table of
@@ -38,6 +38,8 @@ def main(argv=None) -> int:
     ap.add_argument("--world-stems", type=int, default=500, help="stems per world in the batch rows")
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--warmup", type=int, default=300)
+    ap.add_argument("--body-block", type=int, default=wd.Simulation.__init__.__kwdefaults__["body_block"],
+                    help="threads integrating a body on CUDA (Simulation(body_block=...))")
     ap.add_argument("--json", default=None, help="also write the rows to this file")
     args = ap.parse_args(argv)
     wp.config.quiet = True
@@ -46,11 +48,13 @@ def main(argv=None) -> int:
     cases = [(w, args.world_stems) for w in _ints(args.worlds)] + [(1, n) for n in _ints(args.stems)
                                                                      if (1, n) != (1, args.world_stems)]
     rows = []
-    print(f"device: {device.alias} ({device.name})  warp {wp.config.version}")
+    print(f"device: {device.alias} ({device.name})  warp {wp.config.version}  body blocks of "
+          f"{args.body_block if device.is_cuda else 1}")
     print("| worlds | stems/world | spheres | sphere-steps/s | ms/step | wall s per simulated s | list builds | B/sphere |")
     print("|---|---|---|---|---|---|---|---|")
     for worlds, stems in cases:
-        sim, spheres, elapsed, builds, used = run_warpdem(device, worlds, stems, args.steps, args.warmup, 0)
+        sim, spheres, elapsed, builds, used = run_warpdem(device, worlds, stems, args.steps, args.warmup, 0,
+                                                             body_block=args.body_block)
         row = {"worlds": worlds, "stems": stems, "spheres": spheres, "steps": args.steps, "seconds": elapsed,
                "sphere_steps_per_s": spheres * args.steps / elapsed, "ms_per_step": elapsed / args.steps * 1e3,
                "wall_per_sim_s": elapsed / (args.steps * sim.dt), "builds": builds,
@@ -63,7 +67,8 @@ def main(argv=None) -> int:
         gc.collect()
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"device": device.name, "warp": wp.config.version, "rows": rows}, f, indent=2)
+            json.dump({"device": device.name, "warp": wp.config.version, "body_block": args.body_block, "rows": rows}, f,
+                      indent=2)
     return 0
 
 

@@ -46,7 +46,8 @@ exit 0
 """
 
 TASKS = ["gputests", "bid_tiny", "bid_quick", "fill4", "fill4one", "g16lay", "ncu16prev", "one_s0prev", "g1lay", "g1off",
-         "g1prev", "g1bb128", "g1bb256", "g16off", "g16prev", "g16bb128", "g16bb256", "bid_paper", "path_body", "path_sphere",
+         "g1prev", "g1bb128", "g1bb256", "g16off", "g16prev", "g16bb128", "g16bb256", "scale", "scale256", "bid_paper",
+         "path_body", "path_sphere",
          "lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor", "study", "bayes", "g1base",
          "g16base", "chk16", "chk16prev", "ncu16", "ncu1", "ncu1prev", "g1skin50", "g16skin50"]  # one_s0: by name
 LEVERS = ["lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor"]
@@ -102,6 +103,9 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert done == sorted(TASKS)
     benches = [c for c in calls if "bench.py" in c]
     assert len(benches) == 14 and all("--device cuda" in c for c in benches)
+    scaling = [c for c in calls if "scaling.py" in c]  # issue 13's 1-64 worlds, the default block and 256
+    assert len(scaling) == 2 and all("--worlds 1,2,4,8,16,32,64" in c and "--json" in c for c in scaling)
+    assert "--body-block" not in scaling[0] and "--body-block 256" in scaling[1]
 
     def tree(c):  # which tree's bench.py ran, and which package was first on its path
         script, path = c.split()[0], c.split("PYTHONPATH=")[1].split("]")[0]
