@@ -8,13 +8,16 @@
 #
 # The default order (rewritten 2026-12-20, tenth session), ORDER below:
 #  1. the GPU tests (gputests);
-#  2. the batch-identity checks (bid_tiny, bid_quick: seed 0 alone, in a batch of 4, with other segments and skin);
+#  2. the batch-identity checks (bid_tiny, bid_quick: seed 0 alone, in a batch of 4, with other segments, skin and
+#     blocks of 256 threads a body);
 #  3. the factories of a fill drawing poses ahead and one batch at a time (fill4, fill4one);
 #  4. the 16-world bed and the profile of the tree before 416fd90 (g16lay, ncu16prev), and one paper world on it
 #     (one_s0prev);
 #  5. the bench lines of this tree and the previous one, and blocks of 128 and 256 threads a body (g1lay, g1off,
-#     g1prev, g1bb128, g1bb256, and the same for 16 worlds), in one call;
-#  6. the paper world alone and in a batch of 2 (bid_paper: the identity where it failed, and the one-world time);
+#     g1prev, g1bb128, g1bb256, and the same for 16 worlds), in one call; the scaling over 1-64 worlds at blocks of 64
+#     and 256 (scale, scale256);
+#  6. the paper world alone, in a batch of 2 and with blocks of 256 (bid_paper: the identity where it failed, and the
+#     one-world time at both blocks);
 #  7. issue 14's study path for both rolling arms (path_body, path_sphere: several calls each) and its levers at the
 #     optimum (lev_*: 4 seeds each);
 #  8. issue 15's campaign (study: several sessions) and issue 16's Bayesian calibration (bayes);
@@ -225,7 +228,9 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     bid_quick) bid bid_quick 300 quick --batch 4 --segment-steps 17 --skin 0.5 --body-block 256 ;;
     # the paper world alone (the one-world run's wall time, issue 13's 90 s) and as world 0 of a batch of 2: the
     # identity check where the batch dependence was seen (about 5.5 minutes on an H200)
-    bid_paper) bid bid_paper 420 paper --batch 2 --segment-steps 0 ;;
+    # and alone with blocks of 256 threads a body (the same bits, since 95ac0dc; its wall time is the wider block's
+    # one-world run): about 7.5 minutes on an H200, so it wants a call of its own
+    bid_paper) bid bid_paper 540 paper --batch 2 --segment-steps 0 --body-block 256 ;;
     opt_s0) nb opt_s0 optimum 0 4 ;;
     opt_s4) nb opt_s4 optimum 4 4 ;;
     one_s0) nb one_s0 optimum 0 1 ;;  # issue 13: one paper world's wall time (fill, lift, settle) and its host work

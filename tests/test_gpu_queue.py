@@ -143,7 +143,7 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert [c.split("--preset ")[1].split()[0] for c in bids] == ["tiny", "quick", "paper"]
     assert all("--seed 0 --device cuda --out " in c and "--batch 4 --segment-steps 17 --skin 0.5 --body-block 256" in c
                for c in bids[:2])
-    assert "--batch 2 --segment-steps 0" in bids[2] and "--skin" not in bids[2]
+    assert "--batch 2 --segment-steps 0 --body-block 256" in bids[2] and "--skin" not in bids[2]
     assert calls.index(bids[2]) > calls.index(next(c for c in calls if "--body-block 256" in c and "--worlds 16" in c))
     assert calls.index(bids[1]) < calls.index(next(c for c in calls if _task(c) == "one_s0prev"))
     fills = [c for c in calls if "--fill 0.12" in c]
