@@ -142,9 +142,10 @@ bench() { # bench NAME SECONDS BED this|base|prev args...: one bench line of thi
   cp $HOME/$bed.npz $HOME/run_$bed.npz
   PYTHONPATH=$pp timed $n $s python $py/scripts/bench.py --device cuda --stems 500 --checkpoint $HOME/run_$bed.npz "$@"
   touch $D/$n; }
-ncu_lines() { # ncu_lines NAME SECONDS BED this|prev WORLDS: Nsight Compute's per-kernel figures (bandwidth,
-  # occupancy) of 12 launches of the step's kernels on a fresh copy of the laid bed of WORLDS worlds, into $OUT/NAME.csv
-  local n=$1 s=$2 bed=$3 tree=$4 worlds=$5 py=$THIS pp=$PYTHONPATH; [ -e $D/$n ] && return 0
+ncu_lines() { # ncu_lines NAME SECONDS BED this|prev WORLDS [bench args...]: Nsight Compute's per-kernel figures
+  # (bandwidth, occupancy) of 12 launches of the step's kernels on a fresh copy of the laid bed of WORLDS worlds, into
+  # $OUT/NAME.csv
+  local n=$1 s=$2 bed=$3 tree=$4 worlds=$5 py=$THIS pp=$PYTHONPATH; shift 5; [ -e $D/$n ] && return 0
   pick_tree $n $tree || return 0
   command -v ncu > /dev/null || { log "$n: no ncu on this machine"; touch $D/$n; return 0; }
   laid $n $bed profile || return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
@@ -154,7 +155,7 @@ ncu_lines() { # ncu_lines NAME SECONDS BED this|prev WORLDS: Nsight Compute's pe
     --launch-skip 30 --launch-count 12 --section SpeedOfLight --section Occupancy --section LaunchStats \
     --section MemoryWorkloadAnalysis --csv --page details --log-file $OUT/$n.csv python $py/scripts/bench.py \
     --device cuda --worlds $worlds --stems 500 --steps 20 --warmup 20 --baseline-frames 1 --checkpoint $HOME/run_$bed.npz \
-    --grid-on-demand off
+    --grid-on-demand off "$@"
   touch $D/$n; }
 checks() { # checks NAME this|prev: scripts/bench_checks.py (this tree's script) on 16 paper worlds, with the
   # package of this tree or of the previous one
@@ -223,6 +224,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     ncu16prev) ncu_lines ncu16prev 150 bed16 prev 16 ;;
     ncu1) ncu_lines ncu1 120 bed1 this 1 ;;
     ncu1prev) ncu_lines ncu1prev 120 bed1 prev 1 ;;
+    ncu1bb256) ncu_lines ncu1bb256 120 bed1 this 1 --body-block 256 ;;  # the wider block's one-world profile
     gputests) gputests ;;
     bid_tiny) bid bid_tiny 150 tiny --batch 4 --segment-steps 17 --skin 0.5 --body-block 256 ;;
     bid_quick) bid bid_quick 300 quick --batch 4 --segment-steps 17 --skin 0.5 --body-block 256 ;;
@@ -254,7 +256,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4one g16lay ncu16prev one_s0prev g1lay g1off g1prev g1bb128 g1bb256 g16off g16prev g16bb128 g16bb256 scale scale256 bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1base g16base chk16 chk16prev ncu16 ncu1 ncu1prev g1skin50 g16skin50}
+ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4one g16lay ncu16prev one_s0prev g1lay g1off g1prev g1bb128 g1bb256 g16off g16prev g16bb128 g16bb256 scale scale256 bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1base g16base chk16 chk16prev ncu16 ncu1 ncu1prev ncu1bb256 g1skin50 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

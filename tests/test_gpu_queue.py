@@ -49,7 +49,8 @@ TASKS = ["gputests", "bid_tiny", "bid_quick", "fill4", "fill4one", "g16lay", "nc
          "g1prev", "g1bb128", "g1bb256", "g16off", "g16prev", "g16bb128", "g16bb256", "scale", "scale256", "bid_paper",
          "path_body", "path_sphere",
          "lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor", "study", "bayes", "g1base",
-         "g16base", "chk16", "chk16prev", "ncu16", "ncu1", "ncu1prev", "g1skin50", "g16skin50"]  # one_s0: by name
+         "g16base", "chk16", "chk16prev", "ncu16", "ncu1", "ncu1prev", "ncu1bb256", "g1skin50",
+         "g16skin50"]  # one_s0: by name
 LEVERS = ["lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor"]
 PIECES = ["one_s0prev"] + LEVERS
 
@@ -199,6 +200,9 @@ def test_the_profiles_wait_for_ncu_and_name_their_tree(queue, tmp_path):
     assert all("--worlds 16" in c and "/home/run_bed16.npz" in c for c in calls)
     log = (out / "times.txt").read_text()
     assert "ncu16 rc=0" in log and "ncu16prev rc=0" in log
+    (tmp_path / "home" / "done" / "ncu1").unlink()
+    _, calls, done = queue(600, "ncu1", "ncu1bb256")  # the wider block's profile passes its block to the bench
+    assert len(calls) == 2 and "--body-block" not in calls[0] and "--grid-on-demand off --body-block 256" in calls[1]
 
 
 def test_the_checks_run_this_tree_s_script_on_each_package(queue):
