@@ -99,3 +99,77 @@ def slow_stand_in_factory(delay: float):
             return Slow(n, params=list(names), fixed=fixed, noise_sd=self.noise_sd)
 
     return Factory()
+
+
+def ordered_body_sums(values, lanes: int, rule: str) -> np.ndarray:
+    """The float64 sum of one body's per-sphere ``values`` (spheres, k) in the order integrate_bodies adds them:
+    lane j of ``lanes`` adds spheres j, j + lanes, ... in turn from +0; then ``rule`` adds the lanes:
+    ``"warps"`` as CUDA's tile reduction (a shuffle-down tree within each warp of 32, then the warps' sums in
+    order), ``"serial"`` one lane after another (the CPU's cooperative fibres; with one lane, the spheres in
+    order, as the CPU's one thread)."""
+    values = np.asarray(values, dtype=np.float64)
+    parts = np.zeros((lanes, values.shape[1]))
+    for s in range(len(values)):
+        parts[s % lanes] = parts[s % lanes] + values[s]
+    if rule == "serial":
+        total = parts[0].copy()
+        for j in range(1, lanes):
+            total = total + parts[j]
+        return total
+    assert rule == "warps" and lanes % 32 == 0
+    sums = []
+    for w in range(lanes // 32):
+        vals = parts[32 * w:32 * (w + 1)].copy()
+        for offset in (16, 8, 4, 2, 1):  # __shfl_down_sync: a lane past the warp's end reads its own value
+            shifted = np.concatenate([vals[offset:], vals[32 - offset:]])
+            vals = vals + shifted
+        sums.append(vals[0])
+    total = sums[0].copy()
+    for s in sums[1:]:
+        total = total + s
+    return total
+
+
+def force_sum_velocities(device: str, blocks, seed: int = 5) -> dict:
+    """Two of the study's stems (308 spheres each) in free fall, every sphere given a float32 force whose
+    exponents spread over 2^-40..2^0 (so that the order of a float64 sum shows in its last bits), one
+    integration step per block size in ``blocks`` from the same state: each block's new body velocities
+    (m/s), with the forces, masses, step (s), gravity and old velocities to compute them from."""
+    from warpdem.kernels_bodies import launch_integrate_bodies
+    from warpdem.study import hollow_stem, study_scene
+
+    scene = study_scene()
+    scene.add_particles(hollow_stem(), "stem", positions=[[0.0, 0.0, 0.1], [0.05, 0.0, 0.1]],
+                        velocities=[[0.01, -0.02, 0.03], [-0.03, 0.0, 0.01]])
+    sim = wd.Simulation(scene, device=device)
+    m, s = sim.model, sim.state_arrays
+    rng = np.random.default_rng(seed)
+    shape = (m.num_spheres, 3)
+    forces = (rng.choice([-1.0, 1.0], shape) * np.exp2(rng.integers(-40, 1, shape)) * rng.uniform(1, 2, shape)
+              * 1e-3).astype(np.float32)
+    s.sphere_force.assign(forces)
+    s.sphere_torque.zero_()
+    s.sphere_rolling.zero_()
+    s.neighbors.sphere_on.fill_(1)
+    saved = [(a, a.numpy().copy()) for a in (s.body_x, s.body_q, s.body_v, s.body_w, s.status)]
+    out = {"forces": forces, "mass": m.body_mass.numpy().copy(), "dt": sim.dt,
+           "gravity": m.world_gravity.numpy()[0].copy(), "v0": s.body_v.numpy().copy(),
+           "starts": m.body_sphere_start.numpy().copy(), "v": {}}
+    for block in blocks:
+        for array, host in saved:
+            array.assign(host)
+        launch_integrate_bodies(m, s, sim.dt, sim.max_speed, sim.wall_margin, block, 0)
+        assert int(s.status.numpy()[0]) == 0, f"block {block}: the step failed"
+        out["v"][block] = s.body_v.numpy().copy()
+    return out
+
+
+def expected_velocities(run: dict, lanes: int, rule: str) -> np.ndarray:
+    """The body velocities of :func:`force_sum_velocities` with the force sums of :func:`ordered_body_sums`:
+    v0 + (F / m + g) dt, in float64 with the kernel's operations (no contraction)."""
+    starts = run["starts"]
+    v = []
+    for b in range(len(starts) - 1):
+        force = ordered_body_sums(run["forces"][starts[b]:starts[b + 1]], lanes, rule)
+        v.append(run["v0"][b] + (force / run["mass"][b] + run["gravity"]) * run["dt"])
+    return np.asarray(v)

@@ -227,10 +227,13 @@ def test_segment_length_changes_the_speed_not_the_result():
 
 def test_body_block_sets_the_speed_not_the_sum_order_from_64_threads():
     """The block that integrates a body (``body_block``) sums its sphere forces in 64 lanes whatever its
-    size (``kernels_bodies.SUM_LANES``): every size from 64 up gives the same bits, each size repeats
-    itself, and a block of 32 (32 lanes) differs only by the rounding of its own order. On the CPU (one
-    thread a body, whatever the size) every size gives the same bits. Sizes that are not whole warps in
-    [32, 1024], or above 64 not multiples of 64, are refused by name."""
+    size (``kernels_bodies.SUM_LANES``): over 300 steps of rods and stems every size from 64 up gives the same
+    bits, each size repeats itself, and a block of 32 (32 lanes) differs at most by the rounding of its own
+    order. (Contact forces of this size rarely show a sum's order in float64, so the order itself is checked
+    by test_a_body_s_force_sum_has_the_order_of_64_lanes_whatever_the_block; this one checks a run, the
+    placement loop's wider strides included.) On the CPU (one thread a body, whatever the size) every size
+    gives the same bits. Sizes that are not whole warps in [32, 1024], or above 64 not multiples of 64, are
+    refused by name."""
     from warpdem.study import TUBE_HEIGHT, TUBE_INNER_RADIUS, hollow_stem, layered_rods, study_scene
 
     def scenes():  # the rods, and the study's stems (308 spheres: five strides of 64, two rounds of 256)
@@ -265,6 +268,69 @@ def test_body_block_sets_the_speed_not_the_sum_order_from_64_threads():
     for bad in (0, 16, 48, 96, 160, 2048):
         with pytest.raises(ValueError, match=r"body_block must .*\[32, 1024\]"):
             wd.Simulation(_scenes(), device=DEVICE, body_block=bad)
+
+
+def test_a_body_s_force_sum_has_the_order_of_64_lanes_whatever_the_block():
+    """One integration step of two 308-sphere stems whose spheres carry float32 forces spread over 2^-40..2^0,
+    so that the order of the float64 sum shows in its last bits. The new velocities equal, to the bit, those of
+    force sums computed here in the kernel's order: on CUDA 64 lanes (spheres j, j + 64, ... in lane j; the
+    tile reduction's shuffle tree in each warp, then the warps in order) for blocks of 64, 128 and 256, and 32
+    lanes for a block of 32; on the CPU one thread adding the spheres in order, whatever the block. The data
+    tell the orders apart (the sums differ between them), so a wrong order, a lost or a doubled sphere fails."""
+    from helpers import expected_velocities, force_sum_velocities
+
+    run = force_sum_velocities(DEVICE, (32, 64, 128, 256))
+    if wp.get_device(DEVICE).is_cuda:
+        e64, e32 = expected_velocities(run, 64, "warps"), expected_velocities(run, 32, "warps")
+        assert np.any(e64 != e32)
+        for block in (64, 128, 256):
+            np.testing.assert_array_equal(run["v"][block], e64, err_msg=f"block {block}")
+        np.testing.assert_array_equal(run["v"][32], e32, err_msg="block 32")
+    else:
+        e1 = expected_velocities(run, 1, "serial")
+        assert np.any(e1 != expected_velocities(run, 64, "serial"))
+        for block in (32, 64, 128, 256):
+            np.testing.assert_array_equal(run["v"][block], e1, err_msg=f"block {block}")
+
+
+_FIBRE_SUMS = r"""
+import json, sys
+import numpy as np
+import warp as wp
+wp.config.quiet = True
+wp.config.enable_cpu_blocks = True  # blocks of many threads on the CPU too (cooperative fibres)
+sys.path.insert(0, sys.argv[1])
+from helpers import expected_velocities, force_sum_velocities
+
+run = force_sum_velocities("cpu", (32, 64, 128, 256))
+out = {str(block): {"equal": bool(np.array_equal(run["v"][block], expected_velocities(run, min(block, 64), "serial"))),
+                    "equal_64": bool(np.array_equal(run["v"][block], expected_velocities(run, 64, "serial")))}
+       for block in (32, 64, 128, 256)}
+out["orders_differ"] = bool(np.any(expected_velocities(run, 32, "serial") != expected_velocities(run, 64, "serial")))
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.skipif(DEVICE != "cpu", reason="blocks of many threads on the CPU: on CUDA the test above runs them")
+def test_on_the_cpu_s_blocks_of_many_threads_too_the_sum_keeps_64_lanes(tmp_path):
+    """With Warp's CPU blocks on (cooperative fibres, which add a tile's lanes one after another), blocks of 128
+    and 256 threads take the wide branch (a round of spheres handed to the 64 lanes through a shared tile) and
+    give the bits of a block of 64; a block of 32 sums in 32 lanes, another order."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = Path(__file__).parent
+    script = tmp_path / "fibre_sums.py"
+    script.write_text(_FIBRE_SUMS)
+    done = subprocess.run([sys.executable, str(script), str(here)], capture_output=True, text=True, timeout=600,
+                          cwd=here.parent)
+    assert done.returncode == 0, done.stderr[-3000:]
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    assert out["orders_differ"]
+    assert all(out[str(block)]["equal"] for block in (32, 64, 128, 256)), out
+    assert [out[str(block)]["equal_64"] for block in (32, 64, 128, 256)] == [False, True, True, True], out
 
 
 _MANY_LANES = r"""

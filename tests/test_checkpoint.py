@@ -284,3 +284,42 @@ def test_a_checkpoint_without_the_energy_check_resumes_with_it(tmp_path):
     checked.step(300)
     with pytest.raises(wd.CheckpointError, match="check_interval"):
         wd.Simulation(_scenes(), device=DEVICE, check_interval=50).load_checkpoint(path)
+
+
+def test_a_checkpoint_continues_on_any_block_that_sums_in_the_same_lanes(tmp_path):
+    """A checkpoint records the lanes that summed a body's forces (``sum_lanes``: the block, up to 64). On CUDA it
+    continues on a block of 256 (64 lanes too, the same bits) and is refused on a block of 32 (32 lanes), by name;
+    an older checkpoint without the record summed in as many lanes as its block had threads, so one of 128 is
+    refused even on a block of 128 (64 lanes now). On the CPU (one thread a body) every block continues them."""
+    import warp as wp
+
+    sim = wd.Simulation(rod_stack_scene(3, seed=2), device=DEVICE, body_block=64)
+    sim.step(20)
+    path = sim.save_checkpoint(tmp_path / "c.npz")
+    meta, _ = wd.checkpoint.read_checkpoint(path)
+    assert meta["sum_lanes"] == 64 and meta["body_block"] == 64
+    wide = wd.Simulation(rod_stack_scene(3, seed=2), device=DEVICE, body_block=256)
+    wide.load_checkpoint(path)
+    sim.step(20)
+    wide.step(20)
+    np.testing.assert_array_equal(wide.state().centers_of_mass, sim.state().centers_of_mass)
+    narrow = wd.Simulation(rod_stack_scene(3, seed=2), device=DEVICE, body_block=32)
+    old = wd.Simulation(rod_stack_scene(3, seed=2), device=DEVICE, body_block=128)
+    data = dict(np.load(path))  # as one written at a block of 128 before sum_lanes was recorded (128 lanes then)
+    meta.pop("sum_lanes")
+    meta["body_block"] = 128
+    meta["checksum"] = wd.checkpoint._checksum({k: v for k, v in data.items() if k != "meta"})
+    data["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    older = tmp_path / "older.npz"
+    np.savez_compressed(older, **data)
+    if wp.get_device(DEVICE).is_cuda:
+        with pytest.raises(wd.errors.CheckpointError, match=r"body_block 64 \(a body's forces summed in 64 lanes\), "
+                                                            r"this simulation has 32"):
+            narrow.load_checkpoint(path)
+        with pytest.raises(wd.errors.CheckpointError, match=r"body_block 128 \(a body's forces summed in 128 lanes\), "
+                                                            r"this simulation has 128 \(64 lanes"):
+            old.load_checkpoint(older)
+    else:
+        narrow.load_checkpoint(path)
+        old.load_checkpoint(older)
+        assert narrow.step_count == old.step_count == 20

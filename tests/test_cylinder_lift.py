@@ -140,8 +140,11 @@ def test_the_batch_refuses_bad_observers_and_simulation_options_before_building(
         run([{}], preset="tiny", device=DEVICE, simulation_options={"dt": 1e-6})
     with pytest.raises(ValueError, match="simulation_options: 'check_interval' is not one of"):  # a factory's retry
         run([{}], preset="tiny", device=DEVICE, simulation_options={"check_interval": 64})
-    with pytest.raises(ValueError, match=r"simulation_options: body_block must be >= 64 here, got 32"):  # its own order
-        run([{}], preset="tiny", device=DEVICE, simulation_options={"body_block": 32})
+    for lanes_of_32 in (32, 32.0):  # its own order (an integral float is the integer, as everywhere)
+        with pytest.raises(ValueError, match=r"simulation_options: body_block must be >= 64 here, got 32"):
+            run([{}], preset="tiny", device=DEVICE, simulation_options={"body_block": lanes_of_32})
+    with pytest.raises(ValueError, match=r"simulation_options: body_block must be an integer, got 64.5"):
+        run([{}], preset="tiny", device=DEVICE, simulation_options={"body_block": 64.5})
     with pytest.raises(ValueError, match=r"segment_steps must lie in \[1, 1000\]"):
         run([{}], preset=wd.scenarios.preset_variant("tiny", ["stems=2"]), device=DEVICE,
             simulation_options={"segment_steps": 0})

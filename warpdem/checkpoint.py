@@ -61,7 +61,7 @@ def save_checkpoint(sim, path, extra: dict | None = None, extra_arrays: dict | N
         arrays[f"extra_{k}"] = np.asarray(v)
     meta = {"format": FORMAT_VERSION, "identity": sim.model.identity, "steps": d["steps"], "dt": d["dt"],
             "check_interval": sim.check_interval, "device_kind": "cuda" if sim.device.is_cuda else "cpu",
-            "body_block": sim.body_block,
+            "body_block": sim.body_block, "sum_lanes": min(sim.body_block, SUM_LANES),
             "runs": d["spawner"]["runs"], "extra": extra or {}, "checksum": _checksum(arrays)}
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     path = Path(path)
@@ -146,12 +146,15 @@ def load_checkpoint(sim, path, read=None) -> tuple[dict, dict]:
         raise CheckpointError(f"checkpoint {path} was run with check_interval {meta.get('check_interval')!r}, this "
                               f"simulation has {sim.check_interval!r}")
     # on CUDA the lanes that sum a body's forces (the block, up to SUM_LANES) set their order, so the bits (the
-    # CPU sums one way); blocks of SUM_LANES threads or more sum alike
+    # CPU sums one way); since the checkpoints that record them (sum_lanes), blocks of SUM_LANES threads or more
+    # sum alike; an older checkpoint summed in as many lanes as its block had threads
     saved = meta.get("body_block", sim.body_block)
+    lanes = meta.get("sum_lanes", saved)
     if sim.device.is_cuda and meta.get("device_kind") == "cuda" and (
-            not isinstance(saved, int) or min(saved, SUM_LANES) != min(sim.body_block, SUM_LANES)):
-        raise CheckpointError(f"checkpoint {path} was run on CUDA with body_block {saved!r}, this simulation has "
-                              f"{sim.body_block!r} (its sums would follow another order)")
+            not isinstance(lanes, int) or lanes != min(sim.body_block, SUM_LANES)):
+        raise CheckpointError(f"checkpoint {path} was run on CUDA with body_block {saved!r} (a body's forces summed in "
+                              f"{lanes!r} lanes), this simulation has {sim.body_block!r} ({min(sim.body_block, SUM_LANES)} "
+                              f"lanes: its sums would follow another order)")
     state = _validated(sim, path, meta, arrays)
     sim.load_state_dict(state)
     extra_arrays = {k[len("extra_"):]: v for k, v in arrays.items() if k.startswith("extra_")}
