@@ -307,6 +307,19 @@ out = {str(block): {"equal": bool(np.array_equal(run["v"][block], expected_veloc
                     "equal_64": bool(np.array_equal(run["v"][block], expected_velocities(run, 64, "serial")))}
        for block in (32, 64, 128, 256)}
 out["orders_differ"] = bool(np.any(expected_velocities(run, 32, "serial") != expected_velocities(run, 64, "serial")))
+# a checkpoint of 64 lanes continues on a block of 256 (64 lanes), not on one of 32
+import tempfile
+import warpdem as wd
+from helpers import rod_stack_scene
+path = wd.Simulation(rod_stack_scene(3, seed=2), device="cpu", body_block=64).save_checkpoint(
+    tempfile.mkdtemp() + "/c.npz")
+out["lanes_saved"] = wd.checkpoint.read_checkpoint(path)[0]["sum_lanes"]
+wd.Simulation(rod_stack_scene(3, seed=2), device="cpu", body_block=256).load_checkpoint(path)
+try:
+    wd.Simulation(rod_stack_scene(3, seed=2), device="cpu", body_block=32).load_checkpoint(path)
+    out["refused_32"] = ""
+except wd.errors.CheckpointError as e:
+    out["refused_32"] = str(e)
 print(json.dumps(out))
 """
 
@@ -315,7 +328,8 @@ print(json.dumps(out))
 def test_on_the_cpu_s_blocks_of_many_threads_too_the_sum_keeps_64_lanes(tmp_path):
     """With Warp's CPU blocks on (cooperative fibres, which add a tile's lanes one after another), blocks of 128
     and 256 threads take the wide branch (a round of spheres handed to the 64 lanes through a shared tile) and
-    give the bits of a block of 64; a block of 32 sums in 32 lanes, another order."""
+    give the bits of a block of 64; a block of 32 sums in 32 lanes, another order, and a checkpoint of 64 lanes
+    is refused there (by default the CPU sums in one thread, and every block continues it)."""
     import json
     import subprocess
     import sys
@@ -331,6 +345,7 @@ def test_on_the_cpu_s_blocks_of_many_threads_too_the_sum_keeps_64_lanes(tmp_path
     assert out["orders_differ"]
     assert all(out[str(block)]["equal"] for block in (32, 64, 128, 256)), out
     assert [out[str(block)]["equal_64"] for block in (32, 64, 128, 256)] == [False, True, True, True], out
+    assert out["lanes_saved"] == 64 and "summed in 64 lanes), this simulation has 32 (32 lanes" in out["refused_32"]
 
 
 _MANY_LANES = r"""

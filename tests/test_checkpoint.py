@@ -287,7 +287,8 @@ def test_a_checkpoint_without_the_energy_check_resumes_with_it(tmp_path):
 
 
 def test_a_checkpoint_continues_on_any_block_that_sums_in_the_same_lanes(tmp_path):
-    """A checkpoint records the lanes that summed a body's forces (``sum_lanes``: the block, up to 64). On CUDA it
+    """A checkpoint records the lanes that summed a body's forces (``sum_lanes``: on CUDA the block, up to 64; on
+    the CPU one thread, unless Warp's CPU blocks are on, as test_bodies_and_batches checks). On CUDA it
     continues on a block of 256 (64 lanes too, the same bits) and is refused on a block of 32 (32 lanes), by name;
     an older checkpoint without the record summed in as many lanes as its block had threads, so one of 128 is
     refused even on a block of 128 (64 lanes now). On the CPU (one thread a body) every block continues them."""
@@ -297,7 +298,8 @@ def test_a_checkpoint_continues_on_any_block_that_sums_in_the_same_lanes(tmp_pat
     sim.step(20)
     path = sim.save_checkpoint(tmp_path / "c.npz")
     meta, _ = wd.checkpoint.read_checkpoint(path)
-    assert meta["sum_lanes"] == 64 and meta["body_block"] == 64
+    cuda = wp.get_device(DEVICE).is_cuda
+    assert meta["sum_lanes"] == (64 if cuda else 1) and meta["body_block"] == 64  # the CPU: one thread a body
     wide = wd.Simulation(rod_stack_scene(3, seed=2), device=DEVICE, body_block=256)
     wide.load_checkpoint(path)
     sim.step(20)
@@ -312,7 +314,7 @@ def test_a_checkpoint_continues_on_any_block_that_sums_in_the_same_lanes(tmp_pat
     data["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     older = tmp_path / "older.npz"
     np.savez_compressed(older, **data)
-    if wp.get_device(DEVICE).is_cuda:
+    if cuda:
         with pytest.raises(wd.errors.CheckpointError, match=r"body_block 64 \(a body's forces summed in 64 lanes\), "
                                                             r"this simulation has 32"):
             narrow.load_checkpoint(path)

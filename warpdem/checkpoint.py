@@ -22,7 +22,7 @@ import numpy as np
 
 from .errors import CheckpointError
 from .identity import first_difference
-from .kernels_bodies import SUM_LANES
+from .kernels_bodies import sum_lanes
 from .state import MAX_CAPACITY, MAX_STEPS, RUN_ARRAYS
 
 __all__ = ["FORMAT_VERSION", "READABLE_FORMATS", "load_checkpoint", "read_checkpoint", "save_checkpoint"]
@@ -61,7 +61,7 @@ def save_checkpoint(sim, path, extra: dict | None = None, extra_arrays: dict | N
         arrays[f"extra_{k}"] = np.asarray(v)
     meta = {"format": FORMAT_VERSION, "identity": sim.model.identity, "steps": d["steps"], "dt": d["dt"],
             "check_interval": sim.check_interval, "device_kind": "cuda" if sim.device.is_cuda else "cpu",
-            "body_block": sim.body_block, "sum_lanes": min(sim.body_block, SUM_LANES),
+            "body_block": sim.body_block, "sum_lanes": sum_lanes(sim.device, sim.body_block),
             "runs": d["spawner"]["runs"], "extra": extra or {}, "checksum": _checksum(arrays)}
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     path = Path(path)
@@ -145,16 +145,17 @@ def load_checkpoint(sim, path, read=None) -> tuple[dict, dict]:
     if meta.get("check_interval") != sim.check_interval:  # it sets when a factory that fell behind tries again
         raise CheckpointError(f"checkpoint {path} was run with check_interval {meta.get('check_interval')!r}, this "
                               f"simulation has {sim.check_interval!r}")
-    # on CUDA the lanes that sum a body's forces (the block, up to SUM_LANES) set their order, so the bits (the
-    # CPU sums one way); since the checkpoints that record them (sum_lanes), blocks of SUM_LANES threads or more
-    # sum alike; an older checkpoint summed in as many lanes as its block had threads
+    # the lanes that sum a body's forces set their order, so the bits: on CUDA (and on the CPU with Warp's CPU
+    # blocks) the block up to SUM_LANES, else one thread; a checkpoint from before they were recorded (sum_lanes)
+    # summed on CUDA in as many lanes as its block had threads, on the CPU in one
     saved = meta.get("body_block", sim.body_block)
-    lanes = meta.get("sum_lanes", saved)
-    if sim.device.is_cuda and meta.get("device_kind") == "cuda" and (
-            not isinstance(lanes, int) or lanes != min(sim.body_block, SUM_LANES)):
-        raise CheckpointError(f"checkpoint {path} was run on CUDA with body_block {saved!r} (a body's forces summed in "
-                              f"{lanes!r} lanes), this simulation has {sim.body_block!r} ({min(sim.body_block, SUM_LANES)} "
-                              f"lanes: its sums would follow another order)")
+    kind = meta.get("device_kind")
+    lanes = meta.get("sum_lanes", saved if kind == "cuda" else 1)
+    here = sum_lanes(sim.device, sim.body_block)
+    if kind == ("cuda" if sim.device.is_cuda else "cpu") and (not isinstance(lanes, int) or lanes != here):
+        raise CheckpointError(f"checkpoint {path} was run on {kind.upper()} with body_block {saved!r} (a body's forces "
+                              f"summed in {lanes!r} lanes), this simulation has {sim.body_block!r} ({here} lanes: its "
+                              f"sums would follow another order)")
     state = _validated(sim, path, meta, arrays)
     sim.load_state_dict(state)
     extra_arrays = {k[len("extra_"):]: v for k, v in arrays.items() if k.startswith("extra_")}

@@ -45,10 +45,19 @@ MASKED_WALLS = 31
 ALL_WALLS = -1
 
 
+def sum_lanes(device, block: int) -> int:
+    """The lanes that sum a body's forces with blocks of ``block`` threads on ``device`` (a Warp device): on
+    CUDA, and on the CPU with Warp's CPU blocks on (``wp.config.enable_cpu_blocks``), the block up to
+    :data:`SUM_LANES`; otherwise 1 (the CPU's one thread a body). Equal lanes, equal bits."""
+    if device.is_cuda or wp.config.enable_cpu_blocks:
+        return min(int(block), SUM_LANES)
+    return 1
+
+
 class vec7d(wp.types.vector(length=7, dtype=wp.float64)):
     """A body's force (3), torque (3) and rolling moment (1) sums, float64."""
 
-__all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "SUM_LANES", "activate_bodies", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
+__all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "SUM_LANES", "activate_bodies", "sum_lanes", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
            "launch_sphere_tops", "launch_spheres_from_bodies", "moved_bound", "moved_since_build", "place_sphere", "sphere_tops",
            "spheres_from_bodies"]
 
