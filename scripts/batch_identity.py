@@ -38,6 +38,7 @@ import numpy as np
 import warp as wp
 
 import warpdem as wd
+from warpdem.kernels_bodies import checked_body_block
 from warpdem.scenarios import cylinder_lift_batch, preset_variant
 from warpdem.study import STUDY_OPTIMUM
 
@@ -105,9 +106,11 @@ def main(argv=None) -> int:
         raise SystemExit(f"batch_identity: --segment-steps must be in [0, 1000] (0: skip), got {args.segment_steps}")
     if args.skin < 0:
         raise SystemExit(f"batch_identity: --skin must be >= 0 (0: skip), got {args.skin}")
-    if args.body_block and (args.body_block < 64 or args.body_block > 1024 or args.body_block % 64):
-        raise SystemExit(f"batch_identity: --body-block must be 0 (skip) or a multiple of 64 in [64, 1024], "
-                         f"got {args.body_block}")
+    if args.body_block:
+        try:
+            checked_body_block(args.body_block, "--body-block", neutral=True)
+        except ValueError as e:
+            raise SystemExit(f"batch_identity: {e} (0: skip)") from None
     try:
         pr = preset_variant(args.preset, args.override)
     except ValueError as e:

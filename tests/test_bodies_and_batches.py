@@ -293,13 +293,35 @@ def test_a_body_s_force_sum_has_the_order_of_64_lanes_whatever_the_block():
             np.testing.assert_array_equal(run["v"][block], e1, err_msg=f"block {block}")
 
 
-_FIBRE_SUMS = r"""
+#: the start of a script run with Warp's CPU blocks on (a subprocess: the option holds from Warp's start);
+#: its argument is the tests' folder, and its last line of output the JSON the test reads
+_CPU_BLOCKS = r"""
 import json, sys
 import numpy as np
 import warp as wp
 wp.config.quiet = True
 wp.config.enable_cpu_blocks = True  # blocks of many threads on the CPU too (cooperative fibres)
 sys.path.insert(0, sys.argv[1])
+"""
+
+
+def _run_with_cpu_blocks(tmp_path, source: str):
+    """Run ``source`` (a script that starts with :data:`_CPU_BLOCKS`) in a subprocess; its JSON answer."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = Path(__file__).parent
+    script = tmp_path / "cpu_blocks.py"
+    script.write_text(source)
+    done = subprocess.run([sys.executable, str(script), str(here)], capture_output=True, text=True, timeout=600,
+                          cwd=here.parent)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+_FIBRE_SUMS = _CPU_BLOCKS + r"""
 from helpers import expected_velocities, force_sum_velocities
 
 run = force_sum_velocities("cpu", (32, 64, 128, 256))
@@ -330,31 +352,14 @@ def test_on_the_cpu_s_blocks_of_many_threads_too_the_sum_keeps_64_lanes(tmp_path
     and 256 threads take the wide branch (a round of spheres handed to the 64 lanes through a shared tile) and
     give the bits of a block of 64; a block of 32 sums in 32 lanes, another order, and a checkpoint of 64 lanes
     is refused there (by default the CPU sums in one thread, and every block continues it)."""
-    import json
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    here = Path(__file__).parent
-    script = tmp_path / "fibre_sums.py"
-    script.write_text(_FIBRE_SUMS)
-    done = subprocess.run([sys.executable, str(script), str(here)], capture_output=True, text=True, timeout=600,
-                          cwd=here.parent)
-    assert done.returncode == 0, done.stderr[-3000:]
-    out = json.loads(done.stdout.strip().splitlines()[-1])
+    out = _run_with_cpu_blocks(tmp_path, _FIBRE_SUMS)
     assert out["orders_differ"]
     assert all(out[str(block)]["equal"] for block in (32, 64, 128, 256)), out
     assert [out[str(block)]["equal_64"] for block in (32, 64, 128, 256)] == [False, True, True, True], out
     assert out["lanes_saved"] == 64 and "summed in 64 lanes), this simulation has 32 (32 lanes" in out["refused_32"]
 
 
-_MANY_LANES = r"""
-import json, sys
-import numpy as np
-import warp as wp
-wp.config.quiet = True
-wp.config.enable_cpu_blocks = True  # blocks of many threads on the CPU too (cooperative fibres)
-sys.path.insert(0, sys.argv[1])
+_MANY_LANES = _CPU_BLOCKS + r"""
 import warpdem as wd
 from helpers import ball_scene
 
@@ -388,19 +393,8 @@ def test_blocks_of_many_threads_place_the_next_steps_spheres_as_a_segments_first
     segments of 1 step, where every step places its spheres itself; fast rafts and a thin skin make a
     sphere outrun the skin within a segment, and the fused placement stops the next step to be redone
     with the same bits. Blocks of 64 sum in another order: the same to rounding."""
-    import json
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    here = Path(__file__).parent
-    script = tmp_path / "many_lanes.py"
-    script.write_text(_MANY_LANES)
-    done = subprocess.run([sys.executable, str(script), str(here)], capture_output=True, text=True, timeout=600,
-                          cwd=here.parent)
-    assert done.returncode == 0, done.stderr[-3000:]
     runs = {k: {f: np.asarray(v) if isinstance(v, list) else v for f, v in r.items()}
-            for k, r in json.loads(done.stdout.strip().splitlines()[-1]).items()}
+            for k, r in _run_with_cpu_blocks(tmp_path, _MANY_LANES).items()}
     assert runs["one"]["forces"] > 0 and runs["one"]["builds"] > 1
     for a, b in (("one", "fused"), ("one_fast", "fused_fast")):
         for field in ("com", "w", "spheres"):

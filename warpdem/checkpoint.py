@@ -45,6 +45,11 @@ def _checksum(arrays: dict) -> str:
     return h.hexdigest()
 
 
+def _device_kind(sim) -> str:
+    """"cuda" or "cpu": the kind of device ``sim`` runs on, as checkpoints record it."""
+    return "cuda" if sim.device.is_cuda else "cpu"
+
+
 def save_checkpoint(sim, path, extra: dict | None = None, extra_arrays: dict | None = None) -> Path:
     """Write ``sim``'s state (:meth:`Simulation.state_dict`) to ``path`` (.npz), atomically (a temporary
     file is renamed).
@@ -60,7 +65,7 @@ def save_checkpoint(sim, path, extra: dict | None = None, extra_arrays: dict | N
     for k, v in (extra_arrays or {}).items():
         arrays[f"extra_{k}"] = np.asarray(v)
     meta = {"format": FORMAT_VERSION, "identity": sim.model.identity, "steps": d["steps"], "dt": d["dt"],
-            "check_interval": sim.check_interval, "device_kind": "cuda" if sim.device.is_cuda else "cpu",
+            "check_interval": sim.check_interval, "device_kind": _device_kind(sim),
             "body_block": sim.body_block, "sum_lanes": sum_lanes(sim.device, sim.body_block),
             "runs": d["spawner"]["runs"], "extra": extra or {}, "checksum": _checksum(arrays)}
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
@@ -152,7 +157,7 @@ def load_checkpoint(sim, path, read=None) -> tuple[dict, dict]:
     kind = meta.get("device_kind")
     lanes = meta.get("sum_lanes", saved if kind == "cuda" else 1)
     here = sum_lanes(sim.device, sim.body_block)
-    if kind == ("cuda" if sim.device.is_cuda else "cpu") and (not isinstance(lanes, int) or lanes != here):
+    if kind == _device_kind(sim) and (not isinstance(lanes, int) or lanes != here):
         raise CheckpointError(f"checkpoint {path} was run on {kind.upper()} with body_block {saved!r} (a body's forces "
                               f"summed in {lanes!r} lanes), this simulation has {sim.body_block!r} ({here} lanes: its "
                               f"sums would follow another order)")

@@ -19,6 +19,7 @@ import warp as wp
 # where a segment began, and with it on the batch beside it. The CPU build fuses nothing, and its bits stay.
 wp.set_module_options({"enable_backward": False, "fuse_fp": False})
 
+from ._checks import integer
 from .kernels_status import NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS, raise_status
 from .kernels_walls import WallMotion, WallShape, move_wall, wall_distance, wall_motion, wall_origin_at
 
@@ -45,6 +46,22 @@ MASKED_WALLS = 31
 ALL_WALLS = -1
 
 
+def checked_body_block(value, name: str = "body_block", neutral: bool = False) -> int:
+    """``value`` as a block size for :func:`integrate_bodies` (threads a body): whole warps in
+    :data:`BODY_BLOCK_RANGE` and above :data:`SUM_LANES` a multiple of it, or ValueError naming ``name``. With
+    ``neutral`` it must also be at least :data:`SUM_LANES`, so that it sums a body's forces in the default's
+    lanes and leaves the bits as they are."""
+    block = integer(name, value, *BODY_BLOCK_RANGE)
+    if block % 32 or (block > SUM_LANES and block % SUM_LANES):
+        raise ValueError(f"{name} must be a multiple of 32 (whole warps) in [{BODY_BLOCK_RANGE[0]}, "
+                         f"{BODY_BLOCK_RANGE[1]}], and above {SUM_LANES} a multiple of {SUM_LANES} (the lanes "
+                         f"that sum a body's forces), got {block}")
+    if neutral and block < SUM_LANES:
+        raise ValueError(f"{name} must be >= {SUM_LANES} here, got {block} (a block of fewer threads sums a "
+                         f"body's forces in another order, so it changes the bits)")
+    return block
+
+
 def sum_lanes(device, block: int) -> int:
     """The lanes that sum a body's forces with blocks of ``block`` threads on ``device`` (a Warp device): on
     CUDA, and on the CPU with Warp's CPU blocks on (``wp.config.enable_cpu_blocks``), the block up to
@@ -57,7 +74,7 @@ def sum_lanes(device, block: int) -> int:
 class vec7d(wp.types.vector(length=7, dtype=wp.float64)):
     """A body's force (3), torque (3) and rolling moment (1) sums, float64."""
 
-__all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "SUM_LANES", "activate_bodies", "sum_lanes", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
+__all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "SUM_LANES", "activate_bodies", "checked_body_block", "sum_lanes", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
            "launch_sphere_tops", "launch_spheres_from_bodies", "moved_bound", "moved_since_build", "place_sphere", "sphere_tops",
            "spheres_from_bodies"]
 

@@ -22,7 +22,7 @@ import warp as wp
 from ._checks import boolean, integer, real_in, sequence, time_or_never, warp_device
 from .energy import EnergyBudget
 from .errors import ContactCapacityError, SimulationError
-from .kernels_bodies import ALL_WALLS, BODY_BLOCK, BODY_BLOCK_RANGE, SUM_LANES, launch_integrate_bodies, launch_sphere_tops, launch_spheres_from_bodies
+from .kernels_bodies import ALL_WALLS, BODY_BLOCK, checked_body_block, launch_integrate_bodies, launch_sphere_tops, launch_spheres_from_bodies
 from .kernels_contact import launch_sphere_contacts
 from .kernels_neighbors import launch_rebuild
 from .kernels_status import (CONTACT_OVERFLOW, DEEP_OVERLAP, NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS,
@@ -147,11 +147,7 @@ class Simulation:
         self.overlap_limit = real_in("overlap_limit", overlap_limit, 0.0, 1.0, low_open=True, high_open=False)
         self.check_interval = integer("check_interval", check_interval, 1, MAX_STEPS)
         self.segment_steps = integer("segment_steps", segment_steps, 1, MAX_SEGMENT_STEPS)
-        self.body_block = integer("body_block", body_block, *BODY_BLOCK_RANGE)
-        if self.body_block % 32 or (self.body_block > SUM_LANES and self.body_block % SUM_LANES):
-            raise ValueError(f"body_block must be a multiple of 32 (whole warps) in [{BODY_BLOCK_RANGE[0]}, "
-                             f"{BODY_BLOCK_RANGE[1]}], and above {SUM_LANES} a multiple of {SUM_LANES} (the lanes "
-                             f"that sum a body's forces), got {self.body_block}")
+        self.body_block = checked_body_block(body_block)
         capacity = integer("contact_capacity", contact_capacity, 1, MAX_CAPACITY)
         boolean("use_graphs", use_graphs)
         boolean("allow_large_dt", allow_large_dt)

@@ -23,7 +23,7 @@ from ..checkpoint import load_checkpoint, read_checkpoint
 from ..errors import CheckpointError
 from ..factory import Disc, Factory
 from ..identity import describe, first_difference
-from ..kernels_bodies import BODY_BLOCK_RANGE, SUM_LANES
+from ..kernels_bodies import checked_body_block
 from ..progress import Progress
 from ..scene import Scene
 from ..shapes import hollow_stem
@@ -241,10 +241,7 @@ def _check_arguments(params_list, preset, seeds, device, log, progress, log_worl
                 raise ValueError(f"simulation_options: {name!r} is not one of the options that leave the results "
                                  f"as they are ({', '.join(NEUTRAL_OPTIONS)})")
         if "body_block" in simulation_options:
-            block = integer("simulation_options: body_block", simulation_options["body_block"], *BODY_BLOCK_RANGE)
-            if block < SUM_LANES:
-                raise ValueError(f"simulation_options: body_block must be >= {SUM_LANES} here, got {block} (a block "
-                                 f"of fewer threads sums a body's forces in another order, so it changes the bits)")
+            checked_body_block(simulation_options["body_block"], "simulation_options: body_block", neutral=True)
 
 
 def cylinder_lift_batch(params_list: list[dict | None], preset="paper", seeds=0, device=None, log=None,
