@@ -196,6 +196,12 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     g1prev) bench g1prev 60 bed1 prev --steps 4000 --warmup 1000 --grid-on-demand off ;;
     g1bb128) bench g1bb128 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --body-block 128 ;;
     g1bb256) bench g1bb256 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --body-block 256 ;;
+    # the contact kernel's block (its active spheres are its first threads: one world's fill ~110 blocks of 256)
+    g1cb64) bench g1cb64 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --contact-block 64 ;;
+    g1cb128) bench g1cb128 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --contact-block 128 ;;
+    g1cb64bb256) bench g1cb64bb256 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --contact-block 64 \
+      --body-block 256 ;;
+    g16cb64) bench g16cb64 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --contact-block 64 ;;
     g1skin50) bench g1skin50 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --skin 0.5 ;;
     g16lay) lay g16lay 150 bed16 --worlds 16 ;;
     g16off) bench g16off 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off ;;

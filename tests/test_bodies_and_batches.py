@@ -270,6 +270,29 @@ def test_body_block_sets_the_speed_not_the_sum_order_from_64_threads():
             wd.Simulation(_scenes(), device=DEVICE, body_block=bad)
 
 
+def test_contact_block_sets_the_speed_not_the_bits():
+    """The contact kernel's block (``contact_block``) only spreads its threads, one a sphere, over the GPU: 400
+    steps of rod stacks in contact give the same bits at 256 (the default), 64, 32 and 1024 threads a block.
+    Sizes that are not whole warps in [32, 1024] are refused by name."""
+    runs = {}
+    dt = None
+    for block in (256, 64, 32, 1024):
+        sim = wd.Simulation(_scenes(), device=DEVICE, contact_block=block, dt=dt)
+        assert sim.contact_block == block
+        dt = sim.dt
+        sim.step(400)
+        runs[block] = [sim.state(w) for w in range(3)]
+    assert len(sim.state_arrays.neighbors.pairs()[0]) > 0  # the rods touch
+    for block in (64, 32, 1024):
+        for a, b in zip(runs[256], runs[block]):
+            np.testing.assert_array_equal(a.centers_of_mass, b.centers_of_mass)
+            np.testing.assert_array_equal(a.angular_velocities, b.angular_velocities)
+    for bad in (0, 16, 48, 2048, 1.5):
+        with pytest.raises(ValueError, match=r"contact_block must (lie in|be a multiple of 32 \(whole warps\) in) "
+                                             r"\[32, 1024\]|contact_block must be an integer"):
+            wd.Simulation(_scenes(), device=DEVICE, contact_block=bad)
+
+
 def test_a_body_s_force_sum_has_the_order_of_64_lanes_whatever_the_block():
     """One integration step of two 308-sphere stems whose spheres carry float32 forces spread over 2^-40..2^0,
     so that the order of the float64 sum shows in its last bits. The new velocities equal, to the bit, those of

@@ -25,6 +25,7 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 from .contact_law import hertz_mindlin, rolling_moment
+from ._checks import integer
 from .kernels_status import DEEP_OVERLAP, OK, STALE_NEIGHBORS, raise_status
 from .kernels_bodies import CUDA_REGISTERS, MASKED_WALLS
 from .kernels_walls import WallShape, wall_distance
@@ -33,7 +34,24 @@ if TYPE_CHECKING:
     from .model import Model
     from .state import State
 
-__all__ = ["PlacementBuffers", "launch_placement_overlaps", "launch_sphere_contacts", "placement_overlaps", "sphere_contacts"]
+__all__ = ["CONTACT_BLOCK", "CONTACT_BLOCK_RANGE", "PlacementBuffers", "checked_contact_block", "launch_placement_overlaps",
+           "launch_sphere_contacts", "placement_overlaps", "sphere_contacts"]
+
+#: threads of a block of :func:`sphere_contacts` on CUDA (Warp's default launch block)
+CONTACT_BLOCK = 256
+#: the block sizes :func:`sphere_contacts` accepts (threads, whole warps)
+CONTACT_BLOCK_RANGE = (32, 1024)
+
+
+def checked_contact_block(value, name: str = "contact_block") -> int:
+    """``value`` as the block size of :func:`sphere_contacts` on CUDA: whole warps in
+    :data:`CONTACT_BLOCK_RANGE`, or ValueError naming ``name``. Each thread sums its own sphere's contacts, so
+    the size sets how the active spheres spread over the GPU's multiprocessors, never the bits."""
+    block = integer(name, value, *CONTACT_BLOCK_RANGE)
+    if block % 32:
+        raise ValueError(f"{name} must be a multiple of 32 (whole warps) in [{CONTACT_BLOCK_RANGE[0]}, "
+                         f"{CONTACT_BLOCK_RANGE[1]}], got {block}")
+    return block
 
 
 @wp.func
@@ -222,13 +240,16 @@ def placement_overlaps(
             hit[candidate_attempt[k]] = 1
 
 
-def launch_sphere_contacts(model: Model, state: State, dt: float, overlap_limit: float, segment_step: int = 0) -> None:
+def launch_sphere_contacts(model: Model, state: State, dt: float, overlap_limit: float, segment_step: int = 0,
+                           block: int = CONTACT_BLOCK) -> None:
     """Every sphere's contact force, torque and rolling moment of the step (the state's step plus
     ``segment_step``): one thread per sphere, of which the first ``active_count`` compute the list's
-    active spheres (the others hold zeros since the build)."""
+    active spheres (the others hold zeros since the build), in blocks of ``block`` threads on CUDA. The
+    active spheres are the first threads, so a smaller block spreads a few of them (one world's) over more
+    multiprocessors."""
     m, s = model, state
     nl = s.neighbors
-    wp.launch(sphere_contacts, dim=m.num_spheres, device=m.device, inputs=[
+    wp.launch(sphere_contacts, dim=m.num_spheres, block_dim=block, device=m.device, inputs=[
         s.status, s.step, int(segment_step), s.stale, float(dt), float(overlap_limit), int(m.num_materials),
         s.sphere_x, s.sphere_v, m.sphere_radius, m.sphere_body, m.sphere_world, m.sphere_material,
         s.body_x, s.body_w, m.body_mass, m.body_local, s.body_active, s.body_wall_mask,

@@ -23,7 +23,7 @@ from ._checks import boolean, integer, real_in, sequence, time_or_never, warp_de
 from .energy import EnergyBudget
 from .errors import ContactCapacityError, SimulationError
 from .kernels_bodies import ALL_WALLS, BODY_BLOCK, checked_body_block, launch_integrate_bodies, launch_sphere_tops, launch_spheres_from_bodies
-from .kernels_contact import launch_sphere_contacts
+from .kernels_contact import CONTACT_BLOCK, checked_contact_block, launch_sphere_contacts
 from .kernels_neighbors import launch_rebuild
 from .kernels_status import (CONTACT_OVERFLOW, DEEP_OVERLAP, NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS,
                              launch_advance_clock)
@@ -116,12 +116,16 @@ class Simulation:
             The sum of a body's forces runs in 64 lanes whatever the block (:data:`kernels_bodies.SUM_LANES`),
             so every size from 64 up gives the same bits; 32 sums in 32 lanes, its own order. Default 64
             (:data:`kernels_bodies.BODY_BLOCK`).
+        contact_block: threads of a block of the contact kernel on CUDA, a multiple of 32 in [32, 1024]. Each
+            thread sums its own sphere's contacts, so it sets the speed, never the bits: the active spheres are
+            the kernel's first threads, and a smaller block spreads few of them (one world's) over more of the
+            GPU's multiprocessors. Default 256 (:data:`kernels_contact.CONTACT_BLOCK`).
     """
 
     def __init__(self, scenes, device=None, *, dt=None, rayleigh_fraction=RAYLEIGH_FRACTION, contact_capacity=6,
                  skin=SKIN, cell_size_factor=2.5, max_speed=100.0, overlap_limit=0.5, check_interval=200, use_graphs=True,
                  allow_large_dt=False, max_initial_overlap=0.1, energy_tolerance=0.05, segment_steps=SEGMENT_STEPS,
-                 grid_on_demand=None, body_block=BODY_BLOCK):
+                 grid_on_demand=None, body_block=BODY_BLOCK, contact_block=CONTACT_BLOCK):
         if isinstance(scenes, Scene):
             scenes = [scenes]
         scenes = sequence("scenes", scenes, "a warpdem.Scene or a list of them")
@@ -148,6 +152,7 @@ class Simulation:
         self.check_interval = integer("check_interval", check_interval, 1, MAX_STEPS)
         self.segment_steps = integer("segment_steps", segment_steps, 1, MAX_SEGMENT_STEPS)
         self.body_block = checked_body_block(body_block)
+        self.contact_block = checked_contact_block(contact_block)
         capacity = integer("contact_capacity", contact_capacity, 1, MAX_CAPACITY)
         boolean("use_graphs", use_graphs)
         boolean("allow_large_dt", allow_large_dt)
@@ -430,7 +435,7 @@ class Simulation:
         else:
             launch_rebuild(m, s, self.grid, self.cell_size, self.skin)
         for k in range(length):
-            launch_sphere_contacts(m, s, self.dt, self.overlap_limit, k)
+            launch_sphere_contacts(m, s, self.dt, self.overlap_limit, k, self.contact_block)
             launch_integrate_bodies(m, s, self.dt, self.max_speed, self.wall_margin, self.body_block, k,
                                     next_spheres=k + 1 < length, soon=REBUILD_AT * self.skin,
                                     late=STALE_AT * self.skin)
