@@ -151,11 +151,25 @@ def sphere_contacts(
     torque = wp.vec3f(0.0, 0.0, 0.0)
     rolling = float(0.0)
 
+    # each slot reads the next slot's partner (its index, centre and radius) before its own arithmetic, so that
+    # a row's loads overlap instead of waiting in turn
+    j_next = int(0)
+    x_next = x_i
+    r_next = r_i
+    if listed > 0:
+        j_next = nbr[p, 0, i]
+        x_next = sphere_x[j_next]
+        r_next = sphere_radius[j_next]
     for slot in range(listed):
-        j = nbr[p, slot, i]
-        d = x_i - sphere_x[j]
+        j = j_next
+        x_j = x_next
+        r_j = r_next
+        if slot + 1 < listed:
+            j_next = nbr[p, slot + 1, i]
+            x_next = sphere_x[j_next]
+            r_next = sphere_radius[j_next]
+        d = x_i - x_j
         dist = wp.length(d)
-        r_j = sphere_radius[j]
         overlap = r_i + r_j - wp.float32(dist)
         if overlap <= 0.0:
             spring[p, slot, i] = wp.vec3f(0.0, 0.0, 0.0)
