@@ -174,19 +174,34 @@ def sphere_contacts(
         if overlap <= 0.0:
             spring[p, slot, i] = wp.vec3f(0.0, 0.0, 0.0)
             continue
-        # canonical orientation a = min(i, j), b = max(i, j)
-        a = wp.min(i, j)
-        b = wp.max(i, j)
+        # canonical orientation a = min(i, j), b = max(i, j); what this thread holds of i and j (centre, radius,
+        # body) is taken, not loaded again, so the touching pair's loads wait on one index (j's body) at most
+        b_j = sphere_body[j]
+        a = i
+        b = j
+        x_a = x_i
+        x_b = x_j
+        r_a = r_i
+        r_b = r_j
+        body_a = b_i
+        body_b = b_j
         sign = float(1.0)
-        if i != a:
+        if j < i:
+            a = j
+            b = i
+            x_a = x_j
+            x_b = x_i
+            r_a = r_j
+            r_b = r_i
+            body_a = b_j
+            body_b = b_i
             sign = -1.0
         n = wp.vec3f(d / dist) * sign
-        r_a = sphere_radius[a]
-        x_c = sphere_x[a] - wp.vec3d(n * (r_a - 0.5 * overlap))
-        v_a = sphere_v[a] + wp.cross(wp.vec3f(body_w[sphere_body[a]]), wp.vec3f(x_c - sphere_x[a]))
-        v_b = sphere_v[b] + wp.cross(wp.vec3f(body_w[sphere_body[b]]), wp.vec3f(x_c - sphere_x[b]))
-        m_star = wp.float32(wp.float64(1.0) / (wp.float64(1.0) / body_mass[sphere_body[a]] + wp.float64(1.0) / body_mass[sphere_body[b]]))
-        r_star = r_a * sphere_radius[b] / (r_a + sphere_radius[b])
+        x_c = x_a - wp.vec3d(n * (r_a - 0.5 * overlap))
+        v_a = sphere_v[a] + wp.cross(wp.vec3f(body_w[body_a]), wp.vec3f(x_c - x_a))
+        v_b = sphere_v[b] + wp.cross(wp.vec3f(body_w[body_b]), wp.vec3f(x_c - x_b))
+        m_star = wp.float32(wp.float64(1.0) / (wp.float64(1.0) / body_mass[body_a] + wp.float64(1.0) / body_mass[body_b]))
+        r_star = r_a * r_b / (r_a + r_b)
         k = pair_index(world, sphere_material[a], sphere_material[b], num_materials)
         f_ab, s_new, fn = hertz_mindlin(n, overlap, v_a - v_b, spring[p, slot, i], dt, pair_e_star[k], pair_g_star[k],
                                         r_star, m_star, pair_beta[k], pair_mu_s[k])
