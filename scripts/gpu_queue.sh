@@ -6,16 +6,16 @@
 #   bash scripts/gpu_queue.sh BUDGET                              # the next calls on the same warm machine
 #   bash scripts/gpu_queue.sh BUDGET TASK...                      # only these tasks, in this order
 #
-# The default order (rewritten 2026-12-20, tenth session), ORDER below:
+# The default order (rewritten 2026-12-22, twelfth session), ORDER below:
 #  1. the GPU tests (gputests);
-#  2. the batch-identity checks (bid_tiny, bid_quick: seed 0 alone, in a batch of 4, with other segments, skin and
+#  2. the bench lines of this tree and the previous one (.prev: the contact kernel before its row read ahead), the
+#     contact kernel's blocks of 64 and 128 and the body blocks of 128 and 256 (g1lay, g1off, g1prev, g1cb64,
+#     g1bb256, g1cb64bb256, g1bb128, g1cb128, and the 16-world lines), in one call;
+#  3. the batch-identity checks (bid_tiny, bid_quick: seed 0 alone, in a batch of 4, with other segments, skin and
 #     blocks of 256 threads a body);
-#  3. the factories of a fill drawing poses ahead and one batch at a time (fill4, fill4one);
-#  4. the 16-world bed and the profile of the tree before 416fd90 (g16lay, ncu16prev), and one paper world on it
-#     (one_s0prev);
-#  5. the bench lines of this tree and the previous one, and blocks of 128 and 256 threads a body (g1lay, g1off,
-#     g1prev, g1bb128, g1bb256, and the same for 16 worlds), in one call; the scaling over 1-64 worlds at blocks of 64
-#     and 256 (scale, scale256);
+#  4. the factories of a fill drawing poses ahead and one batch at a time (fill4, fill4one), and one paper world on
+#     the previous tree (one_s0prev: the same pile to the bit, if the read-ahead keeps the GPU's arithmetic);
+#  5. the scaling over 1-64 worlds at body blocks of 64 and 256 (scale, scale256);
 #  6. the paper world alone, in a batch of 2 and with blocks of 256 (bid_paper: the identity where it failed, and the
 #     one-world time at both blocks);
 #  7. issue 14's study path for both rolling arms (path_body, path_sphere: several calls each) and its levers at the
@@ -262,7 +262,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests bid_tiny bid_quick fill4 fill4one g16lay ncu16prev one_s0prev g1lay g1off g1prev g1bb128 g1bb256 g16off g16prev g16bb128 g16bb256 scale scale256 bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1base g16base chk16 chk16prev ncu16 ncu1 ncu1prev ncu1bb256 g1skin50 g16skin50}
+ORDER=${*:-gputests g1lay g1off g1prev g1cb64 g1bb256 g1cb64bb256 g1bb128 g1cb128 g16lay g16off g16prev g16cb64 g16bb256 g16bb128 bid_tiny bid_quick fill4 fill4one one_s0prev scale scale256 bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1base g16base chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev ncu1bb256 g1skin50 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"
