@@ -71,7 +71,9 @@ def pair_index(world: wp.int32, a: wp.int32, b: wp.int32, num_materials: wp.int3
 # At most 64 registers a thread on CUDA (the compiler took 98 here, 88 in integrate_bodies): the occupancy
 # doubles (25 % -> 50 %) and the latency-bound kernels hide more of their loads. Measured on an H200
 # (docs/performance.md, 2026-12-15): 16 paper worlds 0.548 -> 0.442 ms a step; one world 65 -> 69 us.
-@wp.kernel(cuda_max_registers=CUDA_REGISTERS)
+# No grid-stride loop (one thread a sphere, every block launched): its 64-bit index no longer takes registers
+# from the contact arithmetic (sm_90: fewer spills, docs/performance.md, 2026-12-22).
+@wp.kernel(cuda_max_registers=CUDA_REGISTERS, grid_stride=False)
 def sphere_contacts(
     status: wp.array(dtype=wp.int32),
     step: wp.array(dtype=wp.int32),
@@ -151,26 +153,21 @@ def sphere_contacts(
     torque = wp.vec3f(0.0, 0.0, 0.0)
     rolling = float(0.0)
 
-    # each slot reads the next slot's partner (its index, centre and radius) before its own arithmetic, so that
-    # a row's loads overlap instead of waiting in turn
+    # each slot reads the next slot's partner index before its own loads and arithmetic, so that a row's loads
+    # wait on one latency a slot instead of two (the index, then the partner's data)
     j_next = int(0)
-    x_next = x_i
-    r_next = r_i
     if listed > 0:
         j_next = nbr[p, 0, i]
-        x_next = sphere_x[j_next]
-        r_next = sphere_radius[j_next]
     for slot in range(listed):
         j = j_next
-        x_j = x_next
-        r_j = r_next
         if slot + 1 < listed:
             j_next = nbr[p, slot + 1, i]
-            x_next = sphere_x[j_next]
-            r_next = sphere_radius[j_next]
+        x_j = sphere_x[j]
+        r_j = sphere_radius[j]
+        reach = r_i + r_j  # before the distance, so that the radius is loaded with the centre, not after the root
         d = x_i - x_j
         dist = wp.length(d)
-        overlap = r_i + r_j - wp.float32(dist)
+        overlap = reach - wp.float32(dist)
         if overlap <= 0.0:
             spring[p, slot, i] = wp.vec3f(0.0, 0.0, 0.0)
             continue
