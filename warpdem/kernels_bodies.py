@@ -225,7 +225,8 @@ def resist_rolling(w_body: wp.vec3d, moment: wp.float64, inv_inertia: wp.vec3d, 
 
 
 # At most 64 registers a thread on CUDA: see kernels_contact.sphere_contacts.
-@wp.kernel(cuda_max_registers=CUDA_REGISTERS)
+# no grid-stride loop (a block a body, every block launched): sm_90 stack 128 -> 88 B, STL 44 -> 24
+@wp.kernel(cuda_max_registers=CUDA_REGISTERS, grid_stride=False)
 def integrate_bodies(
     status: wp.array(dtype=wp.int32),
     step: wp.array(dtype=wp.int32),
