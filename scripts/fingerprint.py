@@ -3,7 +3,10 @@
     python scripts/fingerprint.py [--only ball,rodstem,batch,tiny,tiny2]
 
 Prints one line per scene. Compare the lines before and after a change: where the arithmetic of
-the contact law is unchanged, every line must stay the same to the last bit. The scenes:
+the contact law is unchanged, every line must stay the same to the last bit. Compare lines from one
+machine: Warp compiles CPU kernels for the processor it runs on, and another processor may round the
+same source otherwise (2026-12-22: another host printed other lines for the same commit;
+docs/performance.md, twelfth session). The scenes:
 
 - ``ball``: a spinning ball hits the floor with friction and rolling resistance (3,000 steps; a hash
   of its final centre, orientation, velocity and spin);
