@@ -70,8 +70,8 @@ def main(argv=None) -> int:
         gc.collect()
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"device": device.name, "warp": wp.config.version, "body_block": args.body_block, "contact_block": args.contact_block, "rows": rows}, f,
-                      indent=2)
+            json.dump({"device": device.name, "warp": wp.config.version, "body_block": args.body_block,
+                       "contact_block": args.contact_block, "rows": rows}, f, indent=2)
     return 0
 
 

@@ -282,7 +282,7 @@ def test_contact_block_sets_the_speed_not_the_bits():
         dt = sim.dt
         sim.step(400)
         runs[block] = [sim.state(w) for w in range(3)]
-    assert len(sim.state_arrays.neighbors.pairs()[0]) > 0  # the rods touch
+    assert len(sim.state_arrays.neighbors.pairs()[0]) > 0  # the rods list neighbours: the contact kernel has work
     for block in (64, 32, 1024):
         for a, b in zip(runs[256], runs[block]):
             np.testing.assert_array_equal(a.centers_of_mass, b.centers_of_mass)
