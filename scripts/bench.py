@@ -157,6 +157,9 @@ def main(argv=None) -> int:
                     help="threads summing a body's sphere forces on CUDA (Simulation(body_block=...))")
     ap.add_argument("--contact-block", type=int, default=wd.Simulation.__init__.__kwdefaults__["contact_block"],
                     help="threads of a block of the contact kernel on CUDA (Simulation(contact_block=...))")
+    ap.add_argument("--kernel-registers", type=int, default=wd.Simulation.__init__.__kwdefaults__["kernel_registers"],
+                    help="registers a thread of the two heavy kernels on CUDA, 64 or 128 "
+                         "(Simulation(kernel_registers=...))")
     ap.add_argument("--checkpoint", default=None, metavar="PATH",
                     help="resume the bed from PATH if it exists, and save it there after the timed steps")
     args = ap.parse_args(argv)
@@ -172,6 +175,7 @@ def main(argv=None) -> int:
                                                       args.checkpoint, gap=args.gap, skin=args.skin,
                                                       segment_steps=args.segment_steps, body_block=args.body_block,
                                                       contact_block=args.contact_block,
+                                                      kernel_registers=args.kernel_registers,
                                                       grid_on_demand=None if args.grid_on_demand is None
                                                       else args.grid_on_demand == "on")
     ours = spheres * steps / elapsed
@@ -183,7 +187,8 @@ def main(argv=None) -> int:
           f"{elapsed / (steps * sim.dt):.4g} s wall per simulated s); neighbour slots {sim.contact_capacity}, "
           f"{builds} list builds in the timed steps (skin {sim.skin * 1e3:.3g} mm; segments of {sim.segment_steps} "
           f"steps, {sim.stale_rebuilds} steps redone; grid {'on demand' if sim.grid_on_demand else 'every segment'}; "
-          f"body blocks of {sim.body_block if cuda else 1}, contact blocks of {sim.contact_block if cuda else 1})")
+          f"body blocks of {sim.body_block if cuda else 1}, contact blocks of {sim.contact_block if cuda else 1}, "
+          f"{sim.kernel_registers if cuda else '-'} registers)")
     i, j, _ = sim.state_arrays.neighbors.pairs()
     x = sim.state_arrays.sphere_x.numpy()
     r = sim.model.sphere_radius_host

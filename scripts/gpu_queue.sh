@@ -9,8 +9,9 @@
 # The default order (rewritten 2026-12-22, twelfth session), ORDER below:
 #  1. the GPU tests (gputests);
 #  2. the bench lines of this tree and the previous one (.prev: the contact kernel before its row read ahead), the
-#     contact kernel's blocks of 64 and 128 and the body blocks of 128 and 256 (g1lay, g1off, g1prev, g1cb64,
-#     g1bb256, g1cb64bb256, g1bb128, g1cb128, and the 16-world lines), in one call;
+#     contact kernel's blocks of 64 and 128, the body blocks of 128 and 256 and the heavy kernels at 128 registers
+#     (g1lay, g1off, g1prev, g1cb64, g1r128, g1bb256, g1cb64bb256, g1r128cb64, g1bb128, g1cb128, and the 16-world
+#     lines), in one call;
 #  3. the batch-identity checks (bid_tiny, bid_quick: seed 0 alone, in a batch of 4, with other segments, skin and
 #     blocks of 256 threads a body);
 #  4. the factories of a fill drawing poses ahead and one batch at a time (fill4, fill4one), and one paper world on
@@ -201,6 +202,11 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     g1cb128) bench g1cb128 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --contact-block 128 ;;
     g1cb64bb256) bench g1cb64bb256 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --contact-block 64 \
       --body-block 256 ;;
+    # the heavy kernels at 128 registers a thread (no spills on sm_90, half the threads a multiprocessor)
+    g1r128) bench g1r128 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --kernel-registers 128 ;;
+    g1r128cb64) bench g1r128cb64 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --kernel-registers 128 \
+      --contact-block 64 ;;
+    g16r128) bench g16r128 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --kernel-registers 128 ;;
     g16cb64) bench g16cb64 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --contact-block 64 ;;
     g1skin50) bench g1skin50 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --skin 0.5 ;;
     g16lay) lay g16lay 150 bed16 --worlds 16 ;;
@@ -230,6 +236,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     ncu16prev) ncu_lines ncu16prev 150 bed16 prev 16 ;;
     ncu1) ncu_lines ncu1 120 bed1 this 1 ;;
     ncu1prev) ncu_lines ncu1prev 120 bed1 prev 1 ;;
+    ncu1r128) ncu_lines ncu1r128 120 bed1 this 1 --kernel-registers 128 ;;  # the wide kernels' one-world profile
     ncu1bb256) ncu_lines ncu1bb256 120 bed1 this 1 --body-block 256 ;;  # the wider block's one-world profile
     gputests) gputests ;;
     bid_tiny) bid bid_tiny 150 tiny --batch 4 --segment-steps 17 --skin 0.5 --body-block 256 ;;
@@ -262,7 +269,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests g1lay g1off g1prev g1cb64 g1bb256 g1cb64bb256 g1bb128 g1cb128 g16lay g16off g16prev g16cb64 g16bb256 g16bb128 bid_tiny bid_quick fill4 fill4one one_s0prev scale scale256 bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1base g16base chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev ncu1bb256 g1skin50 g16skin50}
+ORDER=${*:-gputests g1lay g1off g1prev g1cb64 g1r128 g1bb256 g1cb64bb256 g1r128cb64 g1bb128 g1cb128 g16lay g16off g16prev g16cb64 g16r128 g16bb256 g16bb128 bid_tiny bid_quick fill4 fill4one one_s0prev scale scale256 bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1base g16base chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev ncu1r128 ncu1bb256 g1skin50 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

@@ -42,6 +42,9 @@ def main(argv=None) -> int:
                     help="threads integrating a body on CUDA (Simulation(body_block=...))")
     ap.add_argument("--contact-block", type=int, default=wd.Simulation.__init__.__kwdefaults__["contact_block"],
                     help="threads of a block of the contact kernel on CUDA (Simulation(contact_block=...))")
+    ap.add_argument("--kernel-registers", type=int, default=wd.Simulation.__init__.__kwdefaults__["kernel_registers"],
+                    help="registers a thread of the two heavy kernels on CUDA, 64 or 128 "
+                         "(Simulation(kernel_registers=...))")
     ap.add_argument("--json", default=None, help="also write the rows to this file")
     args = ap.parse_args(argv)
     wp.config.quiet = True
@@ -51,13 +54,15 @@ def main(argv=None) -> int:
                                                                      if (1, n) != (1, args.world_stems)]
     rows = []
     print(f"device: {device.alias} ({device.name})  warp {wp.config.version}  body blocks of "
-          f"{args.body_block if device.is_cuda else 1}, contact blocks of {args.contact_block if device.is_cuda else 1}")
+          f"{args.body_block if device.is_cuda else 1}, contact blocks of {args.contact_block if device.is_cuda else 1}, "
+          f"{args.kernel_registers if device.is_cuda else '-'} registers")
     print("| worlds | stems/world | spheres | sphere-steps/s | ms/step | wall s per simulated s | list builds | B/sphere |")
     print("|---|---|---|---|---|---|---|---|")
     for worlds, stems in cases:
         sim, spheres, elapsed, builds, used = run_warpdem(device, worlds, stems, args.steps, args.warmup, 0,
                                                              body_block=args.body_block,
-                                                             contact_block=args.contact_block)
+                                                             contact_block=args.contact_block,
+                                                             kernel_registers=args.kernel_registers)
         row = {"worlds": worlds, "stems": stems, "spheres": spheres, "steps": args.steps, "seconds": elapsed,
                "sphere_steps_per_s": spheres * args.steps / elapsed, "ms_per_step": elapsed / args.steps * 1e3,
                "wall_per_sim_s": elapsed / (args.steps * sim.dt), "builds": builds,
@@ -71,7 +76,8 @@ def main(argv=None) -> int:
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"device": device.name, "warp": wp.config.version, "body_block": args.body_block,
-                       "contact_block": args.contact_block, "rows": rows}, f, indent=2)
+                       "contact_block": args.contact_block,
+                       "kernel_registers": args.kernel_registers, "rows": rows}, f, indent=2)
     return 0
 
 

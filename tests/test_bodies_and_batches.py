@@ -293,6 +293,32 @@ def test_contact_block_sets_the_speed_not_the_bits():
             wd.Simulation(_scenes(), device=DEVICE, contact_block=bad)
 
 
+def test_kernel_registers_set_the_speed_not_the_bits():
+    """The heavy kernels' register cap (``kernel_registers``: 64, or 128 where sm_90 spills nothing) compiles the
+    same source with another register budget: 400 steps of rod stacks in contact give the same bits at both, alone
+    and with blocks of 64 threads for the contacts. On the CPU the cap means nothing (the same kernels run).
+    Other values, and values that are not integers, are refused by name."""
+    runs = {}
+    dt = None
+    for registers, block in ((64, 256), (128, 256), (128, 64)):
+        sim = wd.Simulation(_scenes(), device=DEVICE, kernel_registers=registers, contact_block=block, dt=dt)
+        assert sim.kernel_registers == registers
+        dt = sim.dt
+        sim.step(400)
+        runs[registers, block] = [sim.state(w) for w in range(3)]
+    assert len(sim.state_arrays.neighbors.pairs()[0]) > 0  # the rods list neighbours: the contact kernel has work
+    for key in ((128, 256), (128, 64)):
+        for a, b in zip(runs[64, 256], runs[key]):
+            np.testing.assert_array_equal(a.centers_of_mass, b.centers_of_mass)
+            np.testing.assert_array_equal(a.orientations, b.orientations)
+            np.testing.assert_array_equal(a.angular_velocities, b.angular_velocities)
+    for bad in (0, 32, 96, 255, 128.5, True, "128"):
+        with pytest.raises(ValueError, match=r"kernel_registers must (be 64 \(the default.*\) or 128 \(no spills|"
+                                             r"be an integer)"):
+            wd.Simulation(_scenes(), device=DEVICE, kernel_registers=bad)
+    assert wd.Simulation(_scenes(), device=DEVICE, kernel_registers=128.0).kernel_registers == 128
+
+
 def test_a_body_s_force_sum_has_the_order_of_64_lanes_whatever_the_block():
     """One integration step of two 308-sphere stems whose spheres carry float32 forces spread over 2^-40..2^0,
     so that the order of the float64 sum shows in its last bits. The new velocities equal, to the bit, those of

@@ -37,8 +37,15 @@ BODY_BLOCK_RANGE = (32, 1024)
 #: adds the lanes. A wider block loads more spheres at once but sums them in this order, so every block of
 #: 64 threads or more gives the same bits (a block of 32 has 32 lanes, its own order)
 SUM_LANES = 64
-#: registers a thread of the two heavy kernels (sphere_contacts, integrate_bodies) may use on CUDA
+#: registers a thread of the two heavy kernels (sphere_contacts, integrate_bodies) may use on CUDA: the
+#: default of ``Simulation(kernel_registers=...)``
 CUDA_REGISTERS = 64
+#: registers a thread of the two heavy kernels' wide variants (``Simulation(kernel_registers=128)``): sm_90 then
+#: spills nothing (128 and 115 registers, no stack) but holds half the threads a multiprocessor, which suits a
+#: step too small to fill the GPU (one world)
+WIDE_REGISTERS = 128
+#: the register caps ``Simulation(kernel_registers=...)`` accepts
+KERNEL_REGISTERS = (CUDA_REGISTERS, WIDE_REGISTERS)
 #: walls of a world the body-level wall test covers (bits of ``body_wall_mask``); later walls are
 #: always checked sphere by sphere
 MASKED_WALLS = 31
@@ -62,6 +69,17 @@ def checked_body_block(value, name: str = "body_block", neutral: bool = False) -
     return block
 
 
+def checked_kernel_registers(value, name: str = "kernel_registers") -> int:
+    """``value`` as the register cap of the two heavy kernels on CUDA, one of :data:`KERNEL_REGISTERS`, or
+    ValueError naming ``name``. The cap sets how the compiler keeps a thread's values (in registers or spilled
+    to local memory) and how many threads a multiprocessor holds, never the arithmetic."""
+    registers = integer(name, value)
+    if registers not in KERNEL_REGISTERS:
+        raise ValueError(f"{name} must be {CUDA_REGISTERS} (the default: more threads a multiprocessor, for "
+                         f"batches) or {WIDE_REGISTERS} (no spills, for one world), got {registers}")
+    return registers
+
+
 def sum_lanes(device, block: int) -> int:
     """The lanes that sum a body's forces with blocks of ``block`` threads on ``device`` (a Warp device): on
     CUDA, and on the CPU with Warp's CPU blocks on (``wp.config.enable_cpu_blocks``), the block up to
@@ -74,7 +92,7 @@ def sum_lanes(device, block: int) -> int:
 class vec7d(wp.types.vector(length=7, dtype=wp.float64)):
     """A body's force (3), torque (3) and rolling moment (1) sums, float64."""
 
-__all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "SUM_LANES", "activate_bodies", "checked_body_block", "sum_lanes", "integrate_bodies", "launch_activate_bodies", "launch_integrate_bodies",
+__all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "SUM_LANES", "activate_bodies", "checked_body_block", "checked_kernel_registers", "sum_lanes", "integrate_bodies", "integrate_bodies_wide", "launch_activate_bodies", "launch_integrate_bodies",
            "launch_sphere_tops", "launch_spheres_from_bodies", "moved_bound", "moved_since_build", "place_sphere", "sphere_tops",
            "spheres_from_bodies"]
 
@@ -425,6 +443,14 @@ def integrate_bodies(
         on = on_following
 
 
+#: :func:`integrate_bodies` with at most :data:`WIDE_REGISTERS` registers a thread on CUDA
+#: (``Simulation(kernel_registers=128)``): the same source and module options, so the same arithmetic. A module of
+#: its own, built only when it is launched (the CPU never launches it: the cap means nothing there).
+integrate_bodies_wide = wp.kernel(integrate_bodies.func, name="integrate_bodies_wide", cuda_max_registers=WIDE_REGISTERS,
+                                  grid_stride=False, module="unique",
+                                  module_options={"enable_backward": False, "fuse_fp": False})
+
+
 @wp.kernel
 def sphere_tops(
     sphere_x: wp.array(dtype=wp.vec3d),
@@ -497,14 +523,17 @@ def launch_spheres_from_bodies(model: Model, state: State, dt: float, soon: floa
 
 def launch_integrate_bodies(model: Model, state: State, dt: float, max_speed: float, wall_margin: float,
                             block: int = BODY_BLOCK, segment_step: int = 0, next_spheres: bool = False,
-                            soon: float = 0.0, late: float = 0.0) -> None:
+                            soon: float = 0.0, late: float = 0.0, registers: int = CUDA_REGISTERS) -> None:
     """One integration step of every body from its spheres' forces (a block of ``block`` threads per body
     on CUDA, one thread on the CPU), and the body-level wall test of the next step (``wall_margin``, m;
     ``math.inf``: every wall near). With ``next_spheres``, also the walls and spheres of the next step,
-    with its rebuild test against ``soon`` and ``late`` (m; see :func:`integrate_bodies`)."""
+    with its rebuild test against ``soon`` and ``late`` (m; see :func:`integrate_bodies`). ``registers``: the
+    kernel's register cap on CUDA (:data:`KERNEL_REGISTERS`; the CPU runs :func:`integrate_bodies` whatever it
+    says)."""
     m, s = model, state
     nl = s.neighbors
-    wp.launch_tiled(integrate_bodies, dim=[m.num_bodies], block_dim=block, device=m.device, inputs=[
+    kernel = integrate_bodies_wide if registers == WIDE_REGISTERS and m.device.is_cuda else integrate_bodies
+    wp.launch_tiled(kernel, dim=[m.num_bodies], block_dim=block, device=m.device, inputs=[
         s.status, s.step, wp.int32(segment_step), wp.float64(dt), wp.float64(max_speed), m.body_sphere_start,
         m.body_world, m.body_local, s.body_active, m.body_mass, m.body_inertia, m.body_extent, m.world_gravity,
         s.sphere_force, s.sphere_torque, s.sphere_rolling, nl.sphere_on, m.world_wall_start, m.wall_shape,

@@ -27,7 +27,7 @@ wp.set_module_options({"enable_backward": False})
 from .contact_law import hertz_mindlin, rolling_moment
 from ._checks import integer
 from .kernels_status import DEEP_OVERLAP, OK, STALE_NEIGHBORS, raise_status
-from .kernels_bodies import CUDA_REGISTERS, MASKED_WALLS
+from .kernels_bodies import CUDA_REGISTERS, MASKED_WALLS, WIDE_REGISTERS
 from .kernels_walls import WallShape, wall_distance
 
 if TYPE_CHECKING:
@@ -35,7 +35,7 @@ if TYPE_CHECKING:
     from .state import State
 
 __all__ = ["CONTACT_BLOCK", "CONTACT_BLOCK_RANGE", "PlacementBuffers", "checked_contact_block", "launch_placement_overlaps",
-           "launch_sphere_contacts", "placement_overlaps", "sphere_contacts"]
+           "launch_sphere_contacts", "placement_overlaps", "sphere_contacts", "sphere_contacts_wide"]
 
 #: threads of a block of :func:`sphere_contacts` on CUDA (Warp's default launch block)
 CONTACT_BLOCK = 256
@@ -242,6 +242,13 @@ def sphere_contacts(
     sphere_rolling[i] = rolling
 
 
+#: :func:`sphere_contacts` with at most :data:`~warpdem.kernels_bodies.WIDE_REGISTERS` registers a thread on CUDA
+#: (``Simulation(kernel_registers=128)``; sm_90 then spills nothing): the same source and module options, so the
+#: same arithmetic. A module of its own, built only when it is launched (the CPU never launches it).
+sphere_contacts_wide = wp.kernel(sphere_contacts.func, name="sphere_contacts_wide", cuda_max_registers=WIDE_REGISTERS,
+                                 grid_stride=False, module="unique", module_options={"enable_backward": False})
+
+
 @wp.kernel
 def placement_overlaps(
     grid: wp.uint64,
@@ -267,15 +274,17 @@ def placement_overlaps(
 
 
 def launch_sphere_contacts(model: Model, state: State, dt: float, overlap_limit: float, segment_step: int = 0,
-                           block: int = CONTACT_BLOCK) -> None:
+                           block: int = CONTACT_BLOCK, registers: int = CUDA_REGISTERS) -> None:
     """Every sphere's contact force, torque and rolling moment of the step (the state's step plus
     ``segment_step``): one thread per sphere, of which the first ``active_count`` compute the list's
     active spheres (the others hold zeros since the build), in blocks of ``block`` threads on CUDA. The
     active spheres are the first threads, so a smaller block spreads a few of them (one world's) over more
-    multiprocessors."""
+    multiprocessors. ``registers``: the kernel's register cap on CUDA (``kernels_bodies.KERNEL_REGISTERS``; the
+    CPU runs :func:`sphere_contacts` whatever it says)."""
     m, s = model, state
     nl = s.neighbors
-    wp.launch(sphere_contacts, dim=m.num_spheres, block_dim=block, device=m.device, inputs=[
+    kernel = sphere_contacts_wide if registers == WIDE_REGISTERS and m.device.is_cuda else sphere_contacts
+    wp.launch(kernel, dim=m.num_spheres, block_dim=block, device=m.device, inputs=[
         s.status, s.step, int(segment_step), s.stale, float(dt), float(overlap_limit), int(m.num_materials),
         s.sphere_x, s.sphere_v, m.sphere_radius, m.sphere_body, m.sphere_world, m.sphere_material,
         s.body_x, s.body_w, m.body_mass, m.body_local, s.body_active, s.body_wall_mask,

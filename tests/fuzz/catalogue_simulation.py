@@ -15,7 +15,7 @@ import warpdem as wd
 
 from .fixtures import fixtures
 from .outcomes import Arg, Entry, kwargs_call
-from .strategies import (COORD, INT32, LENGTH, as_array, as_float, choices, device_ok, devices, flags, int_ok, ints,
+from .strategies import (COORD, INT32, LENGTH, as_array, as_float, as_int, choices, device_ok, devices, flags, int_ok, ints,
                          is_bool, items_ok, junk, real_ok, reals, row_arrays, rows_ok, vec_ok, vectors)
 
 __all__ = ["simulation_entries"]
@@ -68,6 +68,8 @@ def _simulation_entries() -> list[Entry]:
                               lambda v: int_ok(v, 32, 1024) and int(v) % 32 == 0 and (int(v) <= 64 or int(v) % 64 == 0)),
             "contact_block": Arg(lambda: st.one_of(ints(32, 1024, sample_hi=256), st.sampled_from([32, 64, 96, 1024])),
                                  lambda v: int_ok(v, 32, 1024) and int(v) % 32 == 0),
+            "kernel_registers": Arg(lambda: st.one_of(ints(0, 512, sample_hi=128), st.sampled_from([64, 128, 96, 255])),
+                                    lambda v: int_ok(v) and as_int(v) in (64, 128)),
             "rayleigh_fraction": Arg(lambda: reals(0, 0.4, lo_open=True), lambda v: real_ok(v, 0, 0.4, lo_open=True)),
             "max_initial_overlap": Arg(lambda: reals(0, 0.5), lambda v: real_ok(v, 0, 0.5)),
             "energy_tolerance": Arg(lambda: st.one_of(st.none(), reals(0, math.inf, lo_open=True)),

@@ -200,7 +200,7 @@ def _observe(sim: Simulation, w: WorldPhases, t: float, energy: np.ndarray, lift
 #: runs in 64 lanes whatever the block); a block of 32 is refused here, as it sums in another order. Not
 #: among them: ``check_interval`` (a factory that fell behind tries again after it)
 NEUTRAL_OPTIONS = ("segment_steps", "skin", "use_graphs", "contact_capacity", "cell_size_factor", "body_block",
-                   "contact_block")
+                   "contact_block", "kernel_registers")
 
 
 def _check_arguments(params_list, preset, seeds, device, log, progress, log_world, checkpoint_interval, wall_limit,
