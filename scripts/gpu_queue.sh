@@ -202,7 +202,9 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     g1cb128) bench g1cb128 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --contact-block 128 ;;
     g1cb64bb256) bench g1cb64bb256 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --contact-block 64 \
       --body-block 256 ;;
-    # the heavy kernels at 128 registers a thread (no spills on sm_90, half the threads a multiprocessor)
+    # the heavy kernels at 128 registers a thread (no spills on sm_90, half the threads a multiprocessor), and one
+    # world at 64 (since 2026-12-22 the default chooses 128 up to two paper worlds, 64 above)
+    g1r64) bench g1r64 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --kernel-registers 64 ;;
     g1r128) bench g1r128 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --kernel-registers 128 ;;
     g1r128cb64) bench g1r128cb64 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --kernel-registers 128 \
       --contact-block 64 ;;
@@ -269,7 +271,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests g1lay g1off g1prev g1cb64 g1r128 g1bb256 g1cb64bb256 g1r128cb64 g1bb128 g1cb128 g16lay g16off g16prev g16cb64 g16r128 g16bb256 g16bb128 bid_tiny bid_quick fill4 fill4one one_s0prev scale scale256 bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1base g16base chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev ncu1r128 ncu1bb256 g1skin50 g16skin50}
+ORDER=${*:-gputests g1lay g1off g1prev g1r64 g1cb64 g1r128 g1bb256 g1cb64bb256 g1r128cb64 g1bb128 g1cb128 g16lay g16off g16prev g16cb64 g16r128 g16bb256 g16bb128 bid_tiny bid_quick fill4 fill4one one_s0prev scale scale256 bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1base g16base chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev ncu1r128 ncu1bb256 g1skin50 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

@@ -300,7 +300,7 @@ def test_kernel_registers_set_the_speed_not_the_bits():
     Other values, and values that are not integers, are refused by name."""
     runs = {}
     dt = None
-    for registers, block in ((64, 256), (128, 256), (128, 64)):
+    for registers, block in ((64, 256), (128, 256), (128, 64)):  # 64 first: the default would choose 128 here
         sim = wd.Simulation(_scenes(), device=DEVICE, kernel_registers=registers, contact_block=block, dt=dt)
         assert sim.kernel_registers == registers
         dt = sim.dt
@@ -317,6 +317,10 @@ def test_kernel_registers_set_the_speed_not_the_bits():
                                              r"be an integer)"):
             wd.Simulation(_scenes(), device=DEVICE, kernel_registers=bad)
     assert wd.Simulation(_scenes(), device=DEVICE, kernel_registers=128.0).kernel_registers == 128
+    # the default chooses by the model's size: the wide kernels up to two paper worlds' spheres, 64 above
+    from warpdem.kernels_bodies import WIDE_MAX_SPHERES, kernel_registers_for
+    assert wd.Simulation(_scenes(), device=DEVICE).kernel_registers == 128
+    assert kernel_registers_for(WIDE_MAX_SPHERES) == 128 and kernel_registers_for(WIDE_MAX_SPHERES + 1) == 64
 
 
 def test_a_body_s_force_sum_has_the_order_of_64_lanes_whatever_the_block():

@@ -46,6 +46,11 @@ CUDA_REGISTERS = 64
 WIDE_REGISTERS = 128
 #: the register caps ``Simulation(kernel_registers=...)`` accepts
 KERNEL_REGISTERS = (CUDA_REGISTERS, WIDE_REGISTERS)
+#: the most spheres a model may hold for ``Simulation(kernel_registers=None)`` to choose :data:`WIDE_REGISTERS`:
+#: two paper worlds (1,000 stems of 308 spheres), whose 1,000 bodies are one wave of the wide body kernel on an
+#: H100 or H200 (8 blocks of 64 threads at 115 registers on each of 132 multiprocessors). Measured on an H200
+#: (docs/performance.md, 2026-12-22): one paper world 9 % faster at 128, sixteen 2 % slower
+WIDE_MAX_SPHERES = 308_000
 #: walls of a world the body-level wall test covers (bits of ``body_wall_mask``); later walls are
 #: always checked sphere by sphere
 MASKED_WALLS = 31
@@ -69,15 +74,25 @@ def checked_body_block(value, name: str = "body_block", neutral: bool = False) -
     return block
 
 
-def checked_kernel_registers(value, name: str = "kernel_registers") -> int:
-    """``value`` as the register cap of the two heavy kernels on CUDA, one of :data:`KERNEL_REGISTERS`, or
-    ValueError naming ``name``. The cap sets how the compiler keeps a thread's values (in registers or spilled
-    to local memory) and how many threads a multiprocessor holds, never the arithmetic."""
+def checked_kernel_registers(value, name: str = "kernel_registers"):
+    """``value`` as the register cap of the two heavy kernels on CUDA, one of :data:`KERNEL_REGISTERS` (or None:
+    chosen by :func:`kernel_registers_for`), or ValueError naming ``name``. The cap sets how the compiler keeps a
+    thread's values (in registers or spilled to local memory) and how many threads a multiprocessor holds, never
+    the arithmetic."""
+    if value is None:
+        return None
     registers = integer(name, value)
     if registers not in KERNEL_REGISTERS:
         raise ValueError(f"{name} must be {CUDA_REGISTERS} (the default: more threads a multiprocessor, for "
                          f"batches) or {WIDE_REGISTERS} (no spills, for one world), got {registers}")
     return registers
+
+
+def kernel_registers_for(num_spheres: int) -> int:
+    """The register cap ``Simulation(kernel_registers=None)`` chooses for a model of ``num_spheres`` spheres:
+    :data:`WIDE_REGISTERS` up to :data:`WIDE_MAX_SPHERES` (a step too small to fill the GPU, where spills cost
+    more than threads), :data:`CUDA_REGISTERS` above (a batch, where occupancy hides the loads)."""
+    return WIDE_REGISTERS if num_spheres <= WIDE_MAX_SPHERES else CUDA_REGISTERS
 
 
 def sum_lanes(device, block: int) -> int:
@@ -92,7 +107,7 @@ def sum_lanes(device, block: int) -> int:
 class vec7d(wp.types.vector(length=7, dtype=wp.float64)):
     """A body's force (3), torque (3) and rolling moment (1) sums, float64."""
 
-__all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "SUM_LANES", "activate_bodies", "checked_body_block", "checked_kernel_registers", "sum_lanes", "integrate_bodies", "integrate_bodies_wide", "launch_activate_bodies", "launch_integrate_bodies",
+__all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "SUM_LANES", "activate_bodies", "checked_body_block", "checked_kernel_registers", "kernel_registers_for", "sum_lanes", "integrate_bodies", "integrate_bodies_wide", "launch_activate_bodies", "launch_integrate_bodies",
            "launch_sphere_tops", "launch_spheres_from_bodies", "moved_bound", "moved_since_build", "place_sphere", "sphere_tops",
            "spheres_from_bodies"]
 
