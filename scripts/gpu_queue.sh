@@ -158,6 +158,23 @@ ncu_lines() { # ncu_lines NAME SECONDS BED this|prev WORLDS [bench args...]: Nsi
     --device cuda --worlds $worlds --stems 500 --steps 20 --warmup 20 --baseline-frames 1 --checkpoint $HOME/run_$bed.npz \
     --grid-on-demand off "$@"
   touch $D/$n; }
+ncu_source() { # ncu_source NAME SECONDS BED WORLDS [bench args...]: where the step's two heavy kernels wait, by SASS
+  # line: Nsight Compute's warp-state sampling (WarpStateStats, SourceCounters) of one launch of each on a fresh copy
+  # of the laid bed, its source page as CSV in $OUT/NAME_sass.csv and its summary in $OUT/NAME.csv
+  local n=$1 s=$2 bed=$3 worlds=$4; shift 4; [ -e $D/$n ] && return 0
+  command -v ncu > /dev/null || { log "$n: no ncu on this machine"; touch $D/$n; return 0; }
+  laid $n $bed profile || return 0; [ $(left) -lt $(( s + 5 )) ] && return 1
+  cp $HOME/$bed.npz $HOME/run_$bed.npz; rm -f $HOME/$n.ncu-rep
+  timed $n $s ncu --clock-control none -k regex:"sphere_contacts|integrate_bodies" --launch-skip 30 --launch-count 2 \
+    --section WarpStateStats --section SourceCounters -o $HOME/$n python $THIS/scripts/bench.py --device cuda \
+    --worlds $worlds --stems 500 --steps 20 --warmup 20 --baseline-frames 1 --checkpoint $HOME/run_$bed.npz \
+    --grid-on-demand off "$@"
+  if [ -e $HOME/$n.ncu-rep ]; then
+    timed ${n}_page 60 sh -c "ncu -i $HOME/$n.ncu-rep --page source --csv --print-source sass > $OUT/${n}_sass.csv"
+    timed ${n}_details 60 sh -c "ncu -i $HOME/$n.ncu-rep --page details --csv > $OUT/$n.csv"
+    split_big $OUT/${n}_sass.csv
+  fi
+  touch $D/$n; }
 checks() { # checks NAME this|prev: scripts/bench_checks.py (this tree's script) on 16 paper worlds, with the
   # package of this tree or of the previous one
   local n=$1 tree=$2 py pp=$PYTHONPATH; [ -e $D/$n ] && return 0; [ $(left) -lt 95 ] && return 1
@@ -239,6 +256,8 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     ncu1) ncu_lines ncu1 120 bed1 this 1 ;;
     ncu1prev) ncu_lines ncu1prev 120 bed1 prev 1 ;;
     ncu1r128) ncu_lines ncu1r128 120 bed1 this 1 --kernel-registers 128 ;;  # the wide kernels' one-world profile
+    # where one world's two heavy kernels wait, line by line of their SASS (the default: the wide kernels)
+    ncusrc1) ncu_source ncusrc1 150 bed1 1 ;;
     ncu1bb256) ncu_lines ncu1bb256 120 bed1 this 1 --body-block 256 ;;  # the wider block's one-world profile
     gputests) gputests ;;
     bid_tiny) bid bid_tiny 150 tiny --batch 4 --segment-steps 17 --skin 0.5 --body-block 256 ;;
@@ -271,7 +290,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests g1lay g1off g1prev g1r64 g1cb64 g1r128 g1bb256 g1cb64bb256 g1r128cb64 g1bb128 g1cb128 g16lay g16off g16prev g16cb64 g16r128 g16bb256 g16bb128 bid_tiny bid_quick fill4 fill4one one_s0prev scale scale256 bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1base g16base chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev ncu1r128 ncu1bb256 g1skin50 g16skin50}
+ORDER=${*:-gputests g1lay g1off g1prev g1r64 g1cb64 g1r128 g1bb256 g1cb64bb256 g1r128cb64 g1bb128 g1cb128 g16lay g16off g16prev g16cb64 g16r128 g16bb256 g16bb128 bid_tiny bid_quick fill4 fill4one one_s0prev scale scale256 bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1base g16base chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev ncu1r128 ncusrc1 ncu1bb256 g1skin50 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

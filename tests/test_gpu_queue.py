@@ -49,7 +49,7 @@ TASKS = ["gputests", "g1lay", "g1off", "g1prev", "g1r64", "g1cb64", "g1r128", "g
          "g1cb128", "g16lay", "g16off", "g16prev", "g16cb64", "g16r128", "g16bb256", "g16bb128", "bid_tiny", "bid_quick", "fill4", "fill4one",
          "one_s0prev", "scale", "scale256", "bid_paper", "path_body", "path_sphere",
          "lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor", "study", "bayes", "g1base",
-         "g16base", "chk16", "chk16prev", "ncu16", "ncu16prev", "ncu1", "ncu1prev", "ncu1r128", "ncu1bb256", "g1skin50",
+         "g16base", "chk16", "chk16prev", "ncu16", "ncu16prev", "ncu1", "ncu1prev", "ncu1r128", "ncusrc1", "ncu1bb256", "g1skin50",
          "g16skin50"]  # one_s0: by name
 LEVERS = ["lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor"]
 PIECES = ["one_s0prev"] + LEVERS
