@@ -158,8 +158,8 @@ def main(argv=None) -> int:
     ap.add_argument("--contact-block", type=int, default=wd.Simulation.__init__.__kwdefaults__["contact_block"],
                     help="threads of a block of the contact kernel on CUDA (Simulation(contact_block=...))")
     ap.add_argument("--kernel-registers", type=int, default=wd.Simulation.__init__.__kwdefaults__["kernel_registers"],
-                    help="registers a thread of the two heavy kernels on CUDA, 64 or 128 (default: by the model's "
-                         "size, Simulation(kernel_registers=None))")
+                    help="registers a thread of the two heavy kernels on CUDA, 128 or 64 "
+                         "(Simulation(kernel_registers=...))")
     ap.add_argument("--checkpoint", default=None, metavar="PATH",
                     help="resume the bed from PATH if it exists, and save it there after the timed steps")
     args = ap.parse_args(argv)

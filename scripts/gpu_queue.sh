@@ -219,8 +219,8 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     g1cb128) bench g1cb128 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --contact-block 128 ;;
     g1cb64bb256) bench g1cb64bb256 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --contact-block 64 \
       --body-block 256 ;;
-    # the heavy kernels at 128 registers a thread (no spills on sm_90, half the threads a multiprocessor), and one
-    # world at 64 (since 2026-12-22 the default chooses 128 up to two paper worlds, 64 above)
+    # the heavy kernels at 128 registers a thread (no spills on sm_90, half the threads a multiprocessor; the default
+    # since 2026-12-22) and at 64 (the default before)
     g1r64) bench g1r64 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --kernel-registers 64 ;;
     g1r128) bench g1r128 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --kernel-registers 128 ;;
     g1r128cb64) bench g1r128cb64 60 bed1 this --steps 4000 --warmup 1000 --grid-on-demand off --kernel-registers 128 \
@@ -258,6 +258,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     ncu1r128) ncu_lines ncu1r128 120 bed1 this 1 --kernel-registers 128 ;;  # the wide kernels' one-world profile
     # where one world's two heavy kernels wait, line by line of their SASS (the default: the wide kernels)
     ncusrc1) ncu_source ncusrc1 150 bed1 1 ;;
+    g16r64) bench g16r64 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --kernel-registers 64 ;;
     ncu1bb256) ncu_lines ncu1bb256 120 bed1 this 1 --body-block 256 ;;  # the wider block's one-world profile
     gputests) gputests ;;
     bid_tiny) bid bid_tiny 150 tiny --batch 4 --segment-steps 17 --skin 0.5 --body-block 256 ;;
@@ -290,7 +291,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests g1lay g1off g1prev g1r64 g1cb64 g1r128 g1bb256 g1cb64bb256 g1r128cb64 g1bb128 g1cb128 g16lay g16off g16prev g16cb64 g16r128 g16bb256 g16bb128 bid_tiny bid_quick fill4 fill4one one_s0prev scale scale256 bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1base g16base chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev ncu1r128 ncusrc1 ncu1bb256 g1skin50 g16skin50}
+ORDER=${*:-gputests g1lay g1off g1prev g1r64 g1cb64 g1r128 g1bb256 g1cb64bb256 g1r128cb64 g1bb128 g1cb128 g16lay g16off g16prev g16cb64 g16r64 g16r128 g16bb256 g16bb128 bid_tiny bid_quick fill4 fill4one one_s0prev scale scale256 bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1base g16base chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev ncu1r128 ncusrc1 ncu1bb256 g1skin50 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

@@ -43,8 +43,8 @@ def main(argv=None) -> int:
     ap.add_argument("--contact-block", type=int, default=wd.Simulation.__init__.__kwdefaults__["contact_block"],
                     help="threads of a block of the contact kernel on CUDA (Simulation(contact_block=...))")
     ap.add_argument("--kernel-registers", type=int, default=wd.Simulation.__init__.__kwdefaults__["kernel_registers"],
-                    help="registers a thread of the two heavy kernels on CUDA, 64 or 128 (default: by the model's "
-                         "size, Simulation(kernel_registers=None))")
+                    help="registers a thread of the two heavy kernels on CUDA, 128 or 64 "
+                         "(Simulation(kernel_registers=...))")
     ap.add_argument("--json", default=None, help="also write the rows to this file")
     args = ap.parse_args(argv)
     wp.config.quiet = True
@@ -55,7 +55,7 @@ def main(argv=None) -> int:
     rows = []
     print(f"device: {device.alias} ({device.name})  warp {wp.config.version}  body blocks of "
           f"{args.body_block if device.is_cuda else 1}, contact blocks of {args.contact_block if device.is_cuda else 1}, "
-          f"{(args.kernel_registers or 'by size') if device.is_cuda else '-'} registers")
+          f"{args.kernel_registers if device.is_cuda else '-'} registers")
     print("| worlds | stems/world | spheres | sphere-steps/s | ms/step | wall s per simulated s | list builds | B/sphere |")
     print("|---|---|---|---|---|---|---|---|")
     for worlds, stems in cases:

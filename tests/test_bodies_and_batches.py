@@ -294,13 +294,13 @@ def test_contact_block_sets_the_speed_not_the_bits():
 
 
 def test_kernel_registers_set_the_speed_not_the_bits():
-    """The heavy kernels' register cap (``kernel_registers``: 64, or 128 where sm_90 spills nothing) compiles the
-    same source with another register budget: 400 steps of rod stacks in contact give the same bits at both, alone
+    """The heavy kernels' register cap (``kernel_registers``: 128, the default, where sm_90 spills nothing, or 64)
+    compiles the same source with another register budget: 400 steps of rod stacks in contact give the same bits at both, alone
     and with blocks of 64 threads for the contacts. On the CPU the cap means nothing (the same kernels run).
     Other values, and values that are not integers, are refused by name."""
     runs = {}
     dt = None
-    for registers, block in ((64, 256), (128, 256), (128, 64)):  # 64 first: the default would choose 128 here
+    for registers, block in ((64, 256), (128, 256), (128, 64)):
         sim = wd.Simulation(_scenes(), device=DEVICE, kernel_registers=registers, contact_block=block, dt=dt)
         assert sim.kernel_registers == registers
         dt = sim.dt
@@ -313,14 +313,11 @@ def test_kernel_registers_set_the_speed_not_the_bits():
             np.testing.assert_array_equal(a.orientations, b.orientations)
             np.testing.assert_array_equal(a.angular_velocities, b.angular_velocities)
     for bad in (0, 32, 96, 255, 128.5, True, "128"):
-        with pytest.raises(ValueError, match=r"kernel_registers must (be 64 \(the default.*\) or 128 \(no spills|"
+        with pytest.raises(ValueError, match=r"kernel_registers must (be 128 \(the default: no spills\) or 64 |"
                                              r"be an integer)"):
             wd.Simulation(_scenes(), device=DEVICE, kernel_registers=bad)
     assert wd.Simulation(_scenes(), device=DEVICE, kernel_registers=128.0).kernel_registers == 128
-    # the default chooses by the model's size: the wide kernels up to two paper worlds' spheres, 64 above
-    from warpdem.kernels_bodies import WIDE_MAX_SPHERES, kernel_registers_for
-    assert wd.Simulation(_scenes(), device=DEVICE).kernel_registers == 128
-    assert kernel_registers_for(WIDE_MAX_SPHERES) == 128 and kernel_registers_for(WIDE_MAX_SPHERES + 1) == 64
+    assert wd.Simulation(_scenes(), device=DEVICE).kernel_registers == 128  # the default: the wide kernels
 
 
 def test_a_body_s_force_sum_has_the_order_of_64_lanes_whatever_the_block():

@@ -46,7 +46,7 @@ exit 0
 """
 
 TASKS = ["gputests", "g1lay", "g1off", "g1prev", "g1r64", "g1cb64", "g1r128", "g1bb256", "g1cb64bb256", "g1r128cb64", "g1bb128",
-         "g1cb128", "g16lay", "g16off", "g16prev", "g16cb64", "g16r128", "g16bb256", "g16bb128", "bid_tiny", "bid_quick", "fill4", "fill4one",
+         "g1cb128", "g16lay", "g16off", "g16prev", "g16cb64", "g16r64", "g16r128", "g16bb256", "g16bb128", "bid_tiny", "bid_quick", "fill4", "fill4one",
          "one_s0prev", "scale", "scale256", "bid_paper", "path_body", "path_sphere",
          "lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor", "study", "bayes", "g1base",
          "g16base", "chk16", "chk16prev", "ncu16", "ncu16prev", "ncu1", "ncu1prev", "ncu1r128", "ncusrc1", "ncu1bb256", "g1skin50",
@@ -103,7 +103,7 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     out, calls, done = queue(600)
     assert done == sorted(TASKS)
     benches = [c for c in calls if "bench.py" in c]
-    assert len(benches) == 22 and all("--device cuda" in c for c in benches)
+    assert len(benches) == 23 and all("--device cuda" in c for c in benches)
     scaling = [c for c in calls if "scaling.py" in c]  # issue 13's 1-64 worlds, the default block and 256
     assert len(scaling) == 2 and all("--worlds 1,2,4,8,16,32,64" in c and "--json" in c for c in scaling)
     assert "--body-block" not in scaling[0] and "--body-block 256" in scaling[1]
@@ -117,15 +117,15 @@ def test_the_queue_runs_every_task_once_in_order(queue):
         return "this"
 
     (lay1, off1, prev1, r64_1, cb64_1, r128_1, bb1, cb64bb1, r128cb64_1, bb128_1, cb128_1, lay16, off16, prev16, cb64_16,
-     r128_16, bb16, bb128_16, base1, base16, skin1, skin16) = benches
+     r64_16, r128_16, bb16, bb128_16, base1, base16, skin1, skin16) = benches
     # each bed is laid once, by the baseline tree (whose checkpoint format every tree reads) ...
     assert [tree(c) for c in (lay1, lay16)] == ["base", "base"] and "--steps 10 " in lay1
     assert "/home/bed1.npz " in lay1 and "--worlds 16" in lay16 and "/home/bed16.npz " in lay16
     # ... and every line times a fresh copy of it: the same bed for this tree, the previous one and the baseline
     ones = (off1, prev1, base1, bb128_1, bb1, skin1, cb64_1, cb64bb1, cb128_1, r128_1, r128cb64_1, r64_1)
-    sixteens = (off16, prev16, base16, bb128_16, bb16, skin16, cb64_16, r128_16)
+    sixteens = (off16, prev16, base16, bb128_16, bb16, skin16, cb64_16, r128_16, r64_16)
     assert [tree(c) for c in ones] == ["this", "prev", "base"] + ["this"] * 9
-    assert [tree(c) for c in sixteens] == ["this", "prev", "base"] + ["this"] * 5
+    assert [tree(c) for c in sixteens] == ["this", "prev", "base"] + ["this"] * 6
     for c in ones:
         assert "/home/run_bed1.npz " in c and "--steps 4000 --warmup 1000" in c and "[checkpoint=bed by " in c
         assert c.split("[checkpoint=")[1].startswith("bed by " + lay1.split(" [")[0])  # the laid bed, not an earlier line's
@@ -139,7 +139,7 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert "--contact-block 64" in cb64bb1 and "--body-block 256" in cb64bb1 and "--contact-block" not in off1 + off16
     assert "--skin 0.5" in skin1 and "--skin 0.5" in skin16 and "--skin" not in off1 + off16
     assert all("--kernel-registers 128" in c for c in (r128_1, r128cb64_1, r128_16)) and "--contact-block 64" in r128cb64_1
-    assert "--kernel-registers 64" in r64_1 and "--kernel-registers" not in off1 + off16 + cb64_1 + prev1 + prev16
+    assert "--kernel-registers 64" in r64_1 and "--kernel-registers 64" in r64_16 and "--kernel-registers" not in off1 + off16 + cb64_1 + prev1 + prev16
     order = [t for t in (_task(c) for c in calls) if t]
     assert order == ["gputests", "one_s0prev", *LEVERS]  # one_s0 and the middle's and G x 0.1's pieces: by name only
     levers = {_task(c): c for c in calls if _task(c) in LEVERS}

@@ -87,7 +87,7 @@ def test_bench_tiny(script, capsys):
     assert 0 <= touching <= listed
     assert "bed: 0/3 stems touch another stem, 0 a wall, 3 (100%) nothing" in out  # one step: still in the air
     on_demand = "cuda" not in str(DEVICE)  # the Simulation's default: on for the CPU, off on CUDA
-    bodies, contacts, registers = (1, 1, "-") if on_demand else (64, 256, 64)  # one thread a body (a sphere) on the CPU
+    bodies, contacts, registers = (1, 1, "-") if on_demand else (64, 256, 128)  # one thread a body (a sphere) on the CPU
     assert (f"segments of 40 steps, 0 steps redone; grid {'on demand' if on_demand else 'every segment'}; "
             f"body blocks of {bodies}, contact blocks of {contacts}, {registers} registers)") in out
     assert "warning: 100% of the stems touch nothing: the bed is still falling" in out

@@ -37,20 +37,16 @@ BODY_BLOCK_RANGE = (32, 1024)
 #: adds the lanes. A wider block loads more spheres at once but sums them in this order, so every block of
 #: 64 threads or more gives the same bits (a block of 32 has 32 lanes, its own order)
 SUM_LANES = 64
-#: registers a thread of the two heavy kernels (sphere_contacts, integrate_bodies) may use on CUDA: the
-#: default of ``Simulation(kernel_registers=...)``
+#: registers a thread of the two heavy kernels (sphere_contacts, integrate_bodies) may use on CUDA with
+#: ``Simulation(kernel_registers=64)``: twice the threads a multiprocessor, but sm_90 spills 144 and 88 B a thread
 CUDA_REGISTERS = 64
-#: registers a thread of the two heavy kernels' wide variants (``Simulation(kernel_registers=128)``): sm_90 then
-#: spills nothing (128 and 115 registers, no stack) but holds half the threads a multiprocessor, which suits a
-#: step too small to fill the GPU (one world)
+#: registers a thread of the two heavy kernels' wide variants, the default of ``Simulation(kernel_registers=...)``:
+#: sm_90 then spills nothing (128 and 115 registers, no stack). Measured on an H100 (docs/performance.md,
+#: 2026-12-22) it is faster at every batch from 1 to 64 paper worlds (one world 10 %, sixteen 8 %); on an H200 one
+#: world 9 % faster, sixteen 2 % slower
 WIDE_REGISTERS = 128
 #: the register caps ``Simulation(kernel_registers=...)`` accepts
 KERNEL_REGISTERS = (CUDA_REGISTERS, WIDE_REGISTERS)
-#: the most spheres a model may hold for ``Simulation(kernel_registers=None)`` to choose :data:`WIDE_REGISTERS`:
-#: two paper worlds (1,000 stems of 308 spheres), whose 1,000 bodies are one wave of the wide body kernel on an
-#: H100 or H200 (8 blocks of 64 threads at 115 registers on each of 132 multiprocessors). Measured on an H200
-#: (docs/performance.md, 2026-12-22): one paper world 9 % faster at 128, sixteen 2 % slower
-WIDE_MAX_SPHERES = 308_000
 #: walls of a world the body-level wall test covers (bits of ``body_wall_mask``); later walls are
 #: always checked sphere by sphere
 MASKED_WALLS = 31
@@ -74,25 +70,15 @@ def checked_body_block(value, name: str = "body_block", neutral: bool = False) -
     return block
 
 
-def checked_kernel_registers(value, name: str = "kernel_registers"):
-    """``value`` as the register cap of the two heavy kernels on CUDA, one of :data:`KERNEL_REGISTERS` (or None:
-    chosen by :func:`kernel_registers_for`), or ValueError naming ``name``. The cap sets how the compiler keeps a
-    thread's values (in registers or spilled to local memory) and how many threads a multiprocessor holds, never
-    the arithmetic."""
-    if value is None:
-        return None
+def checked_kernel_registers(value, name: str = "kernel_registers") -> int:
+    """``value`` as the register cap of the two heavy kernels on CUDA, one of :data:`KERNEL_REGISTERS`, or
+    ValueError naming ``name``. The cap sets how the compiler keeps a thread's values (in registers or spilled
+    to local memory) and how many threads a multiprocessor holds, never the arithmetic."""
     registers = integer(name, value)
     if registers not in KERNEL_REGISTERS:
-        raise ValueError(f"{name} must be {CUDA_REGISTERS} (the default: more threads a multiprocessor, for "
-                         f"batches) or {WIDE_REGISTERS} (no spills, for one world), got {registers}")
+        raise ValueError(f"{name} must be {WIDE_REGISTERS} (the default: no spills) or {CUDA_REGISTERS} (twice the "
+                         f"threads a multiprocessor), got {registers}")
     return registers
-
-
-def kernel_registers_for(num_spheres: int) -> int:
-    """The register cap ``Simulation(kernel_registers=None)`` chooses for a model of ``num_spheres`` spheres:
-    :data:`WIDE_REGISTERS` up to :data:`WIDE_MAX_SPHERES` (a step too small to fill the GPU, where spills cost
-    more than threads), :data:`CUDA_REGISTERS` above (a batch, where occupancy hides the loads)."""
-    return WIDE_REGISTERS if num_spheres <= WIDE_MAX_SPHERES else CUDA_REGISTERS
 
 
 def sum_lanes(device, block: int) -> int:
@@ -107,7 +93,7 @@ def sum_lanes(device, block: int) -> int:
 class vec7d(wp.types.vector(length=7, dtype=wp.float64)):
     """A body's force (3), torque (3) and rolling moment (1) sums, float64."""
 
-__all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "SUM_LANES", "activate_bodies", "checked_body_block", "checked_kernel_registers", "kernel_registers_for", "sum_lanes", "integrate_bodies", "integrate_bodies_wide", "launch_activate_bodies", "launch_integrate_bodies",
+__all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "SUM_LANES", "activate_bodies", "checked_body_block", "checked_kernel_registers", "sum_lanes", "integrate_bodies", "integrate_bodies_wide", "launch_activate_bodies", "launch_integrate_bodies",
            "launch_sphere_tops", "launch_spheres_from_bodies", "moved_bound", "moved_since_build", "place_sphere", "sphere_tops",
            "spheres_from_bodies"]
 
@@ -459,7 +445,7 @@ def integrate_bodies(
 
 
 #: :func:`integrate_bodies` with at most :data:`WIDE_REGISTERS` registers a thread on CUDA
-#: (``Simulation(kernel_registers=128)``): the same source and module options, so the same arithmetic. A module of
+#: (``Simulation(kernel_registers=128)``, the default): the same source and module options, so the same arithmetic. A module of
 #: its own, built only when it is launched (the CPU never launches it: the cap means nothing there).
 integrate_bodies_wide = wp.kernel(integrate_bodies.func, name="integrate_bodies_wide", cuda_max_registers=WIDE_REGISTERS,
                                   grid_stride=False, module="unique",
@@ -538,7 +524,7 @@ def launch_spheres_from_bodies(model: Model, state: State, dt: float, soon: floa
 
 def launch_integrate_bodies(model: Model, state: State, dt: float, max_speed: float, wall_margin: float,
                             block: int = BODY_BLOCK, segment_step: int = 0, next_spheres: bool = False,
-                            soon: float = 0.0, late: float = 0.0, registers: int = CUDA_REGISTERS) -> None:
+                            soon: float = 0.0, late: float = 0.0, registers: int = WIDE_REGISTERS) -> None:
     """One integration step of every body from its spheres' forces (a block of ``block`` threads per body
     on CUDA, one thread on the CPU), and the body-level wall test of the next step (``wall_margin``, m;
     ``math.inf``: every wall near). With ``next_spheres``, also the walls and spheres of the next step,

@@ -243,7 +243,7 @@ def sphere_contacts(
 
 
 #: :func:`sphere_contacts` with at most :data:`~warpdem.kernels_bodies.WIDE_REGISTERS` registers a thread on CUDA
-#: (``Simulation(kernel_registers=128)``; sm_90 then spills nothing): the same source and module options, so the
+#: (``Simulation(kernel_registers=128)``, the default; sm_90 then spills nothing): the same source and module options, so the
 #: same arithmetic. A module of its own, built only when it is launched (the CPU never launches it).
 sphere_contacts_wide = wp.kernel(sphere_contacts.func, name="sphere_contacts_wide", cuda_max_registers=WIDE_REGISTERS,
                                  grid_stride=False, module="unique", module_options={"enable_backward": False})
@@ -274,7 +274,7 @@ def placement_overlaps(
 
 
 def launch_sphere_contacts(model: Model, state: State, dt: float, overlap_limit: float, segment_step: int = 0,
-                           block: int = CONTACT_BLOCK, registers: int = CUDA_REGISTERS) -> None:
+                           block: int = CONTACT_BLOCK, registers: int = WIDE_REGISTERS) -> None:
     """Every sphere's contact force, torque and rolling moment of the step (the state's step plus
     ``segment_step``): one thread per sphere, of which the first ``active_count`` compute the list's
     active spheres (the others hold zeros since the build), in blocks of ``block`` threads on CUDA. The

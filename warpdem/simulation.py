@@ -22,7 +22,7 @@ import warp as wp
 from ._checks import boolean, integer, real_in, sequence, time_or_never, warp_device
 from .energy import EnergyBudget
 from .errors import ContactCapacityError, SimulationError
-from .kernels_bodies import ALL_WALLS, BODY_BLOCK, checked_body_block, checked_kernel_registers, kernel_registers_for, launch_integrate_bodies, launch_sphere_tops, launch_spheres_from_bodies
+from .kernels_bodies import ALL_WALLS, BODY_BLOCK, WIDE_REGISTERS, checked_body_block, checked_kernel_registers, launch_integrate_bodies, launch_sphere_tops, launch_spheres_from_bodies
 from .kernels_contact import CONTACT_BLOCK, checked_contact_block, launch_sphere_contacts
 from .kernels_neighbors import launch_rebuild
 from .kernels_status import (CONTACT_OVERFLOW, DEEP_OVERLAP, NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS,
@@ -121,18 +121,17 @@ class Simulation:
             the kernel's first threads, and a smaller block spreads few of them (one world's) over more of the
             GPU's multiprocessors. Default 256 (:data:`kernels_contact.CONTACT_BLOCK`).
         kernel_registers: registers a thread of the two heavy kernels (contacts, body integration) may use on
-            CUDA: 64 (:data:`kernels_bodies.CUDA_REGISTERS`: more threads a multiprocessor, which a batch needs),
-            128 (:data:`kernels_bodies.WIDE_REGISTERS`: nothing spilled to local memory, for a step too small to
-            fill the GPU) or None (the default: 128 up to :data:`kernels_bodies.WIDE_MAX_SPHERES` spheres, two
-            paper worlds, else 64; :func:`kernels_bodies.kernel_registers_for`). The same source is compiled
-            either way, so it sets the speed, never the bits. The CPU ignores it.
+            CUDA: 128 (the default, :data:`kernels_bodies.WIDE_REGISTERS`: nothing spilled to local memory; on an
+            H100 the faster at every batch of 1-64 paper worlds) or 64 (:data:`kernels_bodies.CUDA_REGISTERS`:
+            twice the threads a multiprocessor). The same source is compiled either way, so it sets the speed, never
+            the bits. The CPU ignores it.
     """
 
     def __init__(self, scenes, device=None, *, dt=None, rayleigh_fraction=RAYLEIGH_FRACTION, contact_capacity=6,
                  skin=SKIN, cell_size_factor=2.5, max_speed=100.0, overlap_limit=0.5, check_interval=200, use_graphs=True,
                  allow_large_dt=False, max_initial_overlap=0.1, energy_tolerance=0.05, segment_steps=SEGMENT_STEPS,
                  grid_on_demand=None, body_block=BODY_BLOCK, contact_block=CONTACT_BLOCK,
-                 kernel_registers=None):
+                 kernel_registers=WIDE_REGISTERS):
         if isinstance(scenes, Scene):
             scenes = [scenes]
         scenes = sequence("scenes", scenes, "a warpdem.Scene or a list of them")
@@ -160,14 +159,11 @@ class Simulation:
         self.segment_steps = integer("segment_steps", segment_steps, 1, MAX_SEGMENT_STEPS)
         self.body_block = checked_body_block(body_block)
         self.contact_block = checked_contact_block(contact_block)
-        kernel_registers = checked_kernel_registers(kernel_registers)
+        self.kernel_registers = checked_kernel_registers(kernel_registers)
         capacity = integer("contact_capacity", contact_capacity, 1, MAX_CAPACITY)
         boolean("use_graphs", use_graphs)
         boolean("allow_large_dt", allow_large_dt)
         self.model = Model(scenes, self.device)
-        #: the heavy kernels' register cap on CUDA (64 or 128), as given or chosen by the model's sphere count
-        self.kernel_registers = kernel_registers if kernel_registers is not None else \
-            kernel_registers_for(self.model.num_spheres)
         self.rayleigh_time_step = self.model.min_rayleigh_step
         if dt is None:
             self.dt = self.rayleigh_fraction * self.rayleigh_time_step
