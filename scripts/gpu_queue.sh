@@ -6,25 +6,24 @@
 #   bash scripts/gpu_queue.sh BUDGET                              # the next calls on the same warm machine
 #   bash scripts/gpu_queue.sh BUDGET TASK...                      # only these tasks, in this order
 #
-# The default order (rewritten 2026-12-22, twelfth session), ORDER below:
+# The default order (rewritten 2026-12-22, thirteenth session, after the levers' lines ran), ORDER below:
 #  1. the GPU tests (gputests);
-#  2. the bench lines of this tree and the previous one (.prev: the contact kernel before its row read ahead), the
-#     contact kernel's blocks of 64 and 128, the body blocks of 128 and 256 and the heavy kernels at 128 registers
-#     (g1lay, g1off, g1prev, g1cb64, g1r128, g1bb256, g1cb64bb256, g1r128cb64, g1bb128, g1cb128, and the 16-world
-#     lines), in one call;
+#  2. where one world's two heavy kernels wait, by SASS line (g1lay, ncusrc1);
 #  3. the batch-identity checks (bid_tiny, bid_quick: seed 0 alone, in a batch of 4, with other segments, skin and
 #     blocks of 256 threads a body);
 #  4. the factories of a fill drawing poses ahead and one batch at a time (fill4, fill4one), and one paper world on
 #     the previous tree (one_s0prev: the same pile to the bit, if the read-ahead keeps the GPU's arithmetic);
-#  5. the scaling over 1-64 worlds at body blocks of 64 and 256 (scale, scale256);
-#  6. the paper world alone, in a batch of 2 and with blocks of 256 (bid_paper: the identity where it failed, and the
-#     one-world time at both blocks);
-#  7. issue 14's study path for both rolling arms (path_body, path_sphere: several calls each) and its levers at the
+#  5. the paper world alone, in a batch of 2 and with blocks of 256 (bid_paper: the identity where it failed);
+#  6. issue 14's study path for both rolling arms (path_body, path_sphere: several calls each) and its levers at the
 #     optimum (lev_*: 4 seeds each);
-#  8. issue 15's campaign (study: several sessions) and issue 16's Bayesian calibration (bayes);
-#  9. what ran on an H200 but issue 13 wants on an H100: the baseline lines (g1base, g16base), the host's checks
-#     (chk16, chk16prev), the other profiles (ncu16, ncu1, ncu1prev) and the skin50 lines (this tree at the skin
-#     of 0.5 smallest radii it had before 0.25 became the default, as the baseline tree runs).
+#  7. issue 15's campaign (study: several sessions) and issue 16's Bayesian calibration (bayes);
+#  8. the bench lines again (measured on an H200 and an H100 on 2026-12-22: docs/performance.md): this tree at both
+#     register caps, the previous tree (.prev: the contact kernel before its row read ahead), the contact blocks of
+#     64 and 128 and the body blocks of 128 and 256, one world and sixteen; the scaling over 1-64 worlds (scale;
+#     scale256 at body blocks of 256 by name only: that block is slower);
+#  9. the baseline lines (g1base, g16base), the host's checks (chk16, chk16prev), the other profiles (ncu16, ncu1,
+#     ncu1prev, ncu1r128, ncu1bb256) and the skin50 lines (this tree at the skin of 0.5 smallest radii it had before
+#     0.25 became the default, as the baseline tree runs).
 # The benches lay their bed once (g1lay, g16lay) and time a fresh copy of it for each line: this tree (g1off,
 # g16off), the tree before the latest kernel change (g1prev, g16prev, where one came in .prev) and the baseline
 # tree (g1base, g16base, where one came in .base), with the grid every segment (on demand it fails on CUDA).
@@ -291,7 +290,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests g1lay g1off g1prev g1r64 g1cb64 g1r128 g1bb256 g1cb64bb256 g1r128cb64 g1bb128 g1cb128 g16lay g16off g16prev g16cb64 g16r64 g16r128 g16bb256 g16bb128 bid_tiny bid_quick fill4 fill4one one_s0prev scale scale256 bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1base g16base chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev ncu1r128 ncusrc1 ncu1bb256 g1skin50 g16skin50}
+ORDER=${*:-gputests g1lay ncusrc1 bid_tiny bid_quick fill4 fill4one one_s0prev bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1off g1r64 g1prev g1cb64 g1r128 g1bb256 g1cb64bb256 g1r128cb64 g1bb128 g1cb128 g16lay g16off g16r64 g16prev g16cb64 g16r128 g16bb256 g16bb128 scale g1base g16base chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev ncu1r128 ncu1bb256 g1skin50 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

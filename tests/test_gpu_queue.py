@@ -47,7 +47,7 @@ exit 0
 
 TASKS = ["gputests", "g1lay", "g1off", "g1prev", "g1r64", "g1cb64", "g1r128", "g1bb256", "g1cb64bb256", "g1r128cb64", "g1bb128",
          "g1cb128", "g16lay", "g16off", "g16prev", "g16cb64", "g16r64", "g16r128", "g16bb256", "g16bb128", "bid_tiny", "bid_quick", "fill4", "fill4one",
-         "one_s0prev", "scale", "scale256", "bid_paper", "path_body", "path_sphere",
+         "one_s0prev", "scale", "bid_paper", "path_body", "path_sphere",
          "lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor", "study", "bayes", "g1base",
          "g16base", "chk16", "chk16prev", "ncu16", "ncu16prev", "ncu1", "ncu1prev", "ncu1r128", "ncusrc1", "ncu1bb256", "g1skin50",
          "g16skin50"]  # one_s0: by name
@@ -104,9 +104,9 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert done == sorted(TASKS)
     benches = [c for c in calls if "bench.py" in c]
     assert len(benches) == 23 and all("--device cuda" in c for c in benches)
-    scaling = [c for c in calls if "scaling.py" in c]  # issue 13's 1-64 worlds, the default block and 256
-    assert len(scaling) == 2 and all("--worlds 1,2,4,8,16,32,64" in c and "--json" in c for c in scaling)
-    assert "--body-block" not in scaling[0] and "--body-block 256" in scaling[1]
+    scaling = [c for c in calls if "scaling.py" in c]  # issue 13's 1-64 worlds at the default block (256: by name)
+    assert len(scaling) == 1 and all("--worlds 1,2,4,8,16,32,64" in c and "--json" in c for c in scaling)
+    assert "--body-block" not in scaling[0]
 
     def tree(c):  # which tree's bench.py ran, and which package was first on its path
         script, path = c.split()[0], c.split("PYTHONPATH=")[1].split("]")[0]
@@ -116,8 +116,8 @@ def test_the_queue_runs_every_task_once_in_order(queue):
                 return name
         return "this"
 
-    (lay1, off1, prev1, r64_1, cb64_1, r128_1, bb1, cb64bb1, r128cb64_1, bb128_1, cb128_1, lay16, off16, prev16, cb64_16,
-     r64_16, r128_16, bb16, bb128_16, base1, base16, skin1, skin16) = benches
+    (lay1, off1, r64_1, prev1, cb64_1, r128_1, bb1, cb64bb1, r128cb64_1, bb128_1, cb128_1, lay16, off16, r64_16, prev16,
+     cb64_16, r128_16, bb16, bb128_16, base1, base16, skin1, skin16) = benches
     # each bed is laid once, by the baseline tree (whose checkpoint format every tree reads) ...
     assert [tree(c) for c in (lay1, lay16)] == ["base", "base"] and "--steps 10 " in lay1
     assert "/home/bed1.npz " in lay1 and "--worlds 16" in lay16 and "/home/bed16.npz " in lay16
@@ -151,7 +151,8 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert all("--seed 0 --device cuda --out " in c and "--batch 4 --segment-steps 17 --skin 0.5 --body-block 256" in c
                for c in bids[:2])
     assert "--batch 2 --segment-steps 0 --body-block 256" in bids[2] and "--skin" not in bids[2]
-    assert calls.index(bids[2]) > calls.index(next(c for c in calls if "--body-block 256" in c and "--worlds 16" in c))
+    # the measured benches come after the pieces not yet run (identity, paths, levers, campaigns)
+    assert calls.index(bids[2]) < calls.index(off1) and calls.index(lay1) < calls.index(bids[0])
     assert calls.index(bids[1]) < calls.index(next(c for c in calls if _task(c) == "one_s0prev"))
     fills = [c for c in calls if "--fill 0.12" in c]
     assert len(fills) == 2 and all(c.split()[0].startswith(str(ROOT)) and "--worlds 4" in c for c in fills)
@@ -209,6 +210,25 @@ def test_the_profiles_wait_for_ncu_and_name_their_tree(queue, tmp_path):
     (tmp_path / "home" / "done" / "ncu1").unlink()
     _, calls, done = queue(600, "ncu1", "ncu1bb256")  # the wider block's profile passes its block to the bench
     assert len(calls) == 2 and "--body-block" not in calls[0] and "--grid-on-demand off --body-block 256" in calls[1]
+
+
+def test_the_source_profile_samples_both_kernels_and_brings_back_its_pages(queue, tmp_path):
+    _, calls, done = queue(600, "g1lay", "ncusrc1")  # no ncu here: marked done, nothing run
+    assert done == ["g1lay", "ncusrc1"] and len(calls) == 1
+    ncu = tmp_path / "bin" / "ncu"  # a stand-in: writes the report named by -o, prints a page for -i
+    ncu.write_text('#!/usr/bin/env bash\nif [ "$1" = -i ]; then echo "page of $2: $*"; exit 0; fi\nout=\n'
+                   'while [ "$1" != python ]; do [ "$1" = -o ] && out=$2; shift; done; shift\n'
+                   '[ -n "$out" ] && touch "$out.ncu-rep"\nexec python "$@"\n')
+    ncu.chmod(0o700)
+    (tmp_path / "home" / "done" / "ncusrc1").unlink()
+    out, calls, done = queue(600, "ncusrc1")
+    assert len(calls) == 1 and "--worlds 1 " in calls[0] and "/home/run_bed1.npz" in calls[0]
+    assert "--grid-on-demand off" in calls[0] and "--kernel-registers" not in calls[0]  # the default: the wide kernels
+    sass, details = (out / "ncusrc1_sass.csv").read_text(), (out / "ncusrc1.csv").read_text()
+    assert "--page source --csv --print-source sass" in sass and "ncusrc1.ncu-rep" in sass
+    assert "--page details --csv" in details
+    log = (out / "times.txt").read_text()
+    assert "ncusrc1 rc=0" in log and "ncusrc1_page rc=0" in log and "ncusrc1_details rc=0" in log
 
 
 def test_the_checks_run_this_tree_s_script_on_each_package(queue):
@@ -296,9 +316,10 @@ def test_failing_gpu_tests_stop_the_queue_before_any_run(queue):
 
 def test_a_piece_starts_only_with_time_for_it(queue):
     out, calls, done = queue(200)
-    # the tests, the benches (each within its limit of 60-150 s) and the tiny identity check fit, the quick one
-    # (300 s) does not, and the queue stops there
-    assert "gputests" in done and "g16bb128" in done and "bid_tiny" in done and "bid_quick" not in done
+    # the tests, the bed, the source profile (no ncu here: marked done) and the tiny identity check fit, the quick
+    # one (300 s) does not, and the queue stops there, before the benches
+    assert {"gputests", "g1lay", "ncusrc1", "bid_tiny"} <= set(done) and "bid_quick" not in done
+    assert "g1off" not in done and "g16lay" not in done
     assert not any(t.startswith(("fill", "scale", "one_", "path_", "lev_")) for t in done)
     assert not any("noise_budget" in c or "--preset quick" in c for c in calls)
     assert "stopped with" in (out / "times.txt").read_text()
