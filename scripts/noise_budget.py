@@ -41,6 +41,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import math
 import sys
 
 from pathlib import Path
@@ -60,6 +61,23 @@ from warpdem.study import STUDY_OPTIMUM, STUDY_SPACE
 #: the parameter points --point names: the study's middle (every coefficient at the middle of its range)
 #: and its claimed optimum
 POINTS = {"middle": {}, "optimum": dict(STUDY_OPTIMUM)}
+
+
+def settle_line(runs) -> str:
+    """How still the piles were when measured: the kinetic energy per stem (J) and the angle's drift over the last
+    part of the settle (deg), mean and extremes over the runs (nan where a run measured neither)."""
+    energy = np.array([r.energy_per_stem for r in runs], dtype=float)
+    drift = np.array([r.drift for r in runs], dtype=float)
+    window = np.array([r.drift_time for r in runs], dtype=float)
+    if not np.isfinite(energy).any():
+        return "at measurement: no kinetic energy recorded"
+    text = (f"at measurement: kinetic energy per stem {np.nanmean(energy):.3g} J on average "
+            f"(at most {np.nanmax(energy):.3g} J)")
+    if np.isfinite(drift).any():
+        sd = np.nanstd(drift, ddof=1) if np.isfinite(drift).sum() > 1 else math.nan
+        text += (f"; the angle drifted {np.nanmean(drift):+.2f} +- {sd:.2f} deg (mean +- SD) over the last "
+                 f"{np.nanmin(window):.2g}-{np.nanmax(window):.2g} s of the settle")
+    return text
 
 
 def main(argv=None) -> int:
@@ -156,6 +174,7 @@ def main(argv=None) -> int:
         print(f"angle {summary.line()}")
         print(f"variance between seeds {summary.var_between_seeds:.3g} deg^2, between sectors of a pile "
               f"{summary.var_between_sectors:.3g} deg^2 (seeds' share {summary.seed_share:.0%})")
+        print(settle_line(runs))
         records[name] = {"params": points[name], "summary": summary.to_dict(),
                          "runs": [json.loads(r.to_json()) for r in runs]}
     difference = None

@@ -410,6 +410,10 @@ def test_noise_budget_tiny(script, tmp_path, capsys):
     assert d["params"]["stem_stem_static_friction"] == 0.5 and d["params"]["stem_poisson"] == 0.35
     assert d["summary"]["mean"] == pytest.approx(np.mean(angles)) and d["summary"]["sd"] == pytest.approx(np.std(angles, ddof=1))
     assert f"replicate SD {np.std(angles, ddof=1):.2f} deg" in text
+    energies = [r["energy_per_stem"] for r in d["runs"]]  # how still the piles were: printed from the runs
+    assert all(e > 0 for e in energies)
+    assert (f"at measurement: kinetic energy per stem {np.mean(energies):.3g} J on average "
+            f"(at most {max(energies):.3g} J)") in text
     import dataclasses
 
     from warpdem.scenarios import cylinder_lift

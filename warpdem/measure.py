@@ -2,8 +2,8 @@
 
 :func:`repose_angle` measures by one of three methods (``method=``), :func:`repose_angles` by all:
 
-- ``"flank"`` (the default, and the only method of earlier versions): a line fitted to each of
-  ``sectors`` azimuthal sectors' radial profile of the free surface; below.
+- ``"flank"`` (the only method of earlier versions, and the demonstration presets' measurement): a line
+  fitted to each of ``sectors`` azimuthal sectors' radial profile of the free surface; below.
 - ``"silhouette"``: the outline of the pile as a camera at ``views`` azimuths sees it, a line fitted
   to both flanks of each view, as on a laboratory's side photograph
   (:mod:`warpdem.measure_silhouette`).

@@ -268,7 +268,8 @@ PRESETS = {
     ),
 }
 
-#: each preset's measured repeatability (cone fit) and distance from the paper preset, from the tables of
+#: each preset's measured repeatability (by its own method, ``Preset.measure_method``) and distance from the paper
+#: preset, from the tables of
 #: docs/precision.md (what ``warpdem pile`` prints); not part of what determines a run
 REPEATABILITY = {
     "paper": ("replicate SD 3.7 deg at the study's optimum and 2.2 deg at its middle by the cone fit (8 seeds "
