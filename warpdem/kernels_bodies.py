@@ -42,7 +42,7 @@ SUM_LANES = 64
 CUDA_REGISTERS = 64
 #: registers a thread of the two heavy kernels' wide variants, the default of ``Simulation(kernel_registers=...)``:
 #: sm_90 then spills nothing (128 and 115 registers, no stack). Measured on an H100 (docs/performance.md,
-#: 2026-12-22) it is faster at every batch from 1 to 64 paper worlds (one world 10 %, sixteen 8 %); on an H200 one
+#: 2026-12-22) it is faster at every batch from 1 to 64 paper worlds (one world 9 %, sixteen 8 %); on an H200 one
 #: world 9 % faster, sixteen 2 % slower
 WIDE_REGISTERS = 128
 #: the register caps ``Simulation(kernel_registers=...)`` accepts
@@ -446,7 +446,7 @@ def integrate_bodies(
 
 #: :func:`integrate_bodies` with at most :data:`WIDE_REGISTERS` registers a thread on CUDA
 #: (``Simulation(kernel_registers=128)``, the default): the same source and module options, so the same arithmetic. A module of
-#: its own, built only when it is launched (the CPU never launches it: the cap means nothing there).
+#: its own; a graph capture loads every module, so each device builds it once, but the CPU never launches it.
 integrate_bodies_wide = wp.kernel(integrate_bodies.func, name="integrate_bodies_wide", cuda_max_registers=WIDE_REGISTERS,
                                   grid_stride=False, module="unique",
                                   module_options={"enable_backward": False, "fuse_fp": False})

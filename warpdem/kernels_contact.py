@@ -244,7 +244,8 @@ def sphere_contacts(
 
 #: :func:`sphere_contacts` with at most :data:`~warpdem.kernels_bodies.WIDE_REGISTERS` registers a thread on CUDA
 #: (``Simulation(kernel_registers=128)``, the default; sm_90 then spills nothing): the same source and module options, so the
-#: same arithmetic. A module of its own, built only when it is launched (the CPU never launches it).
+#: same arithmetic. A module of its own; a graph capture loads every module, so each device builds it once, but
+#: the CPU never launches it.
 sphere_contacts_wide = wp.kernel(sphere_contacts.func, name="sphere_contacts_wide", cuda_max_registers=WIDE_REGISTERS,
                                  grid_stride=False, module="unique", module_options={"enable_backward": False})
 
