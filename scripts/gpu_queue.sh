@@ -9,6 +9,8 @@
 # The default order (rewritten 2026-12-22, thirteenth session, after the levers' lines ran), ORDER below:
 #  1. the GPU tests (gputests);
 #  2. where one world's two heavy kernels wait, by SASS line (g1lay, ncusrc1);
+#  2a. issue 12's last cheap-scale levers at the optimum (cs_coarse: the quick preset's coarse stem; cs_stems250: half
+#     the stems; 8 seeds each, a few minutes);
 #  3. the batch-identity checks (bid_tiny, bid_quick: seed 0 alone, in a batch of 4, with other segments, skin and
 #     blocks of 256 threads a body);
 #  4. the factories of a fill drawing poses ahead and one batch at a time (fill4, fill4one), and one paper world on
@@ -287,10 +289,15 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     lev_thin) nb lev_thin optimum 0 4 tube_thickness=1e-9 ;;
     lev_settle6) nb lev_settle6 optimum 0 4 settle_until=6 ;;
     lev_floor) nb lev_floor optimum 0 4 floor_radius=0.1 ;;
+    # issue 12's other levers for a cheap scale at the paper geometry, at the optimum, 8 seeds each: a coarser
+    # template (the quick preset's stem: 2 mm spheres, 66 a stem instead of 308, at twice the time step: about a
+    # ninth of the sphere-steps) and half the stems (250)
+    cs_coarse) nb cs_coarse optimum 0 8 stem_wall_thickness=2e-3 ;;
+    cs_stems250) nb cs_stems250 optimum 0 8 stems=250 ;;
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests g1lay ncusrc1 bid_tiny bid_quick fill4 fill4one one_s0prev bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1off g1r64 g1prev g1cb64 g1r128 g1bb256 g1cb64bb256 g1r128cb64 g1bb128 g1cb128 g16lay g16off g16r64 g16prev g16cb64 g16r128 g16bb256 g16bb128 scale g1base g16base chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev ncu1r128 ncu1bb256 g1skin50 g16skin50}
+ORDER=${*:-gputests g1lay ncusrc1 cs_coarse cs_stems250 bid_tiny bid_quick fill4 fill4one one_s0prev bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1off g1r64 g1prev g1cb64 g1r128 g1bb256 g1cb64bb256 g1r128cb64 g1bb128 g1cb128 g16lay g16off g16r64 g16prev g16cb64 g16r128 g16bb256 g16bb128 scale g1base g16base chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev ncu1r128 ncu1bb256 g1skin50 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"
