@@ -203,6 +203,14 @@ def next_flag(flags: wp.array(dtype=wp.int32), s: wp.int32, end: wp.int32):
 
 
 @wp.func
+def next_local(sphere_local: wp.array(dtype=wp.vec3d), s: wp.int32, end: wp.int32):
+    """``sphere_local[s]`` (m), or a zero past ``end`` (a strided loop's next element, read ahead)."""
+    if s < end:
+        return sphere_local[s]
+    return wp.vec3d()
+
+
+@wp.func
 def sphere_sums(sphere_force: wp.array(dtype=wp.vec3f), sphere_torque: wp.array(dtype=wp.vec3f),
                 sphere_rolling: wp.array(dtype=wp.float32), s: wp.int32):
     """Sphere ``s``'s force (N), torque (N m) and rolling moment (N m) as one float64 7-vector."""
@@ -210,6 +218,20 @@ def sphere_sums(sphere_force: wp.array(dtype=wp.vec3f), sphere_torque: wp.array(
     t = sphere_torque[s]
     return vec7d(wp.float64(f[0]), wp.float64(f[1]), wp.float64(f[2]), wp.float64(t[0]), wp.float64(t[1]),
                  wp.float64(t[2]), wp.float64(sphere_rolling[s]))
+
+
+@wp.func
+def strided_sums(sphere_force: wp.array(dtype=wp.vec3f), sphere_torque: wp.array(dtype=wp.vec3f),
+                 sphere_rolling: wp.array(dtype=wp.float32), s: wp.int32, end: wp.int32):
+    """:func:`sphere_sums` of sphere ``s``, or zeros past ``end`` (a strided loop's element that may lie past the
+    body's spheres). Past the end it loads the body's last sphere and scales it by 0 (a select would let the
+    compiler put the load behind a branch, where each stride's load waits for the one before); the product is
+    +-0.0, and adding either to a sum changes no bit of it. A sphere's sums are finite while the run goes on
+    (a body's non-finite sums stop the run in this launch, and the scaled sphere is the body's own)."""
+    inside = wp.float64(0.0)
+    if s < end:
+        inside = wp.float64(1.0)
+    return sphere_sums(sphere_force, sphere_torque, sphere_rolling, wp.min(s, end - 1)) * inside
 
 
 @wp.func
@@ -308,8 +330,8 @@ def integrate_bodies(
     the walls. The other spheres are placed again at the next segment's start: until then nothing reads
     them (the contact kernel reads active spheres, whose listed partners are active too, and the host places
     every sphere before it reads any), and the rebuild test measures them where their body may have moved
-    ``soon``. The body's force sums read only its active spheres: the others hold zeros (adding a zero to a
-    sum changes no bit). A sphere or wall beyond ``late`` sets
+    ``soon``. The body's force sums read every sphere, five strides at a time: the inactive ones hold zeros (adding
+    +0.0 to a sum that starts at +0.0 changes no bit). A sphere or wall beyond ``late`` sets
     ``stale``, and the next step's contacts then stop with STALE_NEIGHBORS (raised here, the status
     would keep other blocks of this step from committing their bodies). The wall test reads the walls'
     poses at this step from their motion (:func:`kernels_walls.wall_origin_at`), since block 0 is moving
@@ -342,17 +364,26 @@ def integrate_bodies(
     first_sphere = body_sphere_start[b]
     end = body_sphere_start[b + 1]
     if wp.block_dim() <= SUM_LANES:  # the same for the whole block
-        # each loop reads the next sphere's flag before this sphere's data, so the two loads are in flight
-        # together (a load behind the flag's branch would wait for the flag: one more memory latency a stride)
+        # lane j adds spheres j, j + block_dim, ... in turn, five strides at a time (a paper stem's 308 spheres are
+        # five strides of 64), whose loads are in flight together: one memory latency for five spheres, not one a
+        # sphere. Every sphere is read: one that is off holds zeros until the next build
+        # (kernels_neighbors.list_active writes them), as does a stride past the body's end (strided_sums), and
+        # adding +0.0 changes no bit of a sum that starts at +0.0 (a round-to-nearest sum from +0.0 is never
+        # -0.0), so this is the sum over the active spheres alone, to the bit
+        stride = wp.block_dim()
         s = first_sphere + lane
-        on = next_flag(sphere_on, s, end)
         while s < end:
-            following = s + wp.block_dim()
-            on_following = next_flag(sphere_on, following, end)
-            if on != 0:  # the others' forces are zeros until the next build: adding them changes no bit
-                part += sphere_sums(sphere_force, sphere_torque, sphere_rolling, s)
-            s = following
-            on = on_following
+            a = strided_sums(sphere_force, sphere_torque, sphere_rolling, s, end)
+            c = strided_sums(sphere_force, sphere_torque, sphere_rolling, s + stride, end)
+            d = strided_sums(sphere_force, sphere_torque, sphere_rolling, s + 2 * stride, end)
+            e = strided_sums(sphere_force, sphere_torque, sphere_rolling, s + 3 * stride, end)
+            f = strided_sums(sphere_force, sphere_torque, sphere_rolling, s + 4 * stride, end)
+            part += a
+            part += c
+            part += d
+            part += e
+            part += f
+            s += 5 * stride
     else:
         # a wider block loads a round of block_dim spheres at once, and lane j < SUM_LANES adds the round's
         # spheres j, j + SUM_LANES, ... in turn: the order of a block of SUM_LANES, so the same bits
@@ -426,22 +457,28 @@ def integrate_bodies(
     v = body_v[b]
     w = body_w[b]
     bound = body_moved[b]
+    x_ref = body_x_ref[b]  # read once: a load after the loop's stores could not be moved above them
+    q_ref = body_q_ref[b]
+    # each loop reads the next sphere's flag and local position before this sphere's stores (which the loads
+    # could not pass: the compiler cannot tell the arrays apart), so they are in flight during its arithmetic
     s = first_sphere + lane
     on = next_flag(sphere_on, s, end)
+    local = next_local(sphere_local, s, end)
     while s < end:
         following = s + wp.block_dim()
         on_following = next_flag(sphere_on, following, end)
+        local_following = next_local(sphere_local, following, end)
         if on != 0 or bound > soon:  # else nothing reads it before the segment's end, and it has not moved far
-            local = sphere_local[s]
             xs, vs = place_sphere(x, q, v, w, local)
             if on != 0:
                 sphere_x[s] = xs
                 sphere_v[s] = vs
             if bound > soon:
-                if past_skin(moved_since_build(xs, body_x_ref[b], body_q_ref[b], local), soon, late, rebuild):
+                if past_skin(moved_since_build(xs, x_ref, q_ref, local), soon, late, rebuild):
                     stale[0] = 1
         s = following
         on = on_following
+        local = local_following
 
 
 #: :func:`integrate_bodies` with at most :data:`WIDE_REGISTERS` registers a thread on CUDA
