@@ -275,8 +275,10 @@ REPEATABILITY = {
     "paper": ("replicate SD 3.7 deg at the study's optimum and 2.2 deg at its middle by the cone fit (8 seeds "
               "each, H200, 2026-12-20): 36.4 deg at the optimum (95 % CI 33.3-39.5), 45.5 at the middle "
               "(43.6-47.4)"),
-    "quick": ("replicate SD 6.8 deg at the study's middle and 8.4 deg at its optimum by the flank fit (16 seeds "
-              "each); 13 deg below the paper preset at the middle and 9 deg at the optimum by the same fit"),
-    "tiny": ("replicate SD 6.7 deg at the study's middle and 5.6 deg at its optimum by the flank fit (16 seeds "
-             "each); 21 deg below the paper preset at the middle and 19 deg at the optimum by the same fit"),
+    "quick": ("replicate SD 6.5 deg at the study's middle and 5.0 deg at its optimum by the flank fit (16 seeds "
+              "each, the preset's fixed time step): 26.0 and 21.5 deg, 17.4 deg below the paper preset at the middle and 13.5 "
+              "deg at the optimum by the same fit"),
+    "tiny": ("replicate SD 6.3 deg at the study's middle and 5.5 deg at its optimum by the flank fit (16 seeds "
+             "each, the preset's fixed time step): 20.8 and 20.2 deg, 22.6 deg below the paper preset at the middle and 14.7 "
+             "deg at the optimum by the same fit"),
 }
