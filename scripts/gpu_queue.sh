@@ -198,7 +198,7 @@ fill() { # fill NAME [args...]: the factories of 4 paper worlds' fill to 0.12 s 
 gputests() {
   [ -e $D/gputests ] && return 0; [ $(left) -lt 190 ] && return 1
   WARPDEM_TEST_DEVICE=cuda timed gputests 180 python -m pytest -q -x tests/test_normal_contact.py tests/test_friction.py \
-    tests/test_bodies_and_batches.py tests/test_wall_prefilter.py tests/test_active_spheres.py tests/test_checkpoint.py tests/test_factory.py \
+    tests/test_bodies_and_batches.py tests/test_wall_prefilter.py tests/test_active_spheres.py tests/test_checkpoint.py tests/test_factory.py tests/test_retire.py \
     || { failed gputests; return 1; }
   touch $D/gputests; }
 gpuquick() { # the step's own tests only (fused placement, failures), for a short lease

@@ -223,7 +223,18 @@ def test_a_worlds_pile_does_not_depend_on_the_parameter_sets_batched_with_it():
     """The step is the preset's (the stiffest stem the study's ranges allow), not the batch's smallest."""
     stiff = {"stem_shear_modulus": 9e7, "stem_poisson": 0.5}
     alone = wd.scenarios.cylinder_lift(preset="tiny", seed=3, device=DEVICE, progress=False)
-    batch = wd.scenarios.cylinder_lift_batch([stiff, {}], preset="tiny", seeds=[7, 3], device=DEVICE, progress=False)
+    seen = []  # (phases, bodies that exist in each world) after every check
+
+    def watch(sim, phases):
+        exists, starts = sim.state_arrays.body_active.numpy(), sim.model.world_body_start
+        seen.append((tuple(phases), [int(exists[starts[w]:starts[w + 1]].sum()) for w in range(2)]))
+
+    batch = wd.scenarios.cylinder_lift_batch([stiff, {}], preset="tiny", seeds=[7, 3], device=DEVICE, progress=False,
+                                             observer=watch)
+    # the stiff world is measured first and retired: the batch steps on with world 1's 40 stems alone
+    assert batch[0].simulated_time < batch[1].simulated_time
+    after = [bodies for phases, bodies in seen if phases[0] == "done"]
+    assert after and all(b[0] == 0 for b in after) and after[0][1] == 40
     if DEVICE == "cpu":
         assert batch[1].angle == alone.angle and batch[1].phases == alone.phases
     else:

@@ -93,7 +93,7 @@ def sum_lanes(device, block: int) -> int:
 class vec7d(wp.types.vector(length=7, dtype=wp.float64)):
     """A body's force (3), torque (3) and rolling moment (1) sums, float64."""
 
-__all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "SUM_LANES", "activate_bodies", "checked_body_block", "checked_kernel_registers", "sum_lanes", "integrate_bodies", "integrate_bodies_wide", "launch_activate_bodies", "launch_integrate_bodies",
+__all__ = ["ALL_WALLS", "BODY_BLOCK", "BODY_BLOCK_RANGE", "MASKED_WALLS", "SUM_LANES", "activate_bodies", "checked_body_block", "checked_kernel_registers", "sum_lanes", "integrate_bodies", "integrate_bodies_wide", "launch_activate_bodies", "launch_integrate_bodies", "launch_retire_bodies", "retire_bodies",
            "launch_sphere_tops", "launch_spheres_from_bodies", "moved_bound", "moved_since_build", "place_sphere", "sphere_tops",
            "spheres_from_bodies"]
 
@@ -537,6 +537,39 @@ def activate_bodies(
     body_active[b] = 1
     for s in range(body_sphere_start[b], body_sphere_start[b + 1]):
         sphere_group[s] = body_world[b]
+
+
+@wp.kernel
+def retire_bodies(
+    first: wp.int32,
+    parking_group: wp.int32,
+    body_sphere_start: wp.array(dtype=wp.int32),
+    body_active: wp.array(dtype=wp.int32),
+    body_v: wp.array(dtype=wp.vec3d),
+    body_w: wp.array(dtype=wp.vec3d),
+    sphere_group: wp.array(dtype=wp.int32),
+):
+    """Take bodies ``first``, ``first`` + 1, ... out of the run, one a thread: inactive and at rest where they
+    are (as a factory's bodies wait before they exist: no kinetic energy), their spheres in the parking group
+    that no world's broadphase queries."""
+    b = first + wp.tid()
+    body_active[b] = 0
+    body_v[b] = wp.vec3d(0.0, 0.0, 0.0)
+    body_w[b] = wp.vec3d(0.0, 0.0, 0.0)
+    for s in range(body_sphere_start[b], body_sphere_start[b + 1]):
+        sphere_group[s] = parking_group
+
+
+def launch_retire_bodies(model: Model, state: State, first: int, count: int) -> None:
+    """Retire bodies ``first`` .. ``first + count - 1`` (:func:`retire_bodies`); the neighbour list leaves their
+    spheres out from its next build, which this asks for (a world's results do not depend on when the list is
+    built)."""
+    if count <= 0:
+        return
+    wp.launch(retire_bodies, dim=count, device=model.device, inputs=[
+        wp.int32(first), wp.int32(model.parking_group), model.body_sphere_start,
+    ], outputs=[state.body_active, state.body_v, state.body_w, state.sphere_group])
+    state.neighbors.rebuild.fill_(1)
 
 
 def launch_spheres_from_bodies(model: Model, state: State, dt: float, soon: float, late: float,

@@ -143,6 +143,8 @@ def list_active(
     sphere_x: wp.array(dtype=wp.vec3d),
     sphere_radius: wp.array(dtype=wp.float32),
     sphere_world: wp.array(dtype=wp.int32),
+    sphere_body: wp.array(dtype=wp.int32),
+    body_active: wp.array(dtype=wp.int32),
     world_wall_start: wp.array(dtype=wp.int32),
     wall_shape: wp.array(dtype=WallShape),
     wall_origin: wp.array(dtype=wp.vec3d),
@@ -162,7 +164,8 @@ def list_active(
     atomic per block reserves (blocks of one thread on the CPU, where blocks run in turn: the whole row is
     then in sphere order).
 
-    A sphere is active if its row lists a neighbour or if it lies within ``skin`` (m) of a wall of its
+    A sphere is active if its body exists (``body_active``: a retired world's piles lie on their floors, not
+    parked far away) and its row lists a neighbour or it lies within ``skin`` (m) of a wall of its
     world: r + skin - gap > 0, the contact kernel's test r - gap > 0 for touching with the skin added
     (with skin 0 the same test). Until the next build no sphere moves 0.45 skin and no wall 0.45 skin
     from where the build saw them (a farther one stops the step, which the host redoes after a rebuild),
@@ -182,7 +185,9 @@ def list_active(
         world = sphere_world[t]
         first = world_wall_start[world]
         end = world_wall_start[world + 1]
-        if count[new, t] > 0:
+        if body_active[sphere_body[t]] == 0:
+            on = 0
+        elif count[new, t] > 0:
             on = 1
         else:
             x = sphere_x[t]
@@ -254,7 +259,7 @@ def launch_rebuild(model: Model, state: State, grid: wp.HashGrid, cell_size: flo
     wp.launch_tiled(list_active, dim=[-(-max(m.num_spheres, m.num_walls) // block)], block_dim=block,
                     device=m.device, inputs=[
         s.status, nl.current, nl.rebuild, float(skin), nl.count, s.sphere_x, m.sphere_radius, m.sphere_world,
-        m.world_wall_start, m.wall_shape, s.wall_origin,
+        m.sphere_body, s.body_active, m.world_wall_start, m.wall_shape, s.wall_origin,
     ], outputs=[nl.active, nl.active_count, nl.sphere_on, s.wall_origin_ref, nl.wall_spring, s.sphere_force,
                 s.sphere_torque,
                 s.sphere_rolling])

@@ -22,7 +22,7 @@ import warp as wp
 from ._checks import boolean, integer, real_in, sequence, time_or_never, warp_device
 from .energy import EnergyBudget
 from .errors import ContactCapacityError, SimulationError
-from .kernels_bodies import ALL_WALLS, BODY_BLOCK, WIDE_REGISTERS, checked_body_block, checked_kernel_registers, launch_integrate_bodies, launch_sphere_tops, launch_spheres_from_bodies
+from .kernels_bodies import ALL_WALLS, BODY_BLOCK, WIDE_REGISTERS, checked_body_block, checked_kernel_registers, launch_integrate_bodies, launch_retire_bodies, launch_sphere_tops, launch_spheres_from_bodies
 from .kernels_contact import CONTACT_BLOCK, checked_contact_block, launch_sphere_contacts
 from .kernels_neighbors import launch_rebuild
 from .kernels_status import (CONTACT_OVERFLOW, DEEP_OVERLAP, NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS,
@@ -249,6 +249,26 @@ class Simulation:
                         chunk = max(1, min(chunk, int(math.ceil((event - self.time) / self.dt - 1e-9))))
                 self._run_steps(chunk)
             self._settle(chunk)
+
+    def retire_world(self, world: int) -> None:
+        """Take world ``world``'s bodies out of the run, so that a batch whose other worlds run on no longer
+        pays for it: from the next step no kernel integrates its bodies or computes their contacts, and the
+        neighbour list leaves their spheres out from its next build (asked for here). The other worlds' results
+        do not change: a world's results never depend on its batch or on when the list is built. The bodies
+        stay where they were, at rest, but no longer exist: :meth:`state` of the world holds none of them (copy
+        it first), its kinetic energy is 0 and the energy check counts none. A retired world stays retired (a checkpoint keeps it so).
+        ValueError for a world index outside [0, num_worlds - 1], or while one of the world's factories has
+        bodies left to place (retire it when they are placed)."""
+        world = self._world(world)
+        left = sum(r.report.count - r.report.placed for r in self.spawner.runs if r.world == world)
+        if left:
+            raise ValueError(f"world {world}: its factories have {left} bodies left to place; retire it once they "
+                             f"are placed")
+        m = self.model
+        first, end = int(m.world_body_start[world]), int(m.world_body_start[world + 1])
+        with wp.ScopedDevice(self.device):
+            launch_retire_bodies(m, self.state_arrays, first, end - first)
+        self.spawner.active[first:end] = False
 
     def state(self, world: int = 0) -> WorldState:
         """Numpy copy of world ``world``'s bodies and spheres."""

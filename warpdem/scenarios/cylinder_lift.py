@@ -322,8 +322,8 @@ def _seed_list(seeds, worlds: int) -> list[int]:
 
 def _on_check(sim: Simulation, worlds: list[WorldPhases], outcomes: WorldOutcomes, recorder) -> None:
     """One check of the batch: every running world's phases see what they need (:func:`_observe`) and
-    decide; the loop does what they say (moves the tube, measures the pile) and keeps the settling piles'
-    snapshots for the drift. Whole states come to the host, in one copy, only for those snapshots, the
+    decide; the loop does what they say (moves the tube, measures the pile and retires the measured world:
+    :meth:`~warpdem.Simulation.retire_world`) and keeps the settling piles' snapshots for the drift. Whole states come to the host, in one copy, only for those snapshots, the
     worlds that start their lift or are measured, and the recorder's frames; the lift needs one number
     a world (its pile top), reduced on the device."""
     t, energy = sim.time, sim.kinetic_energy()
@@ -348,6 +348,7 @@ def _on_check(sim: Simulation, worlds: list[WorldPhases], outcomes: WorldOutcome
             m = outcomes.measured(worlds[i], t, states[i], float(energy[i]), placed)
             if recorder is not None and i == recorder.world:
                 recorder.final(t, m)
+            sim.retire_world(i)  # its pile is kept: the batch steps on at the cost of the worlds still running
     if recording:
         recorder.check(sim, t, energy, states.get(recorder.world))
 
