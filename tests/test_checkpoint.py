@@ -180,6 +180,10 @@ def test_checkpoints_with_wrong_arrays_are_refused_before_use(tmp_path):
         "capacity": ({}, {"capacity": np.array(10**6)}, "capacity must be one integer"),
         "steps": ({"steps": 10**12}, {}, "steps .* is not a step count"),
         "runs": ({"runs": []}, {}, "factory runs"),
+        # a world said to be retired whose bodies still exist, and retired worlds that are no world indices
+        "retired_alive": ({"retired": [1]}, {}, "world 1 is retired but some of its bodies exist"),
+        "retired_beyond": ({"retired": [7]}, {}, "retired must be a list of distinct world indices"),
+        "retired_twice": ({"retired": [0, 0]}, {}, "retired must be a list of distinct world indices"),
     }
     for name, (meta, arrays, match) in cases.items():
         _refused(_rewrite(good, tmp_path / f"{name}.npz", meta, **arrays), match)

@@ -67,7 +67,8 @@ def save_checkpoint(sim, path, extra: dict | None = None, extra_arrays: dict | N
     meta = {"format": FORMAT_VERSION, "identity": sim.model.identity, "steps": d["steps"], "dt": d["dt"],
             "check_interval": sim.check_interval, "device_kind": _device_kind(sim),
             "body_block": sim.body_block, "sum_lanes": sum_lanes(sim.device, sim.body_block),
-            "runs": d["spawner"]["runs"], "extra": extra or {}, "checksum": _checksum(arrays)}
+            "runs": d["spawner"]["runs"], "retired": d["spawner"]["retired"], "extra": extra or {},
+            "checksum": _checksum(arrays)}
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp.npz")
@@ -213,6 +214,14 @@ def _validated(sim, path, meta: dict, arrays: dict) -> dict:
     active = arrays["spawner_active"]
     if active.shape != (m.num_bodies,) or active.dtype != np.bool_ or not np.array_equal(active, arrays["body_active"] == 1):
         raise bad("spawner_active does not match body_active")
+    retired = meta.get("retired", [])  # absent from checkpoints written before worlds could retire
+    if not isinstance(retired, list) or not all(isinstance(w, int) and not isinstance(w, bool) and 0 <= w < m.num_worlds
+                                                for w in retired) or len(set(retired)) != len(retired):
+        raise bad(f"retired must be a list of distinct world indices in [0, {m.num_worlds - 1}], got {retired!r}")
+    for w in retired:
+        b0, b1 = int(m.world_body_start[w]), int(m.world_body_start[w + 1])
+        if np.any(arrays["body_active"][b0:b1] != 0):
+            raise bad(f"world {w} is retired but some of its bodies exist")
     runs = meta.get("runs")
     if not isinstance(runs, list) or len(runs) != len(sim.spawner.runs):
         raise bad(f"it holds {len(runs) if isinstance(runs, list) else runs!r} factory runs, this run has "
@@ -224,7 +233,7 @@ def _validated(sim, path, meta: dict, arrays: dict) -> dict:
                   and all(isinstance(t, (int, float)) and math.isfinite(t) for t in times)
                   and (next_try is None or (isinstance(next_try, (int, float)) and math.isfinite(next_try)))
                   and isinstance(saved["failed_attempts"], int) and saved["failed_attempts"] >= 0
-                  and int(active[r.bodies].sum()) == placed)
+                  and int(active[r.bodies].sum()) == (0 if r.world in retired else placed))
             if ok:
                 np.random.default_rng().bit_generator.state = saved["rng"]  # a valid generator state
         except (KeyError, TypeError, ValueError) as e:
@@ -240,5 +249,5 @@ def _validated(sim, path, meta: dict, arrays: dict) -> dict:
                 raise bad(f"the energy record energy_{k} is missing or damaged")
             energy[k] = got
     state = {name: arrays[name] for name in (*RUN_ARRAYS, *_HISTORY, "wall_spring")}
-    return {"state": state, "spawner": {"active": active, "runs": runs}, "energy": energy, "steps": steps,
+    return {"state": state, "spawner": {"active": active, "runs": runs, "retired": retired}, "energy": energy, "steps": steps,
             "dt": meta["dt"]}

@@ -268,7 +268,7 @@ class Simulation:
         first, end = int(m.world_body_start[world]), int(m.world_body_start[world + 1])
         with wp.ScopedDevice(self.device):
             launch_retire_bodies(m, self.state_arrays, first, end - first)
-        self.spawner.active[first:end] = False
+        self.spawner.retire(world, first, end)
 
     def state(self, world: int = 0) -> WorldState:
         """Numpy copy of world ``world``'s bodies and spheres."""

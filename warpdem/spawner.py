@@ -48,6 +48,8 @@ class Spawner:
         for r in self.runs:
             r.next_try = r.factory.due_time(0)
         self.active = model.initial_active.astype(bool).copy()
+        #: worlds taken out of the run (:meth:`retire`): their bodies no longer exist, however many were placed
+        self.retired: set[int] = set()
         self._buffers = PlacementBuffers(model.device)
         # on the CPU the device test of a pose costs more than the call, so poses are drawn one batch at a time
         self.max_lookahead = MAX_LOOKAHEAD if wp.get_device(model.device).is_cuda else 1
@@ -67,16 +69,23 @@ class Spawner:
         runs = [{"placed": r.report.placed, "times": list(r.report.times), "failed_attempts": r.report.failed_attempts,
                  "behind_since": r.report.behind_since, "next_try": None if np.isinf(r.next_try) else r.next_try,
                  "rng": r.rng.bit_generator.state} for r in self.runs]
-        return {"active": self.active.copy(), "runs": runs}
+        return {"active": self.active.copy(), "runs": runs, "retired": sorted(self.retired)}
 
     def load_state_dict(self, d: dict) -> None:
-        """Restore what :meth:`state_dict` returned (of a spawner of the same model)."""
+        """Restore what :meth:`state_dict` returned (of a spawner of the same model; one saved before worlds
+        could retire has no ``retired``)."""
         self.active[:] = d["active"]
+        self.retired = set(d.get("retired", []))
         for r, saved in zip(self.runs, d["runs"]):
             r.report.placed, r.report.times = saved["placed"], list(saved["times"])
             r.report.failed_attempts, r.report.behind_since = saved["failed_attempts"], saved["behind_since"]
             r.next_try = saved["next_try"] if saved["next_try"] is not None else np.inf
             r.rng.bit_generator.state = saved["rng"]
+
+    def retire(self, world: int, first: int, end: int) -> None:
+        """World ``world`` (its bodies ``first`` .. ``end`` - 1) is out of the run: none of its bodies exists."""
+        self.active[first:end] = False
+        self.retired.add(int(world))
 
     def create(self, time: float, state, grid: wp.HashGrid, cell_size: float, retry: float):
         """Create the bodies due at ``time`` that fit, for the runs whose next try has come; a run that

@@ -42,6 +42,12 @@ def _simulation_entries() -> list[Entry]:
         kw[arg] = value
         return sim.set_wall_motion(**kw)
 
+    def retire_call(arg, value):
+        """retire_world on a fresh simulation of two worlds (no factories), so a retirement leaves the shared one
+        as it is."""
+        sim = wd.Simulation([fixtures().scene(), fixtures().scene()], device="cpu")
+        return sim.retire_world(**{arg: value})
+
     worlds = lambda: ints(0, 1)  # noqa: E731  (two worlds)
 
     def worlds_list_ok(v):
@@ -86,6 +92,7 @@ def _simulation_entries() -> list[Entry]:
         Entry("Simulation.wall_origins", method("wall_origins", {}), {"world": Arg(worlds, lambda v: int_ok(v, 0, 1))}),
         Entry("Simulation.factory_reports", method("factory_reports", {}),
               {"world": Arg(worlds, lambda v: int_ok(v, 0, 1))}),
+        Entry("Simulation.retire_world", retire_call, {"world": Arg(worlds, lambda v: int_ok(v, 0, 1))}),
         Entry("Simulation.set_wall_motion", wall_call, {
             "world": Arg(worlds, lambda v: int_ok(v, 0, 1)),
             "wall": Arg(lambda: ints(0, 0), lambda v: int_ok(v, 0, 0)),
