@@ -294,6 +294,9 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     # ninth of the sphere-steps) and half the stems (250)
     cs_coarse) nb cs_coarse optimum 0 8 stem_wall_thickness=2e-3 ;;
     cs_stems250) nb cs_stems250 optimum 0 8 stems=250 ;;
+    # the paper preset at half its time step, seeds 0-3 at the optimum (paired with opt_s0): does the step move the
+    # paper angle? (tiny and quick at half the step moved within their noise, docs/precision.md); by name only
+    ts_half) nb ts_half optimum 0 4 rayleigh_fraction=0.1 ;;
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
