@@ -256,9 +256,9 @@ class Simulation:
         neighbour list leaves their spheres out from its next build (asked for here). The other worlds' results
         do not change: a world's results never depend on its batch or on when the list is built. The bodies
         stay where they were, at rest, but no longer exist: :meth:`state` of the world holds none of them (copy
-        it first), its kinetic energy is 0 and the energy check counts none. A retired world stays retired (a checkpoint keeps it so).
-        ValueError for a world index outside [0, num_worlds - 1], or while one of the world's factories has
-        bodies left to place (retire it when they are placed)."""
+        it first), its kinetic energy is 0 and the energy check counts none. A retired world stays retired (a
+        checkpoint keeps it so). ValueError for a world index outside [0, num_worlds - 1], or while one of the
+        world's factories has bodies left to place (retire it when they are placed)."""
         world = self._world(world)
         left = sum(r.report.count - r.report.placed for r in self.spawner.runs if r.world == world)
         if left:
