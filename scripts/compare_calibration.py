@@ -2,7 +2,7 @@
 TPE sampler, the library alternative), on the same target and env, over several seeds.
 
     python scripts/compare_calibration.py [--stand-in | --preset tiny --device cpu] [--seeds 10]
-        [--methods doe,bayes,optuna] [--tolerance 0.1] [--batch 8] [--max-runs 96] [--replicates 1]
+        [--methods doe,bayes,optuna,grainlearning] [--tolerance 0.1] [--batch 8] [--max-runs 96] [--replicates 1]
         [--target 30.82] [--noise-sd 0.1] [--out compare_out]
 
 A method has *reached* the target when a run at the setting it recommends lies within
@@ -16,6 +16,12 @@ target; the count is the simulations spent until then:
 - ``optuna``: batches of ``--batch`` settings from Optuna's TPE sampler (``study.ask``) minimising
   |angle - target|; the runs until any run lay within the tolerance (optimistic: a lucky run
   counts). Needs ``pip install optuna``.
+- ``grainlearning``: GrainLearning's iterative Bayesian filter, ``--batch`` samples an iteration; the runs
+  until a new run at its most probable sample (one setting after each iteration, counted) was within the
+  tolerance. GrainLearning 2.0.5 pins numpy < 2 and this project's pydoe asks for numpy >= 2.2.6, so it
+  is no extra of this project: run it in an environment of its own (``python -m venv gl && gl/bin/pip
+  install grainlearning optuna scikit-learn statsmodels gymnasium warp-lang pandas pydoe && gl/bin/pip
+  install "numpy<2" && gl/bin/pip install --no-deps -e .``; docs/calibration.md).
 
 Trial t starts at seed 100,000 t, so no two trials share a pile. Every run goes through a
 campaign store (one per method and trial under ``--out``). Prints a table
@@ -102,9 +108,55 @@ def _optuna(args, seed, out):
     return {"reached": best[0] <= args.tolerance, "runs": spent, "error": best[0], "setting": best[1]}
 
 
-METHODS = {"doe": _doe, "bayes": _bayes, "optuna": _optuna}
-#: each method's optional library (module, the extra that installs it)
-NEEDS = {"bayes": ("sklearn", "bayes"), "optuna": ("optuna", "compare")}
+def _grainlearning(args, seed, out):
+    """GrainLearning's iterative Bayesian filter (sequential Monte Carlo, Gaussian-mixture resampling): each
+    iteration runs its ensemble of ``--batch`` settings, weighs them by their likelihood of the target (its
+    uncertainty tuned to GrainLearning's default effective sample size, 0.3) and draws the next ensemble. Its
+    recommendation is the ensemble's most probable sample (what GrainLearning's own stop tests; on the stand-in it
+    reached the target in 8 of 10 trials against 5 for the posterior mean, which can lie off a curved consistent
+    set), and the check is honest: after each iteration that setting runs again on new seeds (``--replicates``,
+    counted as runs) and the method has reached the target when that run's mean lies within the tolerance."""
+    import numpy as np
+    from grainlearning import DynamicSystem, IterativeBayesianFilter
+
+    names = list(bayes.DEFAULT_PARAMS)
+    lo = [float(STUDY_SPACE.ranges[n][0]) for n in names]
+    hi = [float(STUDY_SPACE.ranges[n][1]) for n in names]
+    system = DynamicSystem(obs_data=np.array([[args.target]]), num_samples=args.batch, param_min=lo, param_max=hi,
+                           param_names=names, obs_names=["angle"], ctrl_data=np.array([0.0]), ctrl_name="iteration")
+    ibf = IterativeBayesianFilter.from_dict({"Bayes_filter": {"ess_target": 0.3},
+                                             "sampling": {"max_num_components": 2, "random_state": seed % 2**31}})
+    ibf.initialize(system)
+    camp = _campaign(out / "campaign.sqlite", args, args.batch * args.replicates)
+    spent, i, err, setting, offset = 0, 0, math.inf, None, 0
+    try:
+        while spent + (args.batch + 1) * args.replicates <= args.max_runs:
+            params = np.asarray(ibf.param_data_list[-1], dtype=float)
+            runs = camp.run(natural_design(params.tolist(), names), f"grainlearning/{i}", replicates=args.replicates,
+                            seed=seed + offset)
+            offset += len(runs)
+            spent += len(runs)
+            means = [float(runs.loc[runs["row"] == row, "angle"].mean()) for row in range(len(params))]
+            system.param_data, system.num_samples = params, len(params)
+            system.set_sim_data(np.array(means).reshape(len(params), 1, 1))
+            ibf.solve(system)
+            guess = params[int(np.argmax(ibf.posterior))]
+            check = camp.run(natural_design([guess.tolist()], names), f"grainlearning/{i}/check",
+                             replicates=args.replicates, seed=seed + offset)
+            offset += len(check)
+            spent += len(check)
+            err, setting = abs(float(check["angle"].mean()) - args.target), dict(zip(names, map(float, guess)))
+            i += 1
+            if err <= args.tolerance:
+                break
+    finally:
+        camp.close()
+    return {"reached": err <= args.tolerance, "runs": spent, "error": err, "setting": setting}
+
+
+METHODS = {"doe": _doe, "bayes": _bayes, "optuna": _optuna, "grainlearning": _grainlearning}
+#: each method's optional library (module, the extra that installs it; None: its own environment, see the docstring)
+NEEDS = {"bayes": ("sklearn", "bayes"), "optuna": ("optuna", "compare"), "grainlearning": ("grainlearning", None)}
 #: the first seeds of consecutive trials lie this far apart, so that no two trials share a run seed
 #: (each method's runs of one trial use seeds below its first + 50,000)
 SEED_SPACING = 100_000
@@ -137,7 +189,8 @@ def main(argv=None) -> int:
     for m in methods:  # a missing optional library stops the run now, not after the other methods' trials
         module, extra = NEEDS.get(m, (None, None))
         if module is not None and importlib.util.find_spec(module) is None:
-            raise SystemExit(f"compare_calibration.py: --methods {m} needs {module}: pip install '.[{extra}]' "
+            how = f"pip install '.[{extra}]'" if extra else f"pip install {module} in an environment of its own"
+            raise SystemExit(f"compare_calibration.py: --methods {m} needs {module}: {how} "
                              f"(or leave {m} out of --methods)")
     import warp as wp
     wp.config.log_level = wp.LOG_WARNING

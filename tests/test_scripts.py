@@ -592,3 +592,31 @@ def test_compare_calibration_names_a_missing_library_before_any_trial(script, tm
     with pytest.raises(SystemExit, match=r"--methods optuna needs optuna: pip install '\.\[compare\]'"):
         script("compare_calibration").main(["--stand-in", "--seeds", "1", "--out", str(tmp_path / "c")])
     assert not (tmp_path / "c").exists()  # nothing was run
+
+
+def test_compare_calibration_grainlearning_needs_its_own_environment(script, tmp_path, monkeypatch):
+    """GrainLearning is no extra (it pins numpy < 2): its absence is named with where to install it."""
+    import importlib.util
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "grainlearning" else real(name, *a))
+    with pytest.raises(SystemExit, match="--methods grainlearning needs grainlearning: pip install grainlearning in an "
+                                         "environment of its own"):
+        script("compare_calibration").main(["--stand-in", "--methods", "grainlearning", "--out", str(tmp_path / "g")])
+    assert not (tmp_path / "g").exists()
+
+
+def test_compare_calibration_grainlearning_counts_its_runs(script, tmp_path):
+    """Where GrainLearning is installed (its own environment): one trial on the stand-in; every run it counts,
+    ensembles and checks alike, is in its store, and its recommendation is a setting inside the study's ranges."""
+    pytest.importorskip("grainlearning")
+    out = tmp_path / "gl"
+    assert script("compare_calibration").main(["--stand-in", "--seeds", "1", "--methods", "grainlearning",
+                                               "--out", str(out)]) == 0
+    r = json.loads((out / "compare.json").read_text())["runs"][0]
+    stored = sqlite3.connect(out / "grainlearning_0" / "campaign.sqlite").execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+    assert r["runs"] == stored and r["runs"] % 9 == 0  # ensembles of 8 and one check an iteration
+    assert r["reached"] == (r["error"] <= 0.1)
+    from warpdem.study import STUDY_SPACE
+    for name, value in r["setting"].items():
+        lo, hi = STUDY_SPACE.ranges[name]
+        assert lo <= value <= hi, name
