@@ -272,18 +272,20 @@ def test_body_block_sets_the_speed_not_the_sum_order_from_64_threads():
 
 def test_contact_block_sets_the_speed_not_the_bits():
     """The contact kernel's block (``contact_block``) only spreads its threads, one a sphere, over the GPU: 400
-    steps of rod stacks in contact give the same bits at 256 (the default), 64, 32 and 1024 threads a block.
+    steps of rod stacks in contact give the same bits at 256 (the default), 64, 32 and 512 threads a block, and at
+    1024 with the 64-register cap (1024 threads of 128 registers exceed a CUDA block's 65,536 and do not launch).
     Sizes that are not whole warps in [32, 1024] are refused by name."""
     runs = {}
     dt = None
-    for block in (256, 64, 32, 1024):
-        sim = wd.Simulation(_scenes(), device=DEVICE, contact_block=block, dt=dt)
+    for block in (256, 64, 32, 512, 1024):
+        registers = 64 if block == 1024 else wd.Simulation.__init__.__kwdefaults__["kernel_registers"]
+        sim = wd.Simulation(_scenes(), device=DEVICE, contact_block=block, kernel_registers=registers, dt=dt)
         assert sim.contact_block == block
         dt = sim.dt
         sim.step(400)
         runs[block] = [sim.state(w) for w in range(3)]
     assert len(sim.state_arrays.neighbors.pairs()[0]) > 0  # the rods list neighbours: the contact kernel has work
-    for block in (64, 32, 1024):
+    for block in (64, 32, 512, 1024):
         for a, b in zip(runs[256], runs[block]):
             np.testing.assert_array_equal(a.centers_of_mass, b.centers_of_mass)
             np.testing.assert_array_equal(a.angular_velocities, b.angular_velocities)
@@ -291,6 +293,19 @@ def test_contact_block_sets_the_speed_not_the_bits():
         with pytest.raises(ValueError, match=r"contact_block must (lie in|be a multiple of 32 \(whole warps\) in) "
                                              r"\[32, 1024\]|contact_block must be an integer"):
             wd.Simulation(_scenes(), device=DEVICE, contact_block=bad)
+
+
+def test_a_block_must_fit_a_cuda_block_s_registers():
+    """A heavy kernel's block of B threads at the cap of R registers launches on CUDA only if B x R <= 65,536
+    (it failed there at 1024 x 128 when the graph was made, on an H200 on 2026-12-22): such a setting is refused
+    by name on every device, with the largest block that fits, and the 64-register cap takes blocks of 1024."""
+    for name in ("body_block", "contact_block"):
+        with pytest.raises(ValueError, match=rf"{name} must be <= 512 at kernel_registers=128 \(a CUDA block holds "
+                                             r"65,536 registers; kernel_registers=64 allows 1024\), got 1024"):
+            wd.Simulation(_scenes(), device=DEVICE, **{name: 1024})
+        sim = wd.Simulation(_scenes(), device=DEVICE, kernel_registers=64, **{name: 1024})
+        assert getattr(sim, name) == 1024 and sim.kernel_registers == 64
+        assert getattr(wd.Simulation(_scenes(), device=DEVICE, **{name: 512}), name) == 512
 
 
 def test_kernel_registers_set_the_speed_not_the_bits():

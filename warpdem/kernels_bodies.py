@@ -47,6 +47,9 @@ CUDA_REGISTERS = 64
 WIDE_REGISTERS = 128
 #: the register caps ``Simulation(kernel_registers=...)`` accepts
 KERNEL_REGISTERS = (CUDA_REGISTERS, WIDE_REGISTERS)
+#: 32-bit registers a CUDA block may hold (compute capability 5.0 to 9.0): a block of B threads at a cap of R
+#: registers launches only if B x R fits, so the wide kernels take blocks of at most 512 threads (1024 at 64)
+BLOCK_REGISTERS = 65536
 #: walls of a world the body-level wall test covers (bits of ``body_wall_mask``); later walls are
 #: always checked sphere by sphere
 MASKED_WALLS = 31
@@ -79,6 +82,18 @@ def checked_kernel_registers(value, name: str = "kernel_registers") -> int:
         raise ValueError(f"{name} must be {WIDE_REGISTERS} (the default: no spills) or {CUDA_REGISTERS} (twice the "
                          f"threads a multiprocessor), got {registers}")
     return registers
+
+
+def checked_block_registers(block: int, registers: int, name: str) -> int:
+    """``block`` (threads a block of a heavy kernel, already checked) if ``block`` threads at ``registers``
+    registers each fit a CUDA block's :data:`BLOCK_REGISTERS`, or ValueError naming ``name`` and the largest block
+    that does. Checked on every device, so that a setting that runs on the CPU also launches on CUDA (a block of
+    1024 at 128 registers fails there with "too many resources requested for launch" when its graph is made)."""
+    if block * registers > BLOCK_REGISTERS:
+        raise ValueError(f"{name} must be <= {BLOCK_REGISTERS // registers} at kernel_registers={registers} (a CUDA "
+                         f"block holds {BLOCK_REGISTERS:,} registers; kernel_registers={CUDA_REGISTERS} allows "
+                         f"{BLOCK_REGISTERS // CUDA_REGISTERS}), got {block}")
+    return block
 
 
 def sum_lanes(device, block: int) -> int:

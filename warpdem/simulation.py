@@ -22,7 +22,7 @@ import warp as wp
 from ._checks import boolean, integer, real_in, sequence, time_or_never, warp_device
 from .energy import EnergyBudget
 from .errors import ContactCapacityError, SimulationError
-from .kernels_bodies import ALL_WALLS, BODY_BLOCK, WIDE_REGISTERS, checked_body_block, checked_kernel_registers, launch_integrate_bodies, launch_retire_bodies, launch_sphere_tops, launch_spheres_from_bodies
+from .kernels_bodies import ALL_WALLS, BODY_BLOCK, WIDE_REGISTERS, checked_block_registers, checked_body_block, checked_kernel_registers, launch_integrate_bodies, launch_retire_bodies, launch_sphere_tops, launch_spheres_from_bodies
 from .kernels_contact import CONTACT_BLOCK, checked_contact_block, launch_sphere_contacts
 from .kernels_neighbors import launch_rebuild
 from .kernels_status import (CONTACT_OVERFLOW, DEEP_OVERLAP, NON_FINITE, OK, RUNAWAY_SPEED, STALE_NEIGHBORS,
@@ -111,12 +111,14 @@ class Simulation:
             bits. None (the default): on for the CPU, where it is measured (docs/performance.md), off on
             CUDA, where such a graph fails to instantiate (Warp 1.20.1; True is refused there with graphs).
         body_block: threads of the block that integrates one body on CUDA, a multiple of 32 in [32, 1024]
-            and above 64 a multiple of 64 (the CPU uses one thread a body, whatever this says). More threads
+            and above 64 a multiple of 64, at most 512 at kernel_registers=128 (a CUDA block's 65,536 registers;
+            the CPU uses one thread a body, whatever this says, but checks the limit all the same). More threads
             hold more of a body's loads in flight, which matters when few bodies fill the GPU (one world).
             The sum of a body's forces runs in 64 lanes whatever the block (:data:`kernels_bodies.SUM_LANES`),
             so every size from 64 up gives the same bits; 32 sums in 32 lanes, its own order. Default 64
             (:data:`kernels_bodies.BODY_BLOCK`).
-        contact_block: threads of a block of the contact kernel on CUDA, a multiple of 32 in [32, 1024]. Each
+        contact_block: threads of a block of the contact kernel on CUDA, a multiple of 32 in [32, 1024], at
+            most 512 at kernel_registers=128 (as body_block). Each
             thread sums its own sphere's contacts, so it sets the speed, never the bits: the active spheres are
             the kernel's first threads, and a smaller block spreads few of them (one world's) over more of the
             GPU's multiprocessors. Default 256 (:data:`kernels_contact.CONTACT_BLOCK`).
@@ -160,6 +162,8 @@ class Simulation:
         self.body_block = checked_body_block(body_block)
         self.contact_block = checked_contact_block(contact_block)
         self.kernel_registers = checked_kernel_registers(kernel_registers)
+        for name in ("body_block", "contact_block"):
+            checked_block_registers(getattr(self, name), self.kernel_registers, name)
         capacity = integer("contact_capacity", contact_capacity, 1, MAX_CAPACITY)
         boolean("use_graphs", use_graphs)
         boolean("allow_large_dt", allow_large_dt)
