@@ -9,8 +9,8 @@
 # The default order (rewritten 2026-12-22, thirteenth session, after the levers' lines ran), ORDER below:
 #  1. the GPU tests (gputests);
 #  2. where one world's two heavy kernels wait, by SASS line (g1lay, ncusrc1);
-#  2a. issue 12's last cheap-scale levers at the optimum (cs_coarse: the quick preset's coarse stem; cs_stems250: half
-#     the stems; 8 seeds each, a few minutes);
+#  (issue 12's last cheap-scale levers at the optimum, cs_coarse: the quick preset's coarse stem, and cs_stems250: half
+#  the stems, 8 seeds each, ran on an H200 on 2026-12-22 and now run by name only: on an H100, for its wall times)
 #  3. the batch-identity checks (bid_tiny, bid_quick: seed 0 alone, in a batch of 4, with other segments, skin and
 #     blocks of 256 threads a body);
 #  4. the factories of a fill drawing poses ahead and one batch at a time (fill4, fill4one), and one paper world on
@@ -300,7 +300,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests g1lay ncusrc1 cs_coarse cs_stems250 bid_tiny bid_quick fill4 fill4one one_s0prev bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1off g1r64 g1prev g1cb64 g1r128 g1bb256 g1cb64bb256 g1r128cb64 g1bb128 g1cb128 g16lay g16off g16r64 g16prev g16cb64 g16r128 g16bb256 g16bb128 scale g1base g16base chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev ncu1r128 ncu1bb256 g1skin50 g16skin50}
+ORDER=${*:-gputests g1lay ncusrc1 bid_tiny bid_quick fill4 fill4one one_s0prev bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1off g1r64 g1prev g1cb64 g1r128 g1bb256 g1cb64bb256 g1r128cb64 g1bb128 g1cb128 g16lay g16off g16r64 g16prev g16cb64 g16r128 g16bb256 g16bb128 scale g1base g16base chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev ncu1r128 ncu1bb256 g1skin50 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

@@ -47,13 +47,13 @@ exit 0
 
 TASKS = ["gputests", "g1lay", "g1off", "g1prev", "g1r64", "g1cb64", "g1r128", "g1bb256", "g1cb64bb256", "g1r128cb64", "g1bb128",
          "g1cb128", "g16lay", "g16off", "g16prev", "g16cb64", "g16r64", "g16r128", "g16bb256", "g16bb128", "bid_tiny", "bid_quick", "fill4", "fill4one",
-         "cs_coarse", "cs_stems250", "one_s0prev", "scale", "bid_paper", "path_body", "path_sphere",
+         "one_s0prev", "scale", "bid_paper", "path_body", "path_sphere",
          "lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor", "study", "bayes", "g1base",
          "g16base", "chk16", "chk16prev", "ncu16", "ncu16prev", "ncu1", "ncu1prev", "ncu1r128", "ncusrc1", "ncu1bb256", "g1skin50",
-         "g16skin50"]  # one_s0: by name
+         "g16skin50"]  # one_s0 and issue 12's done pieces (CHEAP among them): by name
 LEVERS = ["lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor"]
-CHEAP = ["cs_coarse", "cs_stems250"]  # issue 12's last levers of a cheap scale
-PIECES = CHEAP + ["one_s0prev"] + LEVERS
+CHEAP = ["cs_coarse", "cs_stems250"]  # issue 12's last levers of a cheap scale (run on an H200; by name for an H100)
+PIECES = ["one_s0prev"] + LEVERS
 
 
 @pytest.fixture
@@ -142,14 +142,11 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert all("--kernel-registers 128" in c for c in (r128_1, r128cb64_1, r128_16)) and "--contact-block 64" in r128cb64_1
     assert "--kernel-registers 64" in r64_1 and "--kernel-registers 64" in r64_16 and "--kernel-registers" not in off1 + off16 + cb64_1 + prev1 + prev16
     order = [t for t in (_task(c) for c in calls) if t]
-    assert order == ["gputests", *CHEAP, "one_s0prev", *LEVERS]  # one_s0 and the middle's and G x 0.1's pieces: by name only
+    assert order == ["gputests", "one_s0prev", *LEVERS]  # one_s0, the cheap scales and the other done pieces: by name only
     levers = {_task(c): c for c in calls if _task(c) in LEVERS}
     assert all("--replicates 4 --seed 0 --point optimum" in c for c in levers.values())
     assert "--override stem_rings=25" in levers["lev_rings25"] and "--override settle_until=6" in levers["lev_settle6"]
     assert "--override floor_radius=0.1" in levers["lev_floor"] and "--override stem_stagger=false" in levers["lev_nostagger"]
-    cheap = {_task(c): c for c in calls if _task(c) in CHEAP}
-    assert all("--replicates 8 --seed 0 --point optimum" in c for c in cheap.values())
-    assert "--override stem_wall_thickness=2e-3" in cheap["cs_coarse"] and "--override stems=250" in cheap["cs_stems250"]
     bids = [c for c in calls if "batch_identity.py" in c]
     assert [c.split("--preset ")[1].split()[0] for c in bids] == ["tiny", "quick", "paper"]
     assert all("--seed 0 --device cuda --out " in c and "--batch 4 --segment-steps 17 --skin 0.5 --body-block 256" in c
@@ -180,19 +177,24 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert "--replicates 4 --seed 4 --point middle" in calls[0] and "--override" not in calls[0]
     assert "--seed 4 --point optimum" in calls[1] and "--override stiffness_scale=0.1" in calls[1]
     assert "--replicates 1 --seed 0 --point optimum" in calls[2] and calls[2].split()[4].startswith(str(ROOT))
+    _, calls, done = queue(600, *CHEAP)  # issue 12's cheap scales, by name (for an H100's wall times)
+    cheap = {_task(c): c for c in calls if _task(c) in CHEAP}
+    assert set(CHEAP) <= set(done) and sorted(cheap) == CHEAP
+    assert all("--replicates 8 --seed 0 --point optimum" in c for c in cheap.values())
+    assert "--override stem_wall_thickness=2e-3" in cheap["cs_coarse"] and "--override stems=250" in cheap["cs_stems250"]
 
 
 def test_a_paused_piece_stops_the_queue_and_runs_again_next_call(queue):
     out, calls, done = queue(600, pause=True)
-    assert "cs_coarse" not in done and _task(calls[-1]) == "cs_coarse"
-    assert [p.name for p in out.glob("*.tar")] == ["cs_coarse.paused.tar"]  # its checkpoint, not a result
+    assert "one_s0prev" not in done and _task(calls[-1]) == "one_s0prev"
+    assert [p.name for p in out.glob("*.tar")] == ["one_s0prev.paused.tar"]  # its checkpoint, not a result
     assert "paused: stand-in" in (out / "log.txt").read_text()
     out, calls, done = queue(600)
-    assert [_task(c) for c in calls][0] == "cs_coarse" and "cs_coarse" in done
+    assert [_task(c) for c in calls][0] == "one_s0prev" and "one_s0prev" in done
     with tarfile.open(out / "bundle.tar") as bundle:  # (the rest of the queue ran too: its files are bundled)
-        bundle.extract("cs_coarse.tar", out, filter="data")
-    with tarfile.open(out / "cs_coarse.tar") as tar:  # the profiles of both legs
-        assert sum(n.startswith("prof_cs_coarse.") for n in tar.getnames()) == 2
+        bundle.extract("one_s0prev.tar", out, filter="data")
+    with tarfile.open(out / "one_s0prev.tar") as tar:  # the profiles of both legs
+        assert sum(n.startswith("prof_one_s0prev.") for n in tar.getnames()) == 2
 
 
 def test_the_profiles_wait_for_ncu_and_name_their_tree(queue, tmp_path):
@@ -320,9 +322,9 @@ def test_failing_gpu_tests_stop_the_queue_before_any_run(queue):
 
 def test_a_piece_starts_only_with_time_for_it(queue):
     out, calls, done = queue(200)
-    # the tests, the bed and the source profile (no ncu here: marked done) fit, the first paper piece (240 s) does
-    # not, and the queue stops there, before the identity checks and the benches
-    assert {"gputests", "g1lay", "ncusrc1"} <= set(done) and not {"cs_coarse", "bid_tiny", "bid_quick"} & set(done)
+    # the tests, the bed, the source profile (no ncu here: marked done) and tiny's identity check fit; quick's does
+    # not, and the queue stops there, before the fills, the paper pieces and the benches
+    assert {"gputests", "g1lay", "ncusrc1", "bid_tiny"} <= set(done) and "bid_quick" not in done
     assert "g1off" not in done and "g16lay" not in done
     assert not any(t.startswith(("fill", "scale", "one_", "path_", "lev_", "cs_")) for t in done)
     assert not any("noise_budget" in c or "--preset quick" in c for c in calls)
