@@ -10,7 +10,8 @@
 #  1. the GPU tests (gputests);
 #  2. where one world's two heavy kernels wait, by SASS line (g1lay, ncusrc1);
 #  (issue 12's last cheap-scale levers at the optimum, cs_coarse: the quick preset's coarse stem, and cs_stems250: half
-#  the stems, 8 seeds each, ran on an H200 on 2026-12-22 and now run by name only: on an H100, for its wall times)
+#  the stems, 8 seeds each, ran on an H200 on 2026-12-22 and now run by name only: on an H100, for its wall times;
+#  cs_coarse2, by name after cs_coarse on the same machine, is the same batch again: whether a GPU batch repeats itself)
 #  3. the batch-identity checks (bid_tiny, bid_quick: seed 0 alone, in a batch of 4, with other segments, skin and
 #     blocks of 256 threads a body);
 #  4. the factories of a fill drawing poses ahead and one batch at a time (fill4, fill4one), and one paper world on
@@ -293,6 +294,9 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     # template (the quick preset's stem: 2 mm spheres, 66 a stem instead of 308, at twice the time step: about a
     # ninth of the sphere-steps) and half the stems (250)
     cs_coarse) nb cs_coarse optimum 0 8 stem_wall_thickness=2e-3 ;;
+    # the same batch again, on the machine that ran cs_coarse: does a batched GPU run repeat itself to the bit? (an
+    # H100 and an H200 gave other piles for every seed of it on 2026-12-22, one world alone the same bits)
+    cs_coarse2) nb cs_coarse2 optimum 0 8 stem_wall_thickness=2e-3 ;;
     cs_stems250) nb cs_stems250 optimum 0 8 stems=250 ;;
     # the paper preset at half its time step, seeds 0-3 at the optimum (paired with opt_s0): does the step move the
     # paper angle? (tiny and quick at half the step moved within their noise, docs/precision.md); by name only

@@ -177,9 +177,10 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     assert "--replicates 4 --seed 4 --point middle" in calls[0] and "--override" not in calls[0]
     assert "--seed 4 --point optimum" in calls[1] and "--override stiffness_scale=0.1" in calls[1]
     assert "--replicates 1 --seed 0 --point optimum" in calls[2] and calls[2].split()[4].startswith(str(ROOT))
-    _, calls, done = queue(600, *CHEAP)  # issue 12's cheap scales, by name (for an H100's wall times)
-    cheap = {_task(c): c for c in calls if _task(c) in CHEAP}
-    assert set(CHEAP) <= set(done) and sorted(cheap) == CHEAP
+    _, calls, done = queue(600, *CHEAP, "cs_coarse2")  # issue 12's cheap scales, by name (an H100's wall times)
+    cheap = {_task(c): c for c in calls if _task(c) in CHEAP + ["cs_coarse2"]}
+    assert set(CHEAP) <= set(done) and sorted(cheap) == sorted(CHEAP + ["cs_coarse2"])
+    assert cheap["cs_coarse2"].replace("cs_coarse2", "cs_coarse").split()[4:] == cheap["cs_coarse"].split()[4:]
     assert all("--replicates 8 --seed 0 --point optimum" in c for c in cheap.values())
     assert "--override stem_wall_thickness=2e-3" in cheap["cs_coarse"] and "--override stems=250" in cheap["cs_stems250"]
 
