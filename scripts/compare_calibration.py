@@ -128,13 +128,12 @@ def _grainlearning(args, seed, out):
                                              "sampling": {"max_num_components": 2, "random_state": seed % 2**31}})
     ibf.initialize(system)
     camp = _campaign(out / "campaign.sqlite", args, args.batch * args.replicates)
-    spent, i, err, setting, offset = 0, 0, math.inf, None, 0
+    spent, i, err, setting = 0, 0, math.inf, None  # spent: runs so far, and the next run's seed offset
     try:
         while spent + (args.batch + 1) * args.replicates <= args.max_runs:
             params = np.asarray(ibf.param_data_list[-1], dtype=float)
             runs = camp.run(natural_design(params.tolist(), names), f"grainlearning/{i}", replicates=args.replicates,
-                            seed=seed + offset)
-            offset += len(runs)
+                            seed=seed + spent)
             spent += len(runs)
             means = [float(runs.loc[runs["row"] == row, "angle"].mean()) for row in range(len(params))]
             system.param_data, system.num_samples = params, len(params)
@@ -142,8 +141,7 @@ def _grainlearning(args, seed, out):
             ibf.solve(system)
             guess = params[int(np.argmax(ibf.posterior))]
             check = camp.run(natural_design([guess.tolist()], names), f"grainlearning/{i}/check",
-                             replicates=args.replicates, seed=seed + offset)
-            offset += len(check)
+                             replicates=args.replicates, seed=seed + spent)
             spent += len(check)
             err, setting = abs(float(check["angle"].mean()) - args.target), dict(zip(names, map(float, guess)))
             i += 1
