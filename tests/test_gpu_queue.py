@@ -180,7 +180,9 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     _, calls, done = queue(600, *CHEAP, "cs_coarse2")  # issue 12's cheap scales, by name (an H100's wall times)
     cheap = {_task(c): c for c in calls if _task(c) in CHEAP + ["cs_coarse2"]}
     assert set(CHEAP) <= set(done) and sorted(cheap) == sorted(CHEAP + ["cs_coarse2"])
-    assert cheap["cs_coarse2"].replace("cs_coarse2", "cs_coarse").split()[4:] == cheap["cs_coarse"].split()[4:]
+    def run_of(c):  # what a noise budget runs (its outputs and its time limit, which the clock sets, left out)
+        return c.split("noise_budget.py")[1].split("--checkpoint")[0] + c.split("--piles")[1].split(" ", 2)[2]
+    assert run_of(cheap["cs_coarse2"]) == run_of(cheap["cs_coarse"])
     assert all("--replicates 8 --seed 0 --point optimum" in c for c in cheap.values())
     assert "--override stem_wall_thickness=2e-3" in cheap["cs_coarse"] and "--override stems=250" in cheap["cs_stems250"]
 

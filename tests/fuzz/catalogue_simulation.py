@@ -9,6 +9,7 @@ import math
 import numpy as np
 
 from warpdem._checks import MAX_TIME
+from warpdem.kernels_bodies import BLOCK_REGISTERS, WIDE_REGISTERS
 from hypothesis import strategies as st
 
 import warpdem as wd
@@ -68,12 +69,14 @@ def _simulation_entries() -> list[Entry]:
             "use_graphs": Arg(flags, is_bool),
             "allow_large_dt": Arg(flags, is_bool),
             "grid_on_demand": Arg(lambda: st.one_of(st.none(), flags()), lambda v: v is None or is_bool(v)),
-            # whole warps, and above the 64 lanes that sum a body's forces a multiple of 64 (kernels_bodies.SUM_LANES)
+            # whole warps, and above the 64 lanes that sum a body's forces a multiple of 64 (kernels_bodies.SUM_LANES);
+            # both blocks at most a CUDA block's registers over the default cap (512 threads at 128 registers)
             "body_block": Arg(lambda: st.one_of(ints(32, 1024, sample_hi=256),
-                                                st.sampled_from([32, 64, 96, 128, 160, 256, 1024])),
-                              lambda v: int_ok(v, 32, 1024) and int(v) % 32 == 0 and (int(v) <= 64 or int(v) % 64 == 0)),
-            "contact_block": Arg(lambda: st.one_of(ints(32, 1024, sample_hi=256), st.sampled_from([32, 64, 96, 1024])),
-                                 lambda v: int_ok(v, 32, 1024) and int(v) % 32 == 0),
+                                                st.sampled_from([32, 64, 96, 128, 160, 256, 512, 1024])),
+                              lambda v: int_ok(v, 32, BLOCK_REGISTERS // WIDE_REGISTERS) and int(v) % 32 == 0
+                              and (int(v) <= 64 or int(v) % 64 == 0)),
+            "contact_block": Arg(lambda: st.one_of(ints(32, 1024, sample_hi=256), st.sampled_from([32, 64, 96, 512, 1024])),
+                                 lambda v: int_ok(v, 32, BLOCK_REGISTERS // WIDE_REGISTERS) and int(v) % 32 == 0),
             "kernel_registers": Arg(lambda: st.one_of(ints(0, 512, sample_hi=128), st.sampled_from([64, 128, 96, 255])),
                                     lambda v: int_ok(v) and as_int(v) in (64, 128)),
             "rayleigh_fraction": Arg(lambda: reals(0, 0.4, lo_open=True), lambda v: real_ok(v, 0, 0.4, lo_open=True)),
