@@ -1,6 +1,6 @@
 """Does a world's cylinder-lifting run depend on what runs beside it or on how its steps are scheduled?
 
-    python scripts/batch_identity.py --preset quick --seed 0 [--batch 4] [--segment-steps 17]
+    python scripts/batch_identity.py --preset quick --seed 0 [--batch 4] [--again] [--segment-steps 17]
         [--skin 0.5] [--body-block 256] [--override FIELD=VALUE ...] [--device cpu|cuda] [--out identity.json]
 
 Runs seed ``--seed`` of the preset at the study's claimed optimum several ways and compares them with
@@ -10,7 +10,9 @@ the first, the world alone with the default options:
 - ``segment``: alone with segments of ``--segment-steps`` steps (default 17; the simulation's own are 40);
 - ``skin``: alone with a neighbour-list skin of ``--skin`` (a fraction of the smallest radius);
 - ``block``: alone with ``--body-block`` threads integrating each body on CUDA (>= 64; the sum of a body's
-  forces keeps its 64 lanes, so the bits; on the CPU a body is one thread whatever the block).
+  forces keeps its 64 lanes, so the bits; on the CPU a body is one thread whatever the block);
+- ``again`` (``--again``): the batch way once more in the same process, compared with the batch way (world 0
+  at every check, and every world's angle to the bit): does a batch repeat itself on this device?
 
 By design none of these changes the world's results (docs/physics.md: the batch, the segment length, the
 skin and the body block change the speed only). After every check (``preset.check_period`` of simulated time) each run
@@ -67,7 +69,7 @@ def _run(pr, seeds, device, options):
     t0 = time.perf_counter()
     results = cylinder_lift_batch([dict(STUDY_OPTIMUM)] * len(seeds), preset=pr, seeds=seeds, device=device,
                                   progress=False, observer=trace, simulation_options=options)
-    return trace, results[0], time.perf_counter() - t0
+    return trace, results, time.perf_counter() - t0
 
 
 def compare(ref: _Trace, other: _Trace) -> dict:
@@ -94,6 +96,7 @@ def main(argv=None) -> int:
     ap.add_argument("--segment-steps", type=int, default=17, help="the segment way's length (0: skip it)")
     ap.add_argument("--skin", type=float, default=0.0, help="the skin way's skin (0: skip it)")
     ap.add_argument("--body-block", type=int, default=0, help="the block way's body_block (0: skip; >= 64)")
+    ap.add_argument("--again", action="store_true", help="run the batch way twice: does a batch repeat itself?")
     ap.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE", help="a preset field")
     ap.add_argument("--device", default=None)
     ap.add_argument("--out", default=None, help="JSON report")
@@ -104,6 +107,8 @@ def main(argv=None) -> int:
         raise SystemExit(f"batch_identity: --batch must be 0 (skip) or >= 2, got {args.batch}")
     if not 0 <= args.segment_steps <= 1000:
         raise SystemExit(f"batch_identity: --segment-steps must be in [0, 1000] (0: skip), got {args.segment_steps}")
+    if args.again and not args.batch:
+        raise SystemExit("batch_identity: --again repeats the batch way: give --batch >= 2 with it")
     if args.skin < 0:
         raise SystemExit(f"batch_identity: --skin must be >= 0 (0: skip), got {args.skin}")
     if args.body_block:
@@ -125,14 +130,22 @@ def main(argv=None) -> int:
         ways["skin"] = ([args.seed], {"skin": args.skin})
     if args.body_block:
         ways["block"] = ([args.seed], {"body_block": args.body_block})
+    if args.again:
+        ways["again"] = (ways["batch"][0], {})
     report = {"preset": pr.to_dict(), "seed": args.seed, "device": None, "warp": wp.config.version, "ways": {}}
     traces = {}
     for name, (seeds, options) in ways.items():
-        trace, result, wall = _run(pr, seeds, args.device, options)
+        trace, results, wall = _run(pr, seeds, args.device, options)
+        result = results[0]
         traces[name] = trace
         entry = {"seeds": seeds, "options": options, "angle": result.angle, "phases": result.phases,
-                 "checks": len(trace.bodies), "wall_time": wall}
-        if name != "alone":
+                 "checks": len(trace.bodies), "wall_time": wall, "angles": [r.angle for r in results]}
+        if name == "again":  # the batch once more: world 0's checks against the batch's, and every world's angle
+            entry["first_difference"] = compare(traces["batch"], trace)
+            first = report["ways"]["batch"]["angles"]
+            entry["worlds_with_other_angles"] = [w for w, (a, b) in enumerate(zip(first, entry["angles"]))
+                                                 if np.float64(a).tobytes() != np.float64(b).tobytes()]
+        elif name != "alone":
             entry["first_difference"] = compare(traces["alone"], trace)
         report["ways"][name] = entry
         report["device"] = result.device
@@ -143,10 +156,14 @@ def main(argv=None) -> int:
              f"{diff.get('bodies_created')})")
         print(f"{name:8s} seeds {seeds} {options or ''}: angle {result.angle!r} deg, {len(trace.bodies)} checks, "
               f"{wall:.1f} s{where}", flush=True)
+        if name == "again":
+            print(f"again    every world's angle against the batch's: {len(entry['worlds_with_other_angles'])} of "
+                  f"{len(seeds)} differ {entry['worlds_with_other_angles']}", flush=True)
     if args.out:
         with open(args.out, "w") as f:
             json.dump(report, f, indent=1, default=float)
-    return 0 if all(w.get("first_difference") is None for w in report["ways"].values()) else 1
+    return 0 if all(w.get("first_difference") is None and not w.get("worlds_with_other_angles")
+                    for w in report["ways"].values()) else 1
 
 
 if __name__ == "__main__":

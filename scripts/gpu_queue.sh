@@ -13,7 +13,7 @@
 #  the stems, 8 seeds each, ran on an H200 on 2026-12-22 and now run by name only: on an H100, for its wall times;
 #  cs_coarse2, by name after cs_coarse on the same machine, is the same batch again: whether a GPU batch repeats itself)
 #  3. the batch-identity checks (bid_tiny, bid_quick: seed 0 alone, in a batch of 4, with other segments, skin and
-#     blocks of 256 threads a body);
+#     blocks of 256 threads a body, and the batch of 4 once more: does a batch repeat itself?);
 #  4. the factories of a fill drawing poses ahead and one batch at a time (fill4, fill4one), and one paper world on
 #     the previous tree (one_s0prev: the same pile to the bit, if the read-ahead keeps the GPU's arithmetic);
 #  5. the paper world alone, in a batch of 2 and with blocks of 256 (bid_paper: the identity where it failed);
@@ -263,8 +263,8 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     g16r64) bench g16r64 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --kernel-registers 64 ;;
     ncu1bb256) ncu_lines ncu1bb256 120 bed1 this 1 --body-block 256 ;;  # the wider block's one-world profile
     gputests) gputests ;;
-    bid_tiny) bid bid_tiny 150 tiny --batch 4 --segment-steps 17 --skin 0.5 --body-block 256 ;;
-    bid_quick) bid bid_quick 300 quick --batch 4 --segment-steps 17 --skin 0.5 --body-block 256 ;;
+    bid_tiny) bid bid_tiny 180 tiny --batch 4 --segment-steps 17 --skin 0.5 --body-block 256 --again ;;
+    bid_quick) bid bid_quick 360 quick --batch 4 --segment-steps 17 --skin 0.5 --body-block 256 --again ;;
     # the paper world alone (the one-world run's wall time, issue 13's 90 s) and as world 0 of a batch of 2: the
     # identity check where the batch dependence was seen (about 5.5 minutes on an H200)
     # and alone with blocks of 256 threads a body (the same bits, since 95ac0dc; its wall time is the wider block's

@@ -150,7 +150,7 @@ def test_the_queue_runs_every_task_once_in_order(queue):
     bids = [c for c in calls if "batch_identity.py" in c]
     assert [c.split("--preset ")[1].split()[0] for c in bids] == ["tiny", "quick", "paper"]
     assert all("--seed 0 --device cuda --out " in c and "--batch 4 --segment-steps 17 --skin 0.5 --body-block 256" in c
-               for c in bids[:2])
+               and " --again" in c for c in bids[:2])
     assert "--batch 2 --segment-steps 0 --body-block 256" in bids[2] and "--skin" not in bids[2]
     # the measured benches come after the pieces not yet run (identity, paths, levers, campaigns)
     assert calls.index(bids[2]) < calls.index(off1) and calls.index(lay1) < calls.index(bids[0])

@@ -363,14 +363,17 @@ def test_batch_identity_tiny(script, tmp_path, capsys):
     mod = script("batch_identity")
     out = tmp_path / "identity.json"
     code = mod.main(["--preset", "tiny", "--seed", "3", "--batch", "2", "--segment-steps", "13", "--skin", "0.5",
-                     "--body-block", "128", "--override", "stems=12", "--device", DEVICE, "--out", str(out)])
+                     "--body-block", "128", "--again", "--override", "stems=12", "--device", DEVICE, "--out", str(out)])
     text = capsys.readouterr().out
     report = json.loads(out.read_text())
-    assert set(report["ways"]) == {"alone", "batch", "segment", "skin", "block"}
+    assert set(report["ways"]) == {"alone", "batch", "segment", "skin", "block", "again"}
+    assert report["ways"]["again"]["seeds"] == [3, 4] and len(report["ways"]["again"]["angles"]) == 2
     assert report["ways"]["block"]["options"] == {"body_block": 128}
     assert report["ways"]["batch"]["seeds"] == [3, 4] and report["ways"]["segment"]["options"] == {"segment_steps": 13}
     if DEVICE == "cpu":
-        assert code == 0 and text.count("same bits at every check") == 4
+        assert code == 0 and text.count("same bits at every check") == 5
+        assert report["ways"]["again"]["worlds_with_other_angles"] == [] and "0 of 2 differ" in text
+        assert report["ways"]["again"]["angles"] == report["ways"]["batch"]["angles"]
         angles = {w["angle"] for w in report["ways"].values()}
         assert len(angles) == 1
     checks = report["ways"]["alone"]["checks"]
