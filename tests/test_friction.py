@@ -110,6 +110,9 @@ def test_rolling_torque_never_reverses_the_spin():
         sim.step(chunk)
         spins.append(sim.state(0).angular_velocities[0, 2])
     spins = np.array(spins)
-    assert np.all(spins >= 0.0)
-    assert spins[-1] < 1e-12
+    # a reversal carries the spin past zero by up to one step's loss; a stopped ball's spin is rounding of its
+    # rotation, of either sign (an H100 left -2.99e-49 rad/s among others of +1e-35 on 2026-12-22)
+    step_loss = 2.5 * 0.5 * G / R * sim.dt
+    assert np.all(spins > -1e-9 * step_loss), spins.min()
+    assert abs(spins[-1]) < 1e-12
     assert spins[9] == pytest.approx(w0[2] * (1 - 10 * chunk * sim.dt / t_stop), rel=0.02)
