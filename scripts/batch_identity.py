@@ -1,6 +1,6 @@
 """Does a world's cylinder-lifting run depend on what runs beside it or on how its steps are scheduled?
 
-    python scripts/batch_identity.py --preset quick --seed 0 [--batch 4] [--again] [--segment-steps 17]
+    python scripts/batch_identity.py --preset quick --seed 0 [--batch 4] [--again] [--saves] [--segment-steps 17]
         [--skin 0.5] [--body-block 256] [--override FIELD=VALUE ...] [--device cpu|cuda] [--out identity.json]
 
 Runs seed ``--seed`` of the preset at the study's claimed optimum several ways and compares them with
@@ -11,6 +11,8 @@ the first, the world alone with the default options:
 - ``skin``: alone with a neighbour-list skin of ``--skin`` (a fraction of the smallest radius);
 - ``block``: alone with ``--body-block`` threads integrating each body on CUDA (>= 64; the sum of a body's
   forces keeps its 64 lanes, so the bits; on the CPU a body is one thread whatever the block);
+- ``saves`` (``--saves``): alone with a checkpoint file saved every 0.5 s of wall time and the progress line on, as
+  ``noise_budget.py --checkpoint`` runs (a save copies the whole state to the host; it must change nothing);
 - ``again`` (``--again``): the batch way once more in the same process, compared with the batch way (world 0
   at every check, and every world's angle to the bit): does a batch repeat itself on this device?
 
@@ -34,7 +36,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 import time
+
+from pathlib import Path
 
 import numpy as np
 import warp as wp
@@ -64,11 +69,14 @@ class _Trace:
         self.active.append(s.body_active.numpy()[b0:b1] != 0)
 
 
-def _run(pr, seeds, device, options):
+def _run(pr, seeds, device, options, saves=False):
     trace = _Trace()
     t0 = time.perf_counter()
-    results = cylinder_lift_batch([dict(STUDY_OPTIMUM)] * len(seeds), preset=pr, seeds=seeds, device=device,
-                                  progress=False, observer=trace, simulation_options=options)
+    with tempfile.TemporaryDirectory() as tmp:
+        kwargs = dict(progress=True, checkpoint=str(Path(tmp) / "saves.npz"), checkpoint_interval=0.5) if saves else \
+            dict(progress=False)
+        results = cylinder_lift_batch([dict(STUDY_OPTIMUM)] * len(seeds), preset=pr, seeds=seeds, device=device,
+                                      observer=trace, simulation_options=options, **kwargs)
     return trace, results, time.perf_counter() - t0
 
 
@@ -96,6 +104,7 @@ def main(argv=None) -> int:
     ap.add_argument("--segment-steps", type=int, default=17, help="the segment way's length (0: skip it)")
     ap.add_argument("--skin", type=float, default=0.0, help="the skin way's skin (0: skip it)")
     ap.add_argument("--body-block", type=int, default=0, help="the block way's body_block (0: skip; >= 64)")
+    ap.add_argument("--saves", action="store_true", help="a way alone with checkpoint saves every 0.5 s of wall time")
     ap.add_argument("--again", action="store_true", help="run the batch way twice: does a batch repeat itself?")
     ap.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE", help="a preset field")
     ap.add_argument("--device", default=None)
@@ -130,15 +139,17 @@ def main(argv=None) -> int:
         ways["skin"] = ([args.seed], {"skin": args.skin})
     if args.body_block:
         ways["block"] = ([args.seed], {"body_block": args.body_block})
+    if args.saves:
+        ways["saves"] = ([args.seed], {})
     if args.again:
         ways["again"] = (ways["batch"][0], {})
     report = {"preset": pr.to_dict(), "seed": args.seed, "device": None, "warp": wp.config.version, "ways": {}}
     traces = {}
     for name, (seeds, options) in ways.items():
-        trace, results, wall = _run(pr, seeds, args.device, options)
+        trace, results, wall = _run(pr, seeds, args.device, options, saves=name == "saves")
         result = results[0]
         traces[name] = trace
-        entry = {"seeds": seeds, "options": options, "angle": result.angle, "phases": result.phases,
+        entry = {"seeds": seeds, "options": options, "checkpoint_saves": name == "saves", "angle": result.angle, "phases": result.phases,
                  "checks": len(trace.bodies), "wall_time": wall, "angles": [r.angle for r in results]}
         if name == "again":  # the batch once more: world 0's checks against the batch's, and every world's angle
             entry["first_difference"] = compare(traces["batch"], trace)

@@ -7,7 +7,7 @@
 #   bash scripts/gpu_queue.sh BUDGET TASK...                      # only these tasks, in this order
 #
 # The default order (rewritten 2026-12-22, thirteenth session, after the levers' lines ran), ORDER below:
-#  1. the GPU tests (gputests);
+#  1. the GPU tests (gputests) and compute-sanitizer's checks over a tiny batch (sanitize);
 #  2. where one world's two heavy kernels wait, by SASS line (g1lay, ncusrc1);
 #  (issue 12's last cheap-scale levers at the optimum, cs_coarse: the quick preset's coarse stem, and cs_stems250: half
 #  the stems, 8 seeds each, ran on an H200 on 2026-12-22 and now run by name only: on an H100, for its wall times;
@@ -196,6 +196,18 @@ fill() { # fill NAME [args...]: the factories of 4 paper worlds' fill to 0.12 s 
   local n=$1; shift; [ -e $D/$n ] && return 0; [ $(left) -lt 185 ] && return 1
   timed $n 180 python $THIS/scripts/bench_checks.py --device cuda --worlds 4 --fill 0.12 \
     --override stiffness_scale=0.1 "$@"; touch $D/$n; }
+sanitize() { # compute-sanitizer's initcheck (reads of device memory never written), racecheck (shared-memory races:
+  # the tiles) and synccheck (barriers) over a tiny batch of 2 and its world alone: is a kernel's result left to
+  # chance? (paper seed 0 alone read 34.46 deg on the trees of 56f03dc and dd11c78 and 38.36 on 3ac131f's, whose
+  # kernels compile the same; a batch of 8 repeats on H100s and gives other piles on an H200: docs/physics.md)
+  [ -e $D/sanitize ] && return 0
+  local cs tool; cs=$(command -v compute-sanitizer || ls /usr/local/cuda*/bin/compute-sanitizer 2> /dev/null | head -1)
+  [ -n "$cs" ] || { log "sanitize: no compute-sanitizer on this machine"; touch $D/sanitize; return 0; }
+  [ $(left) -lt 260 ] && return 1
+  for tool in initcheck racecheck synccheck; do
+    timed sanitize_$tool 80 $cs --tool $tool --error-exitcode 9 --print-limit 30 python $THIS/scripts/batch_identity.py \
+      --preset tiny --seed 0 --batch 2 --segment-steps 0 --override stems=12 --device cuda --out $OUT/sanitize_$tool.json
+  done; touch $D/sanitize; }
 gputests() {
   [ -e $D/gputests ] && return 0; [ $(left) -lt 190 ] && return 1
   WARPDEM_TEST_DEVICE=cuda timed gputests 180 python -m pytest -q -x tests/test_normal_contact.py tests/test_friction.py \
@@ -263,8 +275,9 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     g16r64) bench g16r64 90 bed16 this --worlds 16 --steps 1000 --warmup 1000 --grid-on-demand off --kernel-registers 64 ;;
     ncu1bb256) ncu_lines ncu1bb256 120 bed1 this 1 --body-block 256 ;;  # the wider block's one-world profile
     gputests) gputests ;;
-    bid_tiny) bid bid_tiny 180 tiny --batch 4 --segment-steps 17 --skin 0.5 --body-block 256 --again ;;
-    bid_quick) bid bid_quick 360 quick --batch 4 --segment-steps 17 --skin 0.5 --body-block 256 --again ;;
+    sanitize) sanitize ;;
+    bid_tiny) bid bid_tiny 180 tiny --batch 4 --segment-steps 17 --skin 0.5 --body-block 256 --again --saves ;;
+    bid_quick) bid bid_quick 360 quick --batch 4 --segment-steps 17 --skin 0.5 --body-block 256 --again --saves ;;
     # the paper world alone (the one-world run's wall time, issue 13's 90 s) and as world 0 of a batch of 2: the
     # identity check where the batch dependence was seen (about 5.5 minutes on an H200)
     # and alone with blocks of 256 threads a body (the same bits, since 95ac0dc; its wall time is the wider block's
@@ -304,7 +317,7 @@ task() { # task NAME: one task of the queue (1 when it did not finish)
     *) log "no task $1"; return 1 ;;
   esac; }
 shift || true
-ORDER=${*:-gputests g1lay ncusrc1 bid_tiny bid_quick fill4 fill4one one_s0prev bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1off g1r64 g1prev g1cb64 g1r128 g1bb256 g1cb64bb256 g1r128cb64 g1bb128 g1cb128 g16lay g16off g16r64 g16prev g16cb64 g16r128 g16bb256 g16bb128 scale g1base g16base chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev ncu1r128 ncu1bb256 g1skin50 g16skin50}
+ORDER=${*:-gputests sanitize g1lay ncusrc1 bid_tiny bid_quick fill4 fill4one one_s0prev bid_paper path_body path_sphere lev_rings25 lev_nostagger lev_spr16 lev_thin lev_settle6 lev_floor study bayes g1off g1r64 g1prev g1cb64 g1r128 g1bb256 g1cb64bb256 g1r128cb64 g1bb128 g1cb128 g16lay g16off g16r64 g16prev g16cb64 g16r128 g16bb256 g16bb128 scale g1base g16base chk16 chk16prev ncu16 ncu16prev ncu1 ncu1prev ncu1r128 ncu1bb256 g1skin50 g16skin50}
 (
   for name in $ORDER; do task $name || exit 1; done
 ) || log "stopped with $(left) s left"

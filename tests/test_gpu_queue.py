@@ -45,7 +45,7 @@ echo "$* [PYTHONPATH=$PYTHONPATH] [checkpoint=$ck]" >> "$CALLS"
 exit 0
 """
 
-TASKS = ["gputests", "g1lay", "g1off", "g1prev", "g1r64", "g1cb64", "g1r128", "g1bb256", "g1cb64bb256", "g1r128cb64", "g1bb128",
+TASKS = ["gputests", "sanitize", "g1lay", "g1off", "g1prev", "g1r64", "g1cb64", "g1r128", "g1bb256", "g1cb64bb256", "g1r128cb64", "g1bb128",
          "g1cb128", "g16lay", "g16off", "g16prev", "g16cb64", "g16r64", "g16r128", "g16bb256", "g16bb128", "bid_tiny", "bid_quick", "fill4", "fill4one",
          "one_s0prev", "scale", "bid_paper", "path_body", "path_sphere",
          "lev_rings25", "lev_nostagger", "lev_spr16", "lev_thin", "lev_settle6", "lev_floor", "study", "bayes", "g1base",
@@ -221,6 +221,25 @@ def test_the_profiles_wait_for_ncu_and_name_their_tree(queue, tmp_path):
     assert len(calls) == 2 and "--body-block" not in calls[0] and "--grid-on-demand off --body-block 256" in calls[1]
 
 
+def test_the_sanitizer_checks_run_each_tool_over_a_tiny_batch(queue, tmp_path):
+    _, calls, done = queue(600, "sanitize")  # no compute-sanitizer here: marked done, nothing run
+    assert done == ["sanitize"] and calls == []
+    tool = tmp_path / "bin" / "compute-sanitizer"  # a stand-in: records its tool, runs the program
+    tool.write_text('#!/usr/bin/env bash\necho "$2" >> "$CALLS.tools"\nwhile [ "$1" != python ]; do shift; done; shift\n'
+                    'exec python "$@"\n')
+    tool.chmod(0o700)
+    (tmp_path / "home" / "done" / "sanitize").unlink()
+    out, calls, done = queue(600, "sanitize")
+    assert done == ["sanitize"] and len(calls) == 3
+    assert all("batch_identity.py --preset tiny --seed 0 --batch 2 --segment-steps 0 --override stems=12" in c
+               for c in calls)
+    assert [c.split("--out ")[1].split()[0].rsplit("/", 1)[1] for c in calls] == [
+        "sanitize_initcheck.json", "sanitize_racecheck.json", "sanitize_synccheck.json"]
+    assert (tmp_path / f"{out.name}_calls.txt.tools").read_text().split() == ["initcheck", "racecheck", "synccheck"]
+    log = (out / "times.txt").read_text()
+    assert all(f"sanitize_{t} rc=0" in log for t in ("initcheck", "racecheck", "synccheck"))
+
+
 def test_the_source_profile_samples_both_kernels_and_brings_back_its_pages(queue, tmp_path):
     _, calls, done = queue(600, "g1lay", "ncusrc1")  # no ncu here: marked done, nothing run
     assert done == ["g1lay", "ncusrc1"] and len(calls) == 1
@@ -327,7 +346,8 @@ def test_a_piece_starts_only_with_time_for_it(queue):
     out, calls, done = queue(200)
     # the tests, the bed, the source profile (no ncu here: marked done) and tiny's identity check fit; quick's does
     # not, and the queue stops there, before the fills, the paper pieces and the benches
-    assert {"gputests", "g1lay", "ncusrc1", "bid_tiny"} <= set(done) and "bid_quick" not in done
+    assert {"gputests", "sanitize", "g1lay", "ncusrc1", "bid_tiny"} <= set(done) and "bid_quick" not in done
+    assert "sanitize: no compute-sanitizer on this machine" in (out / "times.txt").read_text()
     assert "g1off" not in done and "g16lay" not in done
     assert not any(t.startswith(("fill", "scale", "one_", "path_", "lev_", "cs_")) for t in done)
     assert not any("noise_budget" in c or "--preset quick" in c for c in calls)

@@ -363,15 +363,16 @@ def test_batch_identity_tiny(script, tmp_path, capsys):
     mod = script("batch_identity")
     out = tmp_path / "identity.json"
     code = mod.main(["--preset", "tiny", "--seed", "3", "--batch", "2", "--segment-steps", "13", "--skin", "0.5",
-                     "--body-block", "128", "--again", "--override", "stems=12", "--device", DEVICE, "--out", str(out)])
+                     "--body-block", "128", "--again", "--saves", "--override", "stems=12", "--device", DEVICE, "--out", str(out)])
     text = capsys.readouterr().out
     report = json.loads(out.read_text())
-    assert set(report["ways"]) == {"alone", "batch", "segment", "skin", "block", "again"}
+    assert set(report["ways"]) == {"alone", "batch", "segment", "skin", "block", "saves", "again"}
+    assert report["ways"]["saves"]["checkpoint_saves"] and not report["ways"]["alone"]["checkpoint_saves"]
     assert report["ways"]["again"]["seeds"] == [3, 4] and len(report["ways"]["again"]["angles"]) == 2
     assert report["ways"]["block"]["options"] == {"body_block": 128}
     assert report["ways"]["batch"]["seeds"] == [3, 4] and report["ways"]["segment"]["options"] == {"segment_steps": 13}
     if DEVICE == "cpu":
-        assert code == 0 and text.count("same bits at every check") == 5
+        assert code == 0 and text.count("same bits at every check") == 6
         assert report["ways"]["again"]["worlds_with_other_angles"] == [] and "0 of 2 differ" in text
         assert report["ways"]["again"]["angles"] == report["ways"]["batch"]["angles"]
         angles = {w["angle"] for w in report["ways"].values()}
