@@ -14,7 +14,9 @@ docs/performance.md, twelfth session). The scenes:
 - ``batch``: three rod stacks of different coefficients as worlds of one batch (1,500 steps; a hash
   a world);
 - ``tiny``, ``tiny2``: the tiny preset's whole cylinder-lifting test (angle ``repr``, sector angles
-  and phase ends; two parameter sets and seeds).
+  and phase ends; two parameter sets and seeds), and a hash of the final pile's spheres. The pile's hash is the
+  run's; an angle's last digits may also follow the host's BLAS, which the measurement's least-squares fits call
+  (the run itself does not: warpdem._exact).
 
 The hashes are the first 16 hex digits of SHA-256 over the float64 arrays. They are for comparing
 two trees on one machine: another processor or Warp version may round differently. The scenes
@@ -85,12 +87,18 @@ def fingerprint(name: str) -> str:
         return f"batch {[_state(sim, w) for w in range(3)]}"
     if name == "tiny":
         r = wd.scenarios.cylinder_lift({"stem_poisson": 0.345}, preset="tiny", seed=0, device="cpu", progress=False)
-        return f"tiny {r.angle!r} {r.sector_angles} {[p['end'] for p in r.phases]}"
+        return f"tiny {r.angle!r} {r.sector_angles} {[p['end'] for p in r.phases]} pile {_pile(r)}"
     if name == "tiny2":
         r = wd.scenarios.cylinder_lift({"stem_stem_static_friction": 0.5, "stem_poisson": 0.345}, preset="tiny", seed=1,
                                        device="cpu", progress=False)
-        return f"tiny2 {r.angle!r}"
+        return f"tiny2 {r.angle!r} pile {_pile(r)}"
     raise ValueError(f"scene must be one of {', '.join(SCENES)}, got {name!r}")
+
+
+def _pile(result) -> str:
+    """The hash of a cylinder-lifting run's final spheres (positions and radii)."""
+    s = result.final_state
+    return digest(s.sphere_positions, s.sphere_radii)
 
 
 def main(argv=None) -> int:

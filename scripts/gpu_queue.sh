@@ -55,7 +55,13 @@ if [ -d $PREV/warpdem ]; then rm -rf $HOME/prev && cp -r $PREV $HOME/prev; fi; P
 # the tree's sources by content (the device's copy of .git may be older than its files: 838152b was shown
 # for 4cc8d68 on 2026-12-19); here `LC_ALL=C bash -c 'cat warpdem/*.py warpdem/scenarios/*.py' | sha256sum` at a
 # commit matches it (in the C locale's file order: the device's own collation sorted them otherwise on 2026-12-20)
+# the host's CPU and the kernels OpenBLAS and NumPy chose on it: before warpdem._exact a run's inputs followed them
 { nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader; date -u
+  echo "host $(lscpu 2> /dev/null | sed -n 's/^Model name: *//p' | head -1); $(python -c 'import numpy
+from threadpoolctl import threadpool_info
+from numpy._core import _multiarray_umath as m
+print("numpy", numpy.__version__, "sin", m.__cpu_targets_info__["sin"]["dd"]["current"], "blas",
+      [i.get("architecture") for i in threadpool_info() if i.get("user_api") == "blas"])' 2> /dev/null)"
   echo "warpdem sources sha256 $(cd $THIS && LC_ALL=C bash -c 'cat warpdem/*.py warpdem/scenarios/*.py' | sha256sum | cut -c1-16)"
 } >> $OUT/times.txt
 left() { echo $(( BUDGET - ($(date +%s) - T0) )); }

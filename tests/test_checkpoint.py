@@ -38,10 +38,11 @@ def test_resumed_run_matches_an_uninterrupted_one(tmp_path):
     assert first.factory_reports(0)[0].placed < 6  # bodies were created after the resume too
 
 
-def test_only_the_displacements_that_are_not_zero_are_saved_and_format_2_files_still_resume(tmp_path):
-    """A format-3 file keeps the listed pairs and (sphere, wall) entries whose displacement is not zero,
-    compressed; a format-2 file (every listed pair, every wall entry, uncompressed) resumes to the
-    same bits as the format-3 file of the same state and as a run that never stopped."""
+def test_only_the_displacements_that_are_not_zero_are_saved_and_format_2_and_3_files_are_refused(tmp_path):
+    """A checkpoint keeps the listed pairs and (sphere, wall) entries whose displacement is not zero,
+    compressed, and resumes to the bits of a run that never stopped. A format-2 file (every listed pair and
+    wall entry, uncompressed) or a format-3 file (this layout without the bodies' digest) was written before
+    the host computed the bodies' frames the same on every CPU: it is refused, naming why."""
     from warpdem.checkpoint import _checksum
     straight = wd.Simulation(_scenes(), device=DEVICE)
     straight.step(1200)
@@ -58,22 +59,36 @@ def test_only_the_displacements_that_are_not_zero_are_saved_and_format_2_files_s
     walls = state["wall_spring"].reshape(-1, 3)
     np.testing.assert_array_equal(saved["wall_spring_index"], np.flatnonzero(np.any(walls != 0, axis=1)))
     assert "wall_spring" not in saved and 0 < len(saved["wall_spring_index"]) < len(walls)
-    # the same state as format 2
+    resumed = wd.Simulation(_scenes(), device=DEVICE)
+    resumed.load_checkpoint(path)
+    resumed.step(600)
+    for w in range(2):
+        np.testing.assert_array_equal(resumed.state(w).centers_of_mass, straight.state(w).centers_of_mass)
+        np.testing.assert_array_equal(resumed.state(w).angular_velocities, straight.state(w).angular_velocities)
+    # the same state as format 2, and as format 3 (this layout, no digest of the bodies)
     old = {k: v for k, v in saved.items() if not k.startswith("wall_spring_") and k != "meta"}
     for k in ("pair_i", "pair_j", "pair_spring", "wall_spring"):
         old[k] = state[k]
-    meta = json.loads(bytes(saved["meta"]).decode())
-    meta["format"], meta["checksum"] = 2, _checksum(old)
-    old["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
-    np.savez(tmp_path / "v2.npz", **old)
-    assert (tmp_path / "v2.npz").stat().st_size > path.stat().st_size
-    for p in (path, tmp_path / "v2.npz"):
-        resumed = wd.Simulation(_scenes(), device=DEVICE)
-        resumed.load_checkpoint(p)
-        resumed.step(600)
-        for w in range(2):
-            np.testing.assert_array_equal(resumed.state(w).centers_of_mass, straight.state(w).centers_of_mass)
-            np.testing.assert_array_equal(resumed.state(w).angular_velocities, straight.state(w).angular_velocities)
+    three = {k: v for k, v in saved.items() if k != "meta"}
+    for version, arrays in ((2, old), (3, three)):
+        meta = json.loads(bytes(saved["meta"]).decode())
+        del meta["bodies"]
+        meta["format"], meta["checksum"] = version, _checksum(arrays)
+        np.savez(tmp_path / f"v{version}.npz", **arrays, meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8))
+        with pytest.raises(wd.CheckpointError, match=f"checkpoint format {version}\\), before the bodies' frames"):
+            wd.Simulation(_scenes(), device=DEVICE).load_checkpoint(tmp_path / f"v{version}.npz")
+
+
+def test_a_checkpoint_of_other_body_frames_is_refused(tmp_path):
+    """The same scenes whose bodies the host derived otherwise (another CPU's arithmetic before warpdem._exact,
+    here a digest rewritten) would put the saved poses on other frames: refused, naming the digests."""
+    path = _saved(tmp_path)
+    other = _rewrite(path, tmp_path / "frames.npz", meta_changes={"bodies": "0" * 64})
+    with pytest.raises(wd.CheckpointError, match="other body frames than this simulation's"):
+        wd.Simulation(_scenes(), device=DEVICE).load_checkpoint(other)
+    sim = wd.Simulation(_scenes(), device=DEVICE)
+    assert sim.model.body_digest == wd.Simulation(_scenes(), device=DEVICE).model.body_digest
+    sim.load_checkpoint(path)  # its own digest: resumed
 
 
 def test_checkpoint_of_another_model_is_refused(tmp_path):

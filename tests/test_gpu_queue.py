@@ -16,6 +16,7 @@ QUEUE = ROOT / "scripts" / "gpu_queue.sh"
 FAKE_PYTHON = """#!/usr/bin/env bash
 args=("$@")
 ck=no
+if [ "${1:-}" = -c ]; then echo "numpy stand-in"; exit 0; fi  # the queue's note of the host's kernels
 if [[ "$*" == *study_path.py* ]]; then  # a study path: its store, and its table unless PAUSE is set (then a cut batch)
   for ((i = 0; i < ${#args[@]}; i++)); do [ "${args[$i]}" = --out ] && o="${args[$((i + 1))]}"; done
   mkdir -p "$o"; echo "store of $$ after $(cat "$o/campaign.sqlite" 2>/dev/null)" > "$o/campaign.sqlite"
@@ -103,6 +104,7 @@ def _task(line):
 def test_the_queue_runs_every_task_once_in_order(queue):
     out, calls, done = queue(600)
     assert done == sorted(TASKS)
+    assert "host " in (out / "times.txt").read_text() and "numpy stand-in" in (out / "times.txt").read_text()
     benches = [c for c in calls if "bench.py" in c]
     assert len(benches) == 23 and all("--device cuda" in c for c in benches)
     scaling = [c for c in calls if "scaling.py" in c]  # issue 13's 1-64 worlds at the default block (256: by name)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._exact import norm
+
 __all__ = ["quat_from_matrix", "quat_inverse", "quat_multiply", "quat_rotate"]
 
 
@@ -56,4 +58,4 @@ def quat_from_matrix(m: np.ndarray) -> np.ndarray:
         s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
         q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
     q = np.array(q)
-    return q / np.linalg.norm(q)
+    return q / norm(q)

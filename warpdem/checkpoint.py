@@ -29,10 +29,11 @@ __all__ = ["FORMAT_VERSION", "READABLE_FORMATS", "load_checkpoint", "read_checkp
 
 #: version of the checkpoint format (1: before the run identity, the checksum and the validation; 2: every
 #: listed pair and every (sphere, wall) displacement, uncompressed; 3: only the displacements that are not
-#: zero, compressed)
-FORMAT_VERSION = 3
-#: formats this version resumes
-READABLE_FORMATS = (2, 3)
+#: zero, compressed; 4: format 3 with the digest of the bodies' frames, :attr:`Model.body_digest`)
+FORMAT_VERSION = 4
+#: formats this version resumes: a format 2 or 3 file was written before the host computed the bodies' frames
+#: the same on every CPU (warpdem._exact), so its saved poses may belong to other frames than this version's
+READABLE_FORMATS = (4,)
 _HISTORY = ("pair_i", "pair_j", "pair_spring", "capacity")
 
 
@@ -64,7 +65,8 @@ def save_checkpoint(sim, path, extra: dict | None = None, extra_arrays: dict | N
         arrays[f"energy_{k}"] = v
     for k, v in (extra_arrays or {}).items():
         arrays[f"extra_{k}"] = np.asarray(v)
-    meta = {"format": FORMAT_VERSION, "identity": sim.model.identity, "steps": d["steps"], "dt": d["dt"],
+    meta = {"format": FORMAT_VERSION, "identity": sim.model.identity, "bodies": sim.model.body_digest,
+            "steps": d["steps"], "dt": d["dt"],
             "check_interval": sim.check_interval, "device_kind": _device_kind(sim),
             "body_block": sim.body_block, "sum_lanes": sum_lanes(sim.device, sim.body_block),
             "runs": d["spawner"]["runs"], "retired": d["spawner"]["retired"], "extra": extra or {},
@@ -95,7 +97,8 @@ def _sparse_history(state: dict) -> dict:
 
 
 def _dense_wall_springs(arrays: dict, shape: tuple, bad) -> np.ndarray:
-    """The (sphere, wall) displacements of a format-3 checkpoint as the full array of ``shape``, checked."""
+    """The (sphere, wall) displacements of a checkpoint (kept as index and value) as the full array of
+    ``shape``, checked."""
     index, value = arrays.get("wall_spring_index"), arrays.get("wall_spring_value")
     if index is None or value is None:
         raise bad("arrays ['wall_spring_index', 'wall_spring_value'] are missing")
@@ -128,6 +131,10 @@ def read_checkpoint(path) -> tuple[dict, dict]:
     if not isinstance(meta, dict):
         raise CheckpointError(f"checkpoint {path}: its meta record is not a mapping")
     version = meta.get("format", 1)
+    if version in (2, 3):
+        raise CheckpointError(f"checkpoint {path} was written by an older warpdem (checkpoint format {version}), before "
+                              f"the bodies' frames were computed the same on every CPU: its saved poses may belong to "
+                              f"other frames than this version's, so it cannot be resumed: rerun from the start")
     if version not in READABLE_FORMATS:
         raise CheckpointError(f"checkpoint {path} was written by an older warpdem (checkpoint format {version!r}, this "
                               f"version reads formats {', '.join(map(str, READABLE_FORMATS))}); it cannot be "
@@ -146,6 +153,11 @@ def load_checkpoint(sim, path, read=None) -> tuple[dict, dict]:
     diff = first_difference(meta.get("identity"), sim.model.identity, "")
     if diff:
         raise CheckpointError(f"checkpoint {path} is of another run: {diff}")
+    if meta.get("bodies") != sim.model.body_digest:  # the same scenes, other host arithmetic: other frames
+        raise CheckpointError(f"checkpoint {path} was saved with other body frames than this simulation's (digest "
+                              f"{str(meta.get('bodies'))[:16]} against {sim.model.body_digest[:16]}: the bodies' mass "
+                              f"properties, principal frames or sphere positions in them differ), so its poses do not "
+                              f"fit these bodies: rerun from the start")
     if meta.get("dt") != sim.dt:
         raise CheckpointError(f"checkpoint {path} was run with dt {meta.get('dt')!r} s, this simulation has {sim.dt!r} s")
     if meta.get("check_interval") != sim.check_interval:  # it sets when a factory that fell behind tries again
@@ -175,12 +187,10 @@ def _validated(sim, path, meta: dict, arrays: dict) -> dict:
 
     here = sim.state_dict()
     m = sim.model
-    walls = ("wall_spring",) if meta["format"] == 2 else ()  # format 3 keeps them as index and value
-    missing = [k for k in (*RUN_ARRAYS, *_HISTORY, *walls, "spawner_active") if k not in arrays]
+    missing = [k for k in (*RUN_ARRAYS, *_HISTORY, "spawner_active") if k not in arrays]
     if missing:
         raise bad(f"arrays {missing} are missing")
-    if meta["format"] == 3:
-        arrays = {**arrays, "wall_spring": _dense_wall_springs(arrays, here["state"]["wall_spring"].shape, bad)}
+    arrays = {**arrays, "wall_spring": _dense_wall_springs(arrays, here["state"]["wall_spring"].shape, bad)}
     for name in (*RUN_ARRAYS, "wall_spring"):
         want, got = here["state"][name], arrays[name]
         if got.shape != want.shape or got.dtype != want.dtype:

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._checks import COORDINATE_LIMIT, LENGTH_RANGE, SPEED_LIMIT, integer, name_string, real_in, vector
+from ._exact import cos_sin
 from .shapes import MultiSphere
 
 __all__ = ["Box", "Disc", "Factory", "FactoryReport", "MAX_ATTEMPTS", "random_quaternions"]
@@ -93,8 +94,11 @@ def random_quaternions(rng: np.random.Generator, n: int) -> np.ndarray:
     """``n`` uniformly distributed unit quaternions (x, y, z, w) (Shoemake's method)."""
     u1, u2, u3 = rng.random((3, n))
     a, b = np.sqrt(1.0 - u1), np.sqrt(u1)
-    return np.stack([a * np.sin(2 * np.pi * u2), a * np.cos(2 * np.pi * u2), b * np.sin(2 * np.pi * u3),
-                     b * np.cos(2 * np.pi * u3)], axis=1)
+    # sines and cosines by the math module: NumPy's SIMD ones round otherwise on an AVX-512 CPU, so a host's
+    # vector units would choose the poses
+    cos2, sin2 = cos_sin(2 * np.pi * u2)
+    cos3, sin3 = cos_sin(2 * np.pi * u3)
+    return np.stack([a * sin2, a * cos2, b * sin3, b * cos3], axis=1)
 
 
 @dataclass(frozen=True)

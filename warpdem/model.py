@@ -9,9 +9,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import hashlib
+
 import numpy as np
 import warp as wp
 
+from ._exact import det3, rows_times, symmetric_eigen3
 from ._quat import quat_from_matrix, quat_multiply, quat_rotate
 from .materials import ROLLING_ARMS, damping_ratio, effective_shear_modulus, effective_youngs_modulus
 from .scene import ParticleGroup, Scene
@@ -57,10 +60,23 @@ def _parked(f, first: int) -> ParticleGroup:
     return ParticleGroup(f.shape, f.material, pos, q, zero, zero)
 
 
+def _digest(*arrays) -> str:
+    """SHA-256 of float64 arrays' bits, their shapes included."""
+    d = hashlib.sha256()
+    for a in arrays:
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        d.update(f"{a.shape};".encode())
+        d.update(a.tobytes())
+    return d.hexdigest()
+
+
 def _principal_frame(inertia: np.ndarray):
-    """Principal moments and the proper rotation whose columns are the principal axes."""
-    moments, axes = np.linalg.eigh(inertia)
-    if np.linalg.det(axes) < 0.0:
+    """Principal moments (ascending) and the proper rotation whose columns are the principal axes, by
+    :func:`~warpdem._exact.symmetric_eigen3`: the same bits on every CPU. (LAPACK's ``eigh`` chose other axes
+    in an axially symmetric stem's degenerate plane on other hosts, so the same run had other body frames.)"""
+    a = np.asarray(inertia, dtype=np.float64)
+    moments, axes = symmetric_eigen3(0.5 * (a + a.T))  # exactly symmetric (a given inertia is so within 1e-9)
+    if det3(axes) < 0.0:
         axes[:, 2] = -axes[:, 2]
     return moments, axes
 
@@ -102,6 +118,7 @@ class Model:
         h = _Bodies(*[[] for _ in range(16)])
         world_body_start, world_sphere_start = [0], [0]
         self.factory_ranges = []  # (world, factory, first body, end body), global indices
+        frames = []  # each particle group's count, mass, moments, centre of mass, frame and spheres in it
         for wi, scene in enumerate(scenes):
             mat_index = {name: k for k, name in enumerate(self.world_materials[wi])}
             local = 0
@@ -115,7 +132,8 @@ class Model:
                 mass, com, inertia = g.shape.mass_properties(density)
                 moments, axes = _principal_frame(inertia)
                 q_p = quat_from_matrix(axes)
-                p_local = (g.shape.centers - com) @ axes
+                p_local = rows_times(g.shape.centers - com, axes)
+                frames += [np.array([g.count, mass]), moments, com, q_p, p_local]  # one group's, for body_digest
                 extent = float(np.max(np.linalg.norm(p_local, axis=1) + g.shape.radii))
                 q_int = quat_multiply(g.orientations, q_p[None, :])
                 h.com.append(g.positions + quat_rotate(g.orientations, np.broadcast_to(com, g.positions.shape)))
@@ -149,6 +167,9 @@ class Model:
         self.num_spheres = int(body_sphere_start[-1])
         self.body_com_local = cat(h.com_local)
         self.body_q_principal = cat(h.q_principal)
+        #: SHA-256 of what the host derived for the bodies (masses, principal moments and frames, centres of mass
+        #: and spheres in the body frames): a checkpoint's poses fit only bodies of the same digest
+        self.body_digest = _digest(*frames)
         self.sphere_radius_host = cat(h.sphere_radius)
         self.sphere_body_host = sphere_body
         self.initial = {"x": cat(h.com), "q": cat(h.q), "v": cat(h.v), "w": cat(h.w)}

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from ._checks import real_in
+from ._exact import cos_sin
 
 __all__ = ["layered_rods"]
 
@@ -14,7 +15,8 @@ __all__ = ["layered_rods"]
 def _horizontal(theta: np.ndarray) -> np.ndarray:
     """Quaternions (x, y, z, w) turning the body z axis to the horizontal direction at azimuth theta."""
     qy = np.array([0.0, math.sin(math.pi / 4), 0.0, math.cos(math.pi / 4)])  # z -> x
-    qz = np.stack([np.zeros_like(theta), np.zeros_like(theta), np.sin(theta / 2), np.cos(theta / 2)], axis=1)
+    cos, sin = cos_sin(theta / 2)  # the math module's (NumPy's SIMD sine rounds otherwise on other CPUs)
+    qz = np.stack([np.zeros_like(theta), np.zeros_like(theta), sin, cos], axis=1)
     x1, y1, z1, w1 = qz.T
     x2, y2, z2, w2 = qy
     return np.stack([

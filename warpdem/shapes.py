@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._checks import COORDINATE_LIMIT, LENGTH_RANGE, boolean, finite_array, integer, real_array, real_in, vector
+from ._exact import cos_sin
 from .materials import DENSITY_RANGE
 
 __all__ = ["MAX_TEMPLATE_SPHERES", "MassProperties", "MultiSphere", "hollow_stem", "tube_mass_properties",
@@ -155,23 +156,39 @@ def union_mass_properties(centers, radii, density: float, resolution: int = 16) 
                          f"would need {points[i]:.3g} lattice points (more than {_MAX_LATTICE_POINTS:.0e}) for the "
                          f"union's mass properties at resolution {resolution}: give them with with_mass_properties")
     cell_mass = density * h**3
-    total_m = 0.0
-    first = np.zeros(3)
-    second = np.zeros((3, 3))
+    # a lattice point lies at (k + 1/2) h = (2 k + 1) h / 2: its coordinates' sums and products are sums of odd
+    # integers (exact, in any order, on every CPU), scaled to metres once at the end (BLAS's p^T p summed in an
+    # order its CPU-specific kernel chose: docs/physics.md, "Batched worlds")
+    count = 0
+    first_k = [0, 0, 0]
+    second_k = [[0] * 3 for _ in range(3)]
     reach = radii[:, None] + radii[None, :]
     dist = np.linalg.norm(centers[:, None, :] - centers[None, :, :], axis=-1)
     for i, (c, r) in enumerate(zip(centers, radii)):
         lo = np.floor((c - r) / h).astype(np.int64)
         hi = np.ceil((c + r) / h).astype(np.int64)
-        axes = [(np.arange(lo[k], hi[k] + 1) + 0.5) * h for k in range(3)]
-        pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        odd = [2 * np.arange(lo[k], hi[k] + 1, dtype=np.int64) + 1 for k in range(3)]
+        ks = np.stack(np.meshgrid(*odd, indexing="ij"), axis=-1).reshape(-1, 3)
+        pts = ks * (0.5 * h)  # the bits of (k + 1/2) h
         inside = np.sum((pts - c) ** 2, axis=1) <= r * r
         for j in np.nonzero((dist[i, :i] < reach[i, :i]))[0]:
             inside &= np.sum((pts - centers[j]) ** 2, axis=1) > radii[j] ** 2
-        p = pts[inside]
-        total_m += cell_mass * len(p)
-        first += cell_mass * p.sum(axis=0)
-        second += cell_mass * p.T @ p
+        # about the box's first corner K (Python integers: a sphere far from the origin needs more than 64 bits),
+        # d = k - K small: sum k_a k_b = n K_a K_b + K_a sum d_b + K_b sum d_a + sum d_a d_b
+        corner = [2 * int(lo[a]) + 1 for a in range(3)]
+        d = ks[inside] - np.array(corner, dtype=np.int64)
+        n = len(d)
+        d_sum = [int(d[:, a].sum()) for a in range(3)]
+        count += n
+        for a in range(3):
+            first_k[a] += n * corner[a] + d_sum[a]
+            for b in range(a, 3):
+                second_k[a][b] += (n * corner[a] * corner[b] + corner[a] * d_sum[b] + corner[b] * d_sum[a]
+                                   + int((d[:, a] * d[:, b]).sum()))
+    total_m = cell_mass * count
+    first = np.array([cell_mass * (0.5 * h) * float(f) for f in first_k])
+    second = np.array([[cell_mass * (0.25 * h * h) * float(second_k[min(a, b)][max(a, b)]) for b in range(3)]
+                       for a in range(3)])
     com = first / total_m
     # inertia about the origin from second moments, shifted to the centre of mass
     cov = second - total_m * np.outer(com, com)
@@ -248,6 +265,7 @@ def hollow_stem(
     for k, zk in enumerate(z):
         phase = (math.pi / n_ring) if (stagger and k % 2) else 0.0
         ang = phase + 2.0 * math.pi * np.arange(n_ring) / n_ring
-        centers.append(np.stack([r_mid * np.cos(ang), r_mid * np.sin(ang), np.full(n_ring, zk)], axis=1))
+        cos, sin = cos_sin(ang)  # the math module's: NumPy's SIMD sine rounds otherwise on other CPUs
+        centers.append(np.stack([r_mid * cos, r_mid * sin, np.full(n_ring, zk)], axis=1))
     centers = np.concatenate(centers)
     return MultiSphere(centers, np.full(len(centers), r))

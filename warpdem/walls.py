@@ -22,6 +22,7 @@ from typing import ClassVar
 import numpy as np
 
 from ._checks import COORDINATE_LIMIT, LENGTH_RANGE, real_in, vector
+from ._exact import dot3, norm
 
 __all__ = ["CYLINDER", "Cylinder", "PLANE", "PLATE", "Plane", "Plate", "WallGeometry"]
 
@@ -36,14 +37,14 @@ def _unit(name: str, v) -> np.ndarray:
     normalised safely; only the zero vector is refused."""
     a = vector(name, v)
     with np.errstate(over="ignore", under="ignore"):
-        n = float(np.linalg.norm(a))
+        n = norm(a)  # its squares summed in order: np.linalg.norm's BLAS sum differs from one CPU to another
     if 1e-150 < n < 1e150:  # the plain division, as always (bit for bit) where the norm is safe
         return a / n
     big = float(np.max(np.abs(a)))
     if big == 0.0:
         raise ValueError(f"{name} must be a non-zero vector")
     a = a / big
-    return a / float(np.linalg.norm(a))
+    return a / norm(a)
 
 
 def _check_axial(wall, lengths: tuple) -> None:
@@ -61,7 +62,7 @@ def _axial(points, origin, axis) -> tuple[np.ndarray, np.ndarray]:
     of ``kernels_walls.axial_coordinates``."""
     rel = np.asarray(points) - np.asarray(origin)
     a = np.asarray(axis)
-    z = rel @ a
+    z = dot3(rel, a)
     return z, np.linalg.norm(rel - z[:, None] * a, axis=1)
 
 
@@ -121,7 +122,7 @@ class Plane(WallGeometry):
 
     def distance(self, points: np.ndarray, origin) -> np.ndarray:
         """Signed distance (m), positive on the side ``normal`` points to."""
-        return (np.asarray(points) - np.asarray(origin)) @ np.asarray(self.normal)
+        return dot3(np.asarray(points) - np.asarray(origin), self.normal)
 
     def device_row(self) -> tuple[tuple, tuple]:
         return self.normal, (0.0, 0.0, 0.0)
