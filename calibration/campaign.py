@@ -216,7 +216,9 @@ def _versions() -> dict:
     import warp
 
     import warpdem
-    return {"warpdem": warpdem.__version__, "warp": warp.config.version, "numpy": np.__version__,
+    from warpdem.identity import source_digest
+    return {"warpdem": warpdem.__version__, "sources": source_digest(), "warp": warp.config.version,
+            "numpy": np.__version__,
             "gymnasium": gymnasium.__version__, "statsmodels": statsmodels.__version__}
 
 

@@ -52,7 +52,7 @@ import warpdem as wd
 from warpdem.atomic import write_atomically
 from warpdem.cli import check_wall_limit, device_arg, distinct_outputs, parse_set, seed_arg, writable
 from warpdem.errors import EXIT_PAUSED, WarpDemError
-from warpdem.identity import json_safe
+from warpdem.identity import json_safe, source_digest
 from warpdem.piles import save_piles
 from warpdem.replicates import summarize
 from warpdem.scenarios import PRESETS, RunPaused, cylinder_lift_batch, preset_variant, stem_template
@@ -187,7 +187,7 @@ def main(argv=None) -> int:
         import warp as wp
         record = {"preset": pr.name, "preset_settings": pr.to_dict(), "seeds": seeds, "device": results[0].device,
                   "wall_time": wall, "wall_time_per_world": wall / worlds, "date": datetime.date.today().isoformat(),
-                  "warp": wp.config.version, "warpdem": wd.__version__}
+                  "warp": wp.config.version, "warpdem": wd.__version__, "warpdem_sources": source_digest()}
         if len(points) == 1:
             record.update(records[names[0]])
         else:

@@ -91,7 +91,7 @@ def test_campaign_commits_each_run_and_resumes_a_campaign_killed_by_an_exception
     assert key == run_key(params, PRESETS["tiny"].to_dict(), 5)
     assert json.loads(description)["preset"] == PRESETS["tiny"].to_dict()
     assert json.loads(description)["format"] == RUN_FORMAT
-    assert {"warpdem", "warp", "gymnasium", "statsmodels"} <= set(json.loads(versions))
+    assert {"warpdem", "sources", "warp", "gymnasium", "statsmodels"} <= set(json.loads(versions))
     assert json.loads(result)["wall_time"] > 0  # the vector env's info["wall_time"], s
 
     again = Campaign(store, preset="tiny", device=DEVICE, batch_size=1, progress=False)

@@ -2,7 +2,11 @@
 
 import json
 import math
+import os
+import subprocess
 import time
+
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -41,7 +45,12 @@ def test_tiny_run_gives_a_plausible_pile(tiny_run):
     assert r.preset == "tiny" and r.seed == 1 and r.device.split(":")[0] == DEVICE.split(":")[0]
     assert "test scale" in r.scaled and "placed 40 of 40" in r.factory
     assert r.simulated_time > 0.2 and r.wall_time > 0.0
-    assert {"warpdem", "warp", "numpy"} <= set(r.versions)
+    assert {"warpdem", "sources", "warp", "numpy"} <= set(r.versions)
+    # the sources' digest is the one the GPU queue prints for a tree: cat warpdem/*.py warpdem/scenarios/*.py
+    package = Path(wd.__file__).resolve().parent
+    done = subprocess.run(["bash", "-c", "cat warpdem/*.py warpdem/scenarios/*.py | sha256sum"], cwd=package.parent,
+                          env=dict(os.environ, LC_ALL="C"), capture_output=True, text=True, check=True)
+    assert r.versions["sources"] == done.stdout[:16]
     d = json.loads(r.to_json())
     assert d["angle"] == pytest.approx(r.angle) and d["params"] == r.params
     # the final pile is at rest on the floor, clear of the lifted tube: at rest as the phases define it, the mean

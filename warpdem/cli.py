@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import write_atomically
+from .identity import source_digest
 
 
 #: the most stems ``warpdem settle`` lays (31 million spheres)
@@ -88,7 +89,8 @@ def _settle(args) -> int:
         "stems": args.stems, "seed": args.seed, "device": sim.device.alias, "dt": sim.dt,
         "simulated_time": sim.time, "wall_time": time.perf_counter() - t0, "at_rest": at_rest,
         "kinetic_energy": float(sim.kinetic_energy()[0]), "bed_height": top,
-        "versions": {"warpdem": wd.__version__, "warp": wp.config.version, "numpy": np.__version__},
+        "versions": {"warpdem": wd.__version__, "sources": source_digest(), "warp": wp.config.version,
+                     "numpy": np.__version__},
     }
     state = "at rest" if at_rest else f"time limit {args.time:g} s reached before rest"
     print(f"bed height {top * 1e3:.2f} mm after {sim.time:.4f} s ({state})")

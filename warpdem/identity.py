@@ -10,13 +10,29 @@ checkpoint or a stored result is used only for the run it was made for.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 
-__all__ = ["describe", "digest", "first_difference", "json_safe", "scene_identity"]
+__all__ = ["describe", "digest", "first_difference", "json_safe", "scene_identity", "source_digest"]
+
+
+@functools.lru_cache(maxsize=1)
+def source_digest() -> str:
+    """The first 16 hex digits of SHA-256 over this package's sources as installed: ``warpdem/*.py`` then
+    ``warpdem/scenarios/*.py``, each set in byte order of the names. The same as
+    ``LC_ALL=C bash -c 'cat warpdem/*.py warpdem/scenarios/*.py' | sha256sum`` in a checkout (the figure
+    ``scripts/gpu_queue.sh`` prints for the tree a device ran), so a result names the code that made it."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for folder in (root, root / "scenarios"):
+        for path in sorted(folder.glob("*.py"), key=lambda p: p.name.encode()):
+            h.update(path.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def _number(v: float):

@@ -22,7 +22,7 @@ from .._checks import boolean, integer, output_path, time_or_never, warp_device
 from ..checkpoint import load_checkpoint, read_checkpoint
 from ..errors import CheckpointError
 from ..factory import Disc, Factory
-from ..identity import describe, first_difference
+from ..identity import describe, first_difference, source_digest
 from ..kernels_bodies import checked_body_block
 from ..progress import Progress
 from ..scene import Scene
@@ -77,7 +77,7 @@ def _versions() -> dict:
     import warp as wp
 
     from .. import __version__
-    return {"warpdem": __version__, "warp": wp.config.version, "numpy": np.__version__,
+    return {"warpdem": __version__, "sources": source_digest(), "warp": wp.config.version, "numpy": np.__version__,
             "python": platform.python_version()}
 
 
