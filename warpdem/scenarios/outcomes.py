@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .._exact import norm
 from ..errors import CheckpointError
 from ..identity import json_safe
 from ..measure import DEFAULT_METHOD, METHODS, repose_angles
@@ -175,7 +176,7 @@ class WorldOutcomes:
         """World ``world``'s lift starts with its bed in ``state``: keep how far its centre of mass lies off the axis."""
         bed = state.existing()
         com = np.average(bed.centers_of_mass[:, :2], axis=0, weights=bed.masses) if len(bed.masses) else 0
-        self.fill_offsets[world] = float(np.linalg.norm(com))
+        self.fill_offsets[world] = norm(com)
 
     def measured(self, w: WorldPhases, t: float, state: WorldState, energy: float, placed: int):
         """World ``w`` has settled at time ``t`` (s) in ``state`` with kinetic energy ``energy`` (J) over
@@ -244,7 +245,7 @@ class WorldOutcomes:
         energy, drift, drift_time = self.settled.get(w.index, (math.nan,) * 3)
         return PileResult(
             method=pr.measure_method, energy_per_stem=energy, drift=drift, drift_time=drift_time,
-            fill_offset=self.fill_offsets.get(w.index, math.nan), apex_offset=float(np.linalg.norm(m.center)),
+            fill_offset=self.fill_offsets.get(w.index, math.nan), apex_offset=norm(m.center),
             methods={k: {"angle": v.angle, "interval": list(v.interval), "points": v.points, "spread": v.spread,
                          "sector_angles": [float(a) for a in v.sector_angles]} for k, v in methods.items()},
             angle=m.angle, sector_angles=[float(a) for a in m.sector_angles], spread=m.spread,
