@@ -15,8 +15,8 @@ docs/performance.md, twelfth session). The scenes:
   a world);
 - ``tiny``, ``tiny2``: the tiny preset's whole cylinder-lifting test (angle ``repr``, sector angles
   and phase ends; two parameter sets and seeds), and a hash of the final pile's spheres. The pile's hash is the
-  run's; an angle's last digits may also follow the host's BLAS, which the measurement's least-squares fits call
-  (the run itself does not: warpdem._exact).
+  run's (the host's arithmetic of a run follows no CPU: warpdem._exact), and so is the angle (tiny's presets
+  measure by the flank fit, whose sums are exact too).
 
 The hashes are the first 16 hex digits of SHA-256 over the float64 arrays. They are for comparing
 two trees on one machine: another processor or Warp version may round differently. The scenes

@@ -2,6 +2,7 @@
 CPU: it calls neither BLAS, whose kernels (and their order of a sum) follow the CPU, nor NumPy's SIMD sine."""
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -12,7 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import warpdem as wd
-from warpdem._exact import cos_sin, det3, dot3, norm, rows_times, symmetric_eigen3
+from warpdem._exact import (cos_sin, det3, dot3, gram, line_fit, norm, rows_times, solve, symmetric_eigen3,
+                            transpose_times)
 from warpdem.shapes import union_mass_properties
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -43,6 +45,15 @@ out["poses"] = h(random_quaternions(np.random.default_rng(7), 4096))
 tube = Cylinder(center=(0.01, -0.02, 0.0), axis=(0.3, 0.2, 1.0), radius=0.05, height=0.1)
 pts = np.random.default_rng(8).normal(size=(1000, 3)) * 0.05
 out["tube"] = h(np.asarray(tube.axis), *tube.distance(pts, tube.origin))
+from warpdem.measure import repose_angle
+rng = np.random.default_rng(9)
+xy = rng.uniform(-0.05, 0.05, size=(3000, 2))
+rho = np.hypot(xy[:, 0], xy[:, 1])
+keep = rho < 0.05
+z = np.maximum(0.03 - np.tan(np.radians(32.0)) * rho[keep], 0.0) + rng.normal(0.0, 5e-4, keep.sum()) + 1e-3
+spheres = np.column_stack([xy[keep], z])
+radii = np.full(len(spheres), 1e-3)
+out["measure"] = [repr(repose_angle(spheres, radii, method=m).angle) for m in ("flank", "silhouette")]
 print(json.dumps(out))
 """
 
@@ -57,8 +68,9 @@ def _host_hashes(env_extra: dict) -> dict:
 
 def test_the_host_s_part_of_a_run_does_not_depend_on_the_cpu_s_kernels():
     """OpenBLAS's kernel for an older CPU (OPENBLAS_CORETYPE) and NumPy without its AVX2 loops
-    (NPY_DISABLE_CPU_FEATURES) give the same templates, body frames, initial poses, factory poses and wall
-    distances to the bit. Before warpdem._exact, the Prescott kernel gave other body frames for every preset."""
+    (NPY_DISABLE_CPU_FEATURES) give the same templates, body frames, initial poses, factory poses, wall
+    distances and flank and silhouette angles to the bit. Before warpdem._exact, the Prescott kernel gave
+    other body frames for every preset (the "cone" fit still calls scipy's least_squares, which calls LAPACK)."""
     ref = _host_hashes({})
     assert _host_hashes({"OPENBLAS_CORETYPE": "Prescott"}) == ref
     assert _host_hashes({"NPY_DISABLE_CPU_FEATURES": "X86_V3 AVX2 FMA3"}) == ref
@@ -116,6 +128,18 @@ def test_the_exact_helpers_agree_with_numpy():
     assert c.shape == s.shape == (4, 5)
     np.testing.assert_allclose(c, np.cos(x), rtol=0, atol=1e-15)
     np.testing.assert_allclose(s, np.sin(x), rtol=0, atol=1e-15)
+    xs, ys = rng.uniform(0, 1, 40), rng.normal(size=40)
+    a0, b0 = line_fit(xs, ys)
+    np.testing.assert_allclose([b0, a0], np.polyfit(xs, ys, 1), rtol=1e-12)
+    assert all(math.isnan(v) for v in line_fit(np.ones(5), ys[:5]))  # a vertical line has no slope
+    jac = rng.normal(size=(30, 4))
+    np.testing.assert_allclose(gram(jac), jac.T @ jac, rtol=1e-13)
+    np.testing.assert_allclose(transpose_times(jac, ys[:30]), jac.T @ ys[:30], rtol=1e-12, atol=1e-14)
+    mat, rhs = rng.normal(size=(4, 4)), rng.normal(size=4)
+    np.testing.assert_allclose(solve(mat, rhs), np.linalg.solve(mat, rhs), rtol=1e-10)
+    np.testing.assert_allclose(solve([[0.0, 2.0], [3.0, 0.0]], [4.0, 3.0]), [1.0, 2.0])  # a zero pivot is swapped
+    with pytest.raises(ValueError, match="singular"):
+        solve([[1.0, 2.0], [2.0, 4.0]], [1.0, 1.0])
 
 
 def test_union_mass_properties_far_from_the_origin_are_those_at_it_shifted():

@@ -21,7 +21,8 @@ import math
 
 import numpy as np
 
-__all__ = ["cos_sin", "det3", "dot3", "norm", "rows_times", "symmetric_eigen3"]
+__all__ = ["cos_sin", "det3", "dot3", "gram", "line_fit", "norm", "rows_times", "solve", "symmetric_eigen3",
+           "transpose_times"]
 
 
 def cos_sin(angles) -> tuple[np.ndarray, np.ndarray]:
@@ -114,3 +115,64 @@ def symmetric_eigen3(m, sweeps: int = 32) -> tuple[np.ndarray, np.ndarray]:
         if col[big] < 0.0:
             vectors[:, j] = -col
     return w, vectors
+
+
+def line_fit(x, y) -> tuple[float, float]:
+    """Least-squares line y = a + b x through the points, as (a, b): the centred sums by ``math.fsum``
+    (correctly rounded, so in no CPU's order), b = sum dx dy / sum dx^2. NaNs where every x is the same."""
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    n = len(x)
+    if n == 0:
+        return math.nan, math.nan
+    xm, ym = math.fsum(x.tolist()) / n, math.fsum(y.tolist()) / n
+    dx, dy = x - xm, y - ym
+    sxx = math.fsum((dx * dx).tolist())
+    if not sxx > 0.0:
+        return math.nan, math.nan
+    b = math.fsum((dx * dy).tolist()) / sxx
+    return ym - b * xm, b
+
+
+def gram(a) -> np.ndarray:
+    """A^T A of an (n, k) matrix, each entry by ``math.fsum`` of its column products."""
+    a = np.asarray(a, dtype=np.float64)
+    k = a.shape[1]
+    g = np.empty((k, k))
+    for i in range(k):
+        for j in range(i, k):
+            g[i, j] = g[j, i] = math.fsum((a[:, i] * a[:, j]).tolist())
+    return g
+
+
+def transpose_times(a, y) -> np.ndarray:
+    """A^T y of an (n, k) matrix and an (n,) vector, each entry by ``math.fsum``."""
+    a = np.asarray(a, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    return np.array([math.fsum((a[:, i] * y).tolist()) for i in range(a.shape[1])])
+
+
+def solve(m, b) -> np.ndarray:
+    """x with m x = b for a small square m, by Gaussian elimination with partial pivoting in Python floats
+    (``np.linalg.solve`` calls LAPACK). ValueError for a singular matrix."""
+    a = [[float(v) for v in row] for row in np.asarray(m, dtype=np.float64)]
+    x = [float(v) for v in np.asarray(b, dtype=np.float64)]
+    n = len(x)
+    for col in range(n):
+        pivot = max(range(col, n), key=lambda r: (abs(a[r][col]), -r))
+        if a[pivot][col] == 0.0:
+            raise ValueError("the matrix is singular")
+        a[col], a[pivot], x[col], x[pivot] = a[pivot], a[col], x[pivot], x[col]
+        for r in range(col + 1, n):
+            f = a[r][col] / a[col][col]
+            if f != 0.0:
+                for c in range(col, n):
+                    a[r][c] -= f * a[col][c]
+                x[r] -= f * x[col]
+    out = [0.0] * n
+    for r in range(n - 1, -1, -1):
+        s = x[r]
+        for c in range(r + 1, n):
+            s -= a[r][c] * out[c]
+        out[r] = s / a[r][r]
+    return np.array(out)

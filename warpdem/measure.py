@@ -46,6 +46,7 @@ import math
 import numpy as np
 
 from ._checks import COORDINATE_LIMIT, LENGTH_RANGE, finite_array, integer, real_array, real_in, sequence, vector
+from ._exact import line_fit
 from .measure_base import ReposeAngle, pile_axis, sector_result, surface_map
 
 __all__ = ["DEFAULT_METHOD", "METHODS", "ReposeAngle", "repose_angle", "repose_angles"]
@@ -175,7 +176,7 @@ def repose_angle(sphere_positions, sphere_radii, floor_z: float = 0.0, center=No
             excluded[k] = f"{int(keep.sum())} flank points, fewer than min_points={min_points}"
             fits.append(None)
             continue
-        b, a = np.polyfit(pr[keep], ph[keep], 1)
+        a, b = line_fit(pr[keep], ph[keep])  # exact sums: the same bits on every CPU (np.polyfit calls LAPACK)
         fits.append((float(a), float(b)))
         used += int(keep.sum())
         angles[k] = math.degrees(math.atan(-b))

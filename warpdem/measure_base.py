@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._exact import gram, line_fit, norm, solve, transpose_times
+
 __all__ = ["ReposeAngle", "fit_cone_axis", "pile_axis", "sector_result", "surface_map", "t_interval"]
 
 
@@ -95,13 +97,12 @@ def surface_map(xy, top, width):
 def fit_cone_axis(xy, h, c0):
     """Least-squares fit of h = H - t |xy - c| (Levenberg-Marquardt from c0): returns c (m)."""
 
-    def linear(c):
+    def linear(c):  # h = H - t rho: a line in rho, by exact sums (LAPACK's lstsq rounds by the host's CPU)
         rho = np.linalg.norm(xy - c, axis=1)
-        a = np.stack([np.ones_like(rho), -rho], axis=1)
-        sol, *_ = np.linalg.lstsq(a, h, rcond=None)
-        return sol, float(np.sum((h - a @ sol) ** 2))
+        top, slope = line_fit(rho, h)
+        return np.array([top, -slope])
 
-    (h0, t0), _ = linear(c0)
+    h0, t0 = linear(c0)
     p = np.array([c0[0], c0[1], h0, t0], dtype=np.float64)
 
     def residual(q):
@@ -113,13 +114,13 @@ def fit_cone_axis(xy, h, c0):
         rho = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
         jac = np.stack([-p[3] * d[:, 0] / rho, -p[3] * d[:, 1] / rho, np.ones_like(rho), -rho], axis=1)
         res = residual(p)
-        jtj = jac.T @ jac
-        step = np.linalg.solve(jtj + lam * np.diag(np.diag(jtj)), jac.T @ res)
+        jtj = gram(jac)
+        step = solve(jtj + lam * np.diag(np.diag(jtj)), transpose_times(jac, res))
         trial = p + step
         new = float(np.sum(residual(trial) ** 2))
         if new < cost:
             p, cost, lam = trial, new, lam * 0.3
-            if np.linalg.norm(step[:2]) < 1e-9:
+            if norm(step[:2]) < 1e-9:
                 break
         else:
             lam *= 10.0

@@ -29,6 +29,7 @@ import math
 
 import numpy as np
 
+from ._exact import line_fit
 from .measure_base import ReposeAngle, sector_result
 
 __all__ = ["outline", "silhouette_angle"]
@@ -85,7 +86,7 @@ def _robust_line(s, h, floor):
     keep = np.abs(res) <= max(3.0 * sigma, floor)
     if keep.sum() < 2:
         keep = np.ones(len(s), dtype=bool)
-    b, a = np.polyfit(s[keep], h[keep], 1)
+    a, b = line_fit(s[keep], h[keep])  # exact sums: the same bits on every CPU (np.polyfit calls LAPACK)
     return float(a), float(b), keep
 
 
@@ -100,7 +101,7 @@ def silhouette_angle(x, r, top, c, height, width, lo, hi, views, min_points) -> 
     excluded, toes, used = {}, [], 0
     for k in range(views):
         theta = (k + 0.5) * math.pi / views
-        u = rel @ np.array([math.cos(theta), math.sin(theta)])
+        u = rel[:, 0] * math.cos(theta) + rel[:, 1] * math.sin(theta)  # in order (rel @ e calls BLAS)
         bins, at, h = outline(u, zc, r, 0.5 * width)
         for j, direction in ((k, 1), (k + views, -1)):
             pr, ph = _walk(bins, direction * at, h, direction, lo * height)
