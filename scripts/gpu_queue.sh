@@ -15,7 +15,9 @@
 #  3. the batch-identity checks (bid_tiny, bid_quick: seed 0 alone, in a batch of 4, with other segments, skin and
 #     blocks of 256 threads a body, and the batch of 4 once more: does a batch repeat itself?);
 #  4. the factories of a fill drawing poses ahead and one batch at a time (fill4, fill4one), and one paper world on
-#     the previous tree (one_s0prev: the same pile to the bit, if the read-ahead keeps the GPU's arithmetic);
+#     the previous tree (one_s0prev: the same pile to the bit, if the read-ahead keeps the GPU's arithmetic; since
+#     warpdem._exact a .prev from before it has other body frames, so other bits: `touch $HOME/done/one_s0prev`
+#     skips it until .prev is a tree with the exact host arithmetic);
 #  5. the paper world alone, in a batch of 2 and with blocks of 256 (bid_paper: the identity where it failed);
 #  6. issue 14's study path for both rolling arms (path_body, path_sphere: several calls each) and its levers at the
 #     optimum (lev_*: 4 seeds each);
