@@ -53,7 +53,7 @@ keep = rho < 0.05
 z = np.maximum(0.03 - np.tan(np.radians(32.0)) * rho[keep], 0.0) + rng.normal(0.0, 5e-4, keep.sum()) + 1e-3
 spheres = np.column_stack([xy[keep], z])
 radii = np.full(len(spheres), 1e-3)
-out["measure"] = [repr(repose_angle(spheres, radii, method=m).angle) for m in ("flank", "silhouette")]
+out["measure"] = [repr(repose_angle(spheres, radii, method=m).angle) for m in ("flank", "silhouette", "cone")]
 print(json.dumps(out))
 """
 
@@ -69,8 +69,8 @@ def _host_hashes(env_extra: dict) -> dict:
 def test_the_host_s_part_of_a_run_does_not_depend_on_the_cpu_s_kernels():
     """OpenBLAS's kernel for an older CPU (OPENBLAS_CORETYPE) and NumPy without its AVX2 loops
     (NPY_DISABLE_CPU_FEATURES) give the same templates, body frames, initial poses, factory poses, wall
-    distances and flank and silhouette angles to the bit. Before warpdem._exact, the Prescott kernel gave
-    other body frames for every preset (the "cone" fit still calls scipy's least_squares, which calls LAPACK)."""
+    distances and the angles of every measurement method to the bit. Before warpdem._exact, the Prescott kernel
+    gave other body frames for every preset, and the fits' last digits followed it."""
     ref = _host_hashes({})
     assert _host_hashes({"OPENBLAS_CORETYPE": "Prescott"}) == ref
     assert _host_hashes({"NPY_DISABLE_CPU_FEATURES": "X86_V3 AVX2 FMA3"}) == ref

@@ -5,16 +5,17 @@ free surface. Lengths in m, angles in degrees.
    first restricted to the bins with heights in ``flank`` = (lo, hi) fractions of the pile height
    (default 10 %-80 %: leaving out the toe and the rounded top).
 2. **Fit.** h = H - t |p - c| over those bins, with the apex c = (x, y) free (held at ``center`` when
-   one is given), by ``scipy.optimize.least_squares`` with a soft-L1 loss (quadratic for residuals
-   under the scale, linear beyond: a body lying on the flank's band, or a stray column, pulls it
-   little) whose scale is 2 robust standard deviations (2 x 1.4826 x the median absolute residual)
-   of the current fit's residuals. Then the bins are chosen again, now those where the *fitted* cone's
-   height lies in the band, and the cone refitted, until the choice repeats (at most 8 fits).
-   Choosing by the measured heights alone would select on the noisy quantity being fitted: a rough
-   surface (bins scattered by 1.5 mm on a 20 deg pile of stems) then reads 2.6 deg flat in the band
-   (0.3, 0.7), and an elliptical base gives the pooled slope of all azimuths, below their mean;
-   chosen by the fitted height, i.e. by radius, neither happens, and strays beyond the toe drop
-   out. The angle is atan(t).
+   one is given), with a soft-L1 loss (quadratic for residuals under the scale, linear beyond: a body
+   lying on the flank's band, or a stray column, pulls it little), minimised by Levenberg-Marquardt
+   steps on the loss's reweighted least squares in exact host arithmetic (:mod:`warpdem._exact`: the
+   same bits on every CPU, where ``scipy.optimize.least_squares`` called LAPACK), whose scale is 2
+   robust standard deviations (2 x 1.4826 x the median absolute residual) of the current fit's
+   residuals. Then the bins are chosen again, now those where the *fitted* cone's height lies in the
+   band, and the cone refitted, until the choice repeats (at most 8 fits). Choosing by the measured
+   heights alone would select on the noisy quantity being fitted: a rough surface (bins scattered by 1.5
+   mm on a 20 deg pile of stems) then reads 2.6 deg flat in the band (0.3, 0.7), and an elliptical base
+   gives the pooled slope of all azimuths, below their mean; chosen by the fitted height, i.e. by
+   radius, neither happens, and strays beyond the toe drop out. The angle is atan(t).
 3. **Interval.** Delete-one-sector jackknife: the band bins are cut into ``sectors`` azimuthal sectors
    around the fitted apex; the fit is repeated without each sector in turn (sectors with fewer than
    ``min_points`` bins are not left out alone but reported in ``excluded``); with the n repeated
@@ -29,8 +30,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import least_squares
 
+from ._exact import gram, line_fit, solve, transpose_times
 from .measure_base import ReposeAngle, sector_result, t_interval
 
 __all__ = ["cone_angle"]
@@ -59,10 +60,42 @@ class _Cone:
             cols = [t * d[:, 0] / rho, t * d[:, 1] / rho] + cols
         return np.stack(cols, axis=1)
 
-    def fit(self, q0, scale):
-        sol = least_squares(self.residual, q0, jac=self.jacobian, loss="soft_l1", f_scale=scale,
-                            x_scale="jac", method="trf")
-        return sol.x
+    def cost(self, q, scale) -> float:
+        """The soft-L1 cost sum f^2 rho((r / f)^2), rho(z) = 2 (sqrt(1 + z) - 1), summed exactly (m^2)."""
+        z = (self.residual(q) / scale) ** 2
+        return math.fsum((2.0 * (np.sqrt(1.0 + z) - 1.0)).tolist()) * scale * scale
+
+    def fit(self, q0, scale, iterations: int = 200):
+        """The soft-L1 fit from ``q0``: each iteration weighs the residuals by rho'(z) = 1 / sqrt(1 + z) and
+        takes the Levenberg-Marquardt step of the weighted least squares (damping lam diag(J^T W J)), kept
+        only if the cost falls; it stops when a step no longer changes the parameters beyond 1e-12 of their
+        size or the cost by 1e-15 of itself."""
+        q = np.array(q0, dtype=np.float64)
+        cost, lam = self.cost(q, scale), 1e-3
+        for _ in range(iterations):
+            r, jac = self.residual(q), self.jacobian(q)
+            root_w = 1.0 / np.sqrt(np.sqrt(1.0 + (r / scale) ** 2))
+            jw = jac * root_w[:, None]
+            a, g = gram(jw), transpose_times(jw, r * root_w)
+            damping = np.diag(np.maximum(np.diag(a), 1e-300))
+            for _ in range(40):
+                try:
+                    step = solve(a + lam * damping, -g)
+                except ValueError:  # singular: damp harder
+                    lam *= 10.0
+                    continue
+                trial = q + step
+                new = self.cost(trial, scale)
+                if new < cost:
+                    break
+                lam *= 10.0
+            else:
+                return q  # no step lowers the cost: a minimum to rounding
+            change = float(np.max(np.abs(step) / (np.abs(q) + 1e-12)))
+            q, old, cost, lam = trial, cost, new, max(lam * 0.3, 1e-12)
+            if change < 1e-12 or old - cost <= 1e-15 * cost:
+                break
+        return q
 
 
 def _empty(c, height, sectors, reason, points) -> ReposeAngle:
@@ -81,7 +114,8 @@ def cone_angle(surf_xy, surf_h, c, fixed, height, lo, hi, sectors, min_points) -
         return _empty(c, height, sectors, f"{len(h)} surface points in the band, fewer than {need}", len(h))
     c = np.asarray(c, dtype=np.float64)
     rho = np.linalg.norm(p - c, axis=1)
-    (h0, t0), *_ = np.linalg.lstsq(np.stack([np.ones_like(rho), -rho], axis=1), h, rcond=None)
+    h0, slope = line_fit(rho, h)  # h = H - t rho, by exact sums
+    t0 = -slope
     q = np.array([h0, t0]) if fixed else np.array([c[0], c[1], h0, t0])
     chosen = band
     for _ in range(8):  # fit, then choose the bins by the fitted cone's height there, until it settles
