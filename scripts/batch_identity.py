@@ -149,8 +149,9 @@ def main(argv=None) -> int:
         trace, results, wall = _run(pr, seeds, args.device, options, saves=name == "saves")
         result = results[0]
         traces[name] = trace
-        entry = {"seeds": seeds, "options": options, "checkpoint_saves": name == "saves", "angle": result.angle, "phases": result.phases,
-                 "checks": len(trace.bodies), "wall_time": wall, "angles": [r.angle for r in results]}
+        entry = {"seeds": seeds, "options": options, "checkpoint_saves": name == "saves", "angle": result.angle,
+                 "phases": result.phases, "checks": len(trace.bodies), "wall_time": wall,
+                 "angles": [r.angle for r in results]}
         if name == "again":  # the batch once more: world 0's checks against the batch's, and every world's angle
             entry["first_difference"] = compare(traces["batch"], trace)
             first = report["ways"]["batch"]["angles"]

@@ -131,14 +131,13 @@ def read_checkpoint(path) -> tuple[dict, dict]:
     if not isinstance(meta, dict):
         raise CheckpointError(f"checkpoint {path}: its meta record is not a mapping")
     version = meta.get("format", 1)
-    if version in (2, 3):
-        raise CheckpointError(f"checkpoint {path} was written by an older warpdem (checkpoint format {version}), before "
-                              f"the bodies' frames were computed the same on every CPU: its saved poses may belong to "
-                              f"other frames than this version's, so it cannot be resumed: rerun from the start")
     if version not in READABLE_FORMATS:
-        raise CheckpointError(f"checkpoint {path} was written by an older warpdem (checkpoint format {version!r}, this "
-                              f"version reads formats {', '.join(map(str, READABLE_FORMATS))}); it cannot be "
-                              f"resumed: rerun from the start")
+        why = (f"checkpoint format {version}), before the bodies' frames were computed the same on every CPU: its "
+               f"saved poses may belong to other frames than this version's, so it" if version in (2, 3) else
+               f"checkpoint format {version!r}, this version reads formats "
+               f"{', '.join(map(str, READABLE_FORMATS))}); it")
+        raise CheckpointError(f"checkpoint {path} was written by an older warpdem ({why} cannot be resumed: rerun "
+                              f"from the start")
     if meta.get("checksum") != _checksum(arrays):
         raise CheckpointError(f"checkpoint {path} is damaged: its arrays do not match the checksum it was saved with")
     return meta, arrays
